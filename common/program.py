@@ -1,0 +1,295 @@
+"""Programs as flat prefix arrays: one int8 opcode per node, children follow their parent.
+
+A subtree is a contiguous slice found by counting arities, so crossover is a slice swap.
+This module holds the primitive set, the text form (parse and print) and the structural
+checks (arity, depth, IMEM2's motor argument) used everywhere a program enters.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from common.errors import ProgramError
+from common.jit import jit
+
+# --- the primitive set ---------------------------------------------------------------------
+SENSORS = tuple(f"S{k:02d}" for k in range(12))
+NAMES = (*SENSORS, "SS", "MF", "MB", "TL", "TR", "PROGN2", "IFLTE", "IMEM1", "IMEM2")
+OPCODE = {name: code for code, name in enumerate(NAMES)}
+SS = OPCODE["SS"]
+MF, MB, TL, TR = OPCODE["MF"], OPCODE["MB"], OPCODE["TL"], OPCODE["TR"]
+PROGN2, IFLTE, IMEM1, IMEM2 = OPCODE["PROGN2"], OPCODE["IFLTE"], OPCODE["IMEM1"], OPCODE["IMEM2"]
+MOTORS = (MF, MB, TL, TR)
+TERMINALS = tuple(range(IMEM2 - 3))  # S00..S11, SS, MF, MB, TL, TR (17)
+ARITY = np.array([0] * len(TERMINALS) + [2, 4, 2, 3], dtype=np.int64)
+N_OPCODES = len(NAMES)
+
+FUNCTION_SETS = {
+    "MEM0": (PROGN2, IFLTE),
+    "MEM1": (PROGN2, IFLTE, IMEM1),
+    "MEM2": (PROGN2, IFLTE, IMEM2),
+    "MEM3": (PROGN2, IFLTE, IMEM1, IMEM2),
+}
+
+WHITESPACE = " \t\r\n\f\v"
+MAX_TEXT = 1_000_000
+
+
+# --- structure (compiled; used by GP operators and the evaluator) -------------------------
+
+
+@jit
+def subtree_ends(code):
+    """ends[i] = index one past the last node of the subtree rooted at i."""
+    n = code.shape[0]
+    ends = np.empty(n, dtype=np.int32)
+    stack = np.empty(n + 1, dtype=np.int64)  # pending node indexes
+    need = np.empty(n + 1, dtype=np.int64)  # children still to see
+    sp = 0
+    for i in range(n):
+        a = ARITY[code[i]]
+        if a == 0:
+            ends[i] = i + 1
+            # close finished parents
+            while sp > 0:
+                need[sp - 1] -= 1
+                if need[sp - 1] == 0:
+                    ends[stack[sp - 1]] = i + 1
+                    sp -= 1
+                else:
+                    break
+        else:
+            stack[sp] = i
+            need[sp] = a
+            sp += 1
+    return ends
+
+
+@jit
+def node_depths(code):
+    """depths[i] = number of edges from the root to node i."""
+    n = code.shape[0]
+    depths = np.empty(n, dtype=np.int32)
+    need = np.empty(n + 1, dtype=np.int64)
+    level = np.empty(n + 1, dtype=np.int64)
+    sp = 0
+    for i in range(n):
+        d = level[sp - 1] + 1 if sp > 0 else 0
+        depths[i] = d
+        # consume one child slot of the parent
+        if sp > 0:
+            need[sp - 1] -= 1
+            if need[sp - 1] == 0:
+                sp -= 1
+        a = ARITY[code[i]]
+        if a > 0:
+            need[sp] = a
+            level[sp] = d
+            sp += 1
+    return depths
+
+
+@jit
+def tree_depth(code):
+    d = 0
+    depths = node_depths(code)
+    for i in range(depths.shape[0]):
+        if depths[i] > d:
+            d = depths[i]
+    return d
+
+
+@jit
+def _check_prefix(code, n_opcodes):
+    """-1 when code is one well-formed tree, else the index of the first bad node (or n)."""
+    n = code.shape[0]
+    open_slots = 1
+    for i in range(n):
+        op = code[i]
+        if op < 0 or op >= n_opcodes:
+            return i
+        if open_slots == 0:
+            return i  # extra nodes after a complete tree
+        open_slots += ARITY[op] - 1
+    if open_slots != 0:
+        return n
+    return -1
+
+
+def check_program(
+    code: np.ndarray,
+    *,
+    functions: str | None = None,
+    max_depth: int | None = None,
+    max_nodes: int | None = None,
+) -> np.ndarray:
+    """Validate an opcode array (from the wire, a checkpoint or an operator).
+
+    Raises ProgramError whose offset is the index of the first offending node.
+    Returns the array as contiguous int8.
+    """
+    code = np.ascontiguousarray(code)
+    if code.ndim != 1 or code.shape[0] == 0:
+        raise ProgramError(0, "a program must be a non-empty 1-D opcode array")
+    if code.dtype != np.int8:
+        if not np.issubdtype(code.dtype, np.integer):
+            raise ProgramError(0, f"opcodes must be integers, got {code.dtype}")
+        if code.min() < 0 or code.max() >= N_OPCODES:
+            bad = int(np.flatnonzero((code < 0) | (code >= N_OPCODES))[0])
+            raise ProgramError(bad, f"unknown opcode {int(code[bad])}")
+        code = code.astype(np.int8)
+    if max_nodes is not None and code.shape[0] > max_nodes:
+        raise ProgramError(max_nodes, f"program has {code.shape[0]} nodes, more than {max_nodes}")
+    bad = _check_prefix(code, N_OPCODES)
+    if bad >= 0:
+        if bad == code.shape[0]:
+            raise ProgramError(bad, "incomplete tree: a function lacks arguments")
+        if not 0 <= int(code[bad]) < N_OPCODES:
+            raise ProgramError(bad, f"unknown opcode {int(code[bad])}")
+        raise ProgramError(bad, "extra nodes after a complete tree")
+    imem2 = np.flatnonzero(code == IMEM2)
+    for i in imem2:
+        if int(code[i + 1]) not in MOTORS:
+            raise ProgramError(int(i) + 1, "the first argument of IMEM2 must be MF, MB, TL or TR")
+    if functions is not None:
+        allowed = set(FUNCTION_SETS[functions])
+        for i in np.flatnonzero(code >= PROGN2):
+            if int(code[i]) not in allowed:
+                raise ProgramError(int(i), f"{NAMES[code[i]]} is not in function set {functions}")
+    if max_depth is not None:
+        depth = int(tree_depth(code))
+        if depth > max_depth:
+            raise ProgramError(0, f"depth {depth} exceeds the maximum {max_depth}")
+    return code
+
+
+# --- text form -----------------------------------------------------------------------------
+
+
+def _tokens(text: str):
+    """Yield (offset, token) with token '(' , ')' or a name."""
+    i, n = 0, len(text)
+    while i < n:
+        ch = text[i]
+        if ch in WHITESPACE:
+            i += 1
+        elif ch in "()":
+            yield i, ch
+            i += 1
+        else:
+            j = i
+            while j < n and text[j] not in WHITESPACE and text[j] not in "()":
+                j += 1
+            yield i, text[i:j]
+            i = j
+
+
+def parse(text: str) -> np.ndarray:
+    """Parse the S-expression text form into an opcode array (see spec: Text form).
+
+    Errors carry the 0-based offset of the first offending character and the reason.
+    """
+    if not isinstance(text, str):
+        raise ProgramError(0, "program text must be a string")
+    if len(text) > MAX_TEXT:
+        raise ProgramError(MAX_TEXT, f"program text longer than {MAX_TEXT} characters")
+    tokens = list(_tokens(text))
+    out: list[int] = []
+    pos = 0
+
+    def node() -> None:
+        nonlocal pos
+        if pos >= len(tokens):
+            raise ProgramError(len(text), "unexpected end of text: a program was expected")
+        off, tok = tokens[pos]
+        if tok == ")":
+            raise ProgramError(off, "unexpected ')': a program was expected")
+        if tok != "(":
+            op = OPCODE.get(tok)
+            if op is None:
+                raise ProgramError(off, f"unknown name {tok!r}")
+            if ARITY[op] > 0:
+                raise ProgramError(
+                    off, f"{tok} takes {ARITY[op]} arguments and must be written ({tok} ...)"
+                )
+            out.append(op)
+            pos += 1
+            return
+        pos += 1
+        if pos >= len(tokens):
+            raise ProgramError(len(text), "unexpected end of text: a function name was expected")
+        noff, name = tokens[pos]
+        if name in "()":
+            raise ProgramError(noff, f"a function name was expected after '(', got {name!r}")
+        op = OPCODE.get(name)
+        if op is None:
+            raise ProgramError(noff, f"unknown name {name!r}")
+        arity = int(ARITY[op])
+        if arity == 0:
+            raise ProgramError(noff, f"terminal {name} takes no arguments and cannot be written ({name})")
+        out.append(op)
+        pos += 1
+        for k in range(arity):
+            if pos < len(tokens) and tokens[pos][1] == ")":
+                raise ProgramError(
+                    tokens[pos][0], f"{name} takes {arity} arguments, got {k}"
+                )
+            if op == IMEM2 and k == 0:
+                if pos < len(tokens):
+                    aoff, arg = tokens[pos]
+                    if OPCODE.get(arg) not in MOTORS:
+                        raise ProgramError(
+                            aoff, "the first argument of IMEM2 must be MF, MB, TL or TR"
+                        )
+            node()
+        if pos >= len(tokens):
+            raise ProgramError(len(text), f"missing ')' to close {name}")
+        eoff, end = tokens[pos]
+        if end != ")":
+            raise ProgramError(eoff, f"{name} takes {arity} arguments, got more")
+        pos += 1
+
+    try:
+        node()
+    except RecursionError:
+        raise ProgramError(0, "program nested too deeply to parse") from None
+    if pos < len(tokens):
+        raise ProgramError(tokens[pos][0], "unexpected text after the end of the program")
+    return np.array(out, dtype=np.int8)
+
+
+def to_text(code: np.ndarray) -> str:
+    """Print an opcode array in the canonical text form (single spaces, no other space)."""
+    parts: list[str] = []
+    closes: list[int] = []  # remaining children per open parenthesis
+    for op in code.tolist():
+        if parts and parts[-1] != "(":
+            parts.append(" ")
+        name = NAMES[op]
+        a = int(ARITY[op])
+        if a:
+            parts.append("(")
+            parts.append(name)
+            closes.append(a)
+            continue
+        parts.append(name)
+        while closes:
+            closes[-1] -= 1
+            if closes[-1]:
+                break
+            closes.pop()
+            parts.append(")")
+    return "".join(parts).replace("( ", "(")
+
+
+def size(code: np.ndarray) -> int:
+    return int(code.shape[0])
+
+
+def key(code: np.ndarray) -> bytes:
+    """The program's encoding, used as a cache key and on the wire."""
+    return np.ascontiguousarray(code, dtype=np.int8).tobytes()
+
+
+def from_key(blob: bytes) -> np.ndarray:
+    return np.frombuffer(blob, dtype=np.int8).copy()

@@ -1,0 +1,293 @@
+"""Rooms: parsing and validating room files, and the grid of cells a room implies.
+
+A `Room` is what the file says (walls and start). A `RoomGrid` is a room seen with a
+given `WorldSettings`: cell grid, free and reachable cells, and the checks that depend
+on the robot's size (start clearance, open rooms).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from common.errors import RoomError
+from common.geometry import (
+    DIRECTIONS,
+    HEADINGS,
+    min_wall_distance,
+    point_wall_distance,
+    ray_wall,
+    segment_wall_distance,
+)
+from common.jit import jit
+from common.settings import WorldSettings
+
+ROOM_KEYS = {"name", "walls", "start"}
+START_KEYS = {"x", "y", "heading"}
+
+
+@dataclass(frozen=True, eq=False)
+class Room:
+    """A room as its file describes it."""
+
+    name: str
+    walls: np.ndarray  # float64, shape (W, 4): x1, y1, x2, y2
+    start_x: float
+    start_y: float
+    start_heading: int
+    source: str = "<memory>"
+
+    def to_json(self) -> dict:
+        return {
+            "name": self.name,
+            "walls": [[float(v) for v in w] for w in self.walls],
+            "start": {"x": self.start_x, "y": self.start_y, "heading": self.start_heading},
+        }
+
+    @property
+    def digest(self) -> str:
+        """Content hash of walls and start (not the name): equal digests, equal worlds."""
+        h = hashlib.sha256(np.ascontiguousarray(self.walls).tobytes())
+        h.update(repr((self.start_x, self.start_y, self.start_heading)).encode())
+        return h.hexdigest()[:16]
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        w = self.walls
+        return (
+            float(min(w[:, 0].min(), w[:, 2].min())),
+            float(min(w[:, 1].min(), w[:, 3].min())),
+            float(max(w[:, 0].max(), w[:, 2].max())),
+            float(max(w[:, 1].max(), w[:, 3].max())),
+        )
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def parse_room(data: object, source: str = "<memory>") -> Room:
+    """Check a decoded room file's structure and build a `Room` (no world checks yet)."""
+    if not isinstance(data, dict):
+        raise RoomError(source, "a room must be a JSON object")
+    missing = ROOM_KEYS - data.keys()
+    if missing:
+        raise RoomError(source, f"missing key {sorted(missing)[0]!r}")
+    unknown = data.keys() - ROOM_KEYS
+    if unknown:
+        raise RoomError(source, f"unknown key {sorted(unknown)[0]!r}")
+    name = data["name"]
+    if not isinstance(name, str):
+        raise RoomError(source, f"name must be a string, got {type(name).__name__}")
+    if not name.strip():
+        raise RoomError(source, "name must not be empty")
+    walls = data["walls"]
+    if not isinstance(walls, list):
+        raise RoomError(source, "walls must be a list of [x1, y1, x2, y2]")
+    if not walls:
+        raise RoomError(source, "the room has no walls")
+    for k, wall in enumerate(walls):
+        if not (isinstance(wall, list) and len(wall) == 4 and all(map(_is_number, wall))):
+            raise RoomError(source, f"wall {k} must be four numbers [x1, y1, x2, y2]")
+        if not all(math.isfinite(v) for v in wall):
+            raise RoomError(source, f"wall {k} has a coordinate that is not finite")
+        if wall[0] == wall[2] and wall[1] == wall[3]:
+            raise RoomError(source, f"wall {k} is degenerate (zero length)")
+    start = data["start"]
+    if not isinstance(start, dict):
+        raise RoomError(source, "start must be an object with x, y and heading")
+    missing = START_KEYS - start.keys()
+    if missing:
+        raise RoomError(source, f"start: missing key {sorted(missing)[0]!r}")
+    unknown = start.keys() - START_KEYS
+    if unknown:
+        raise RoomError(source, f"start: unknown key {sorted(unknown)[0]!r}")
+    for key in ("x", "y"):
+        if not _is_number(start[key]) or not math.isfinite(start[key]):
+            raise RoomError(source, f"start.{key} must be a finite number")
+    heading = start["heading"]
+    if not isinstance(heading, int) or isinstance(heading, bool):
+        raise RoomError(source, "start.heading must be an integer 0..11 (no fraction or exponent)")
+    if not 0 <= heading < HEADINGS:
+        raise RoomError(source, f"start.heading must be in 0..11, got {heading}")
+    return Room(
+        name=name,
+        walls=np.array(walls, dtype=np.float64).reshape(-1, 4),
+        start_x=float(start["x"]),
+        start_y=float(start["y"]),
+        start_heading=heading,
+        source=source,
+    )
+
+
+def load_room(path: str | Path) -> Room:
+    """Read and parse a room file; errors name the file."""
+    path = Path(path)
+    source = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise RoomError(source, "no such room file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RoomError(source, f"cannot read: {exc}") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise RoomError(source, f"not valid JSON: {exc.msg} at line {exc.lineno}") from None
+    return parse_room(data, source)
+
+
+# --- compiled helpers for the grid (same geometry functions as the evaluator) -------------
+
+
+@jit
+def _cell_wall_distances(cx, cy, walls):
+    out = np.empty(cx.shape[0])
+    for k in range(cx.shape[0]):
+        out[k] = min_wall_distance(cx[k], cy[k], walls)
+    return out
+
+
+@jit
+def _link_clear(x1, y1, x2, y2, walls, r):
+    for w in range(walls.shape[0]):
+        d = segment_wall_distance(x1, y1, x2, y2, walls[w, 0], walls[w, 1], walls[w, 2], walls[w, 3])
+        if d < r:
+            return False
+    return True
+
+
+@jit
+def _reachable(start, free, ncols, nrows, cx, cy, walls, r):
+    seen = np.zeros(free.shape[0], dtype=np.bool_)
+    queue = np.empty(free.shape[0], dtype=np.int64)
+    seen[start] = True
+    queue[0] = start
+    head = 0
+    tail = 1
+    while head < tail:
+        c = queue[head]
+        head += 1
+        i = c % ncols
+        j = c // ncols
+        for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+            ni = i + di
+            nj = j + dj
+            if ni < 0 or nj < 0 or ni >= ncols or nj >= nrows:
+                continue
+            n = nj * ncols + ni
+            if seen[n] or not free[n]:
+                continue
+            if _link_clear(cx[c], cy[c], cx[n], cy[n], walls, r):
+                seen[n] = True
+                queue[tail] = n
+                tail += 1
+    return seen
+
+
+@jit
+def _first_open_ray(cells, cx, cy, walls, directions):
+    """Index into `cells` * 12 + direction of the first ray that hits nothing, or -1."""
+    for k in range(cells.shape[0]):
+        c = cells[k]
+        for h in range(directions.shape[0]):
+            hit = False
+            for w in range(walls.shape[0]):
+                t = ray_wall(cx[c], cy[c], directions[h, 0], directions[h, 1],
+                             walls[w, 0], walls[w, 1], walls[w, 2], walls[w, 3])
+                if t >= 0.0:
+                    hit = True
+                    break
+            if not hit:
+                return k * directions.shape[0] + h
+    return -1
+
+
+@dataclass(frozen=True, eq=False)
+class RoomGrid:
+    """A room seen with world settings: its cells, which are free and which reachable."""
+
+    room: Room
+    world: WorldSettings
+    xmin: float
+    ymin: float
+    ncols: int
+    nrows: int
+    centre_x: np.ndarray  # per cell (flat index j * ncols + i)
+    centre_y: np.ndarray
+    wall_distance: np.ndarray  # centre to nearest wall
+    free: np.ndarray
+    reachable: np.ndarray
+    start_cell: int
+    _targets: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def cells(self) -> int:
+        return self.ncols * self.nrows
+
+    def cell_of(self, x: float, y: float) -> tuple[int, int]:
+        g = self.world.cell_size
+        return math.floor((x - self.xmin) / g), math.floor((y - self.ymin) / g)
+
+    def targets(self, behaviour: str) -> np.ndarray:
+        """Boolean mask of target cells for a registered behaviour (cached)."""
+        from common.behaviours import get_behaviour
+
+        spec = get_behaviour(behaviour)
+        if spec.name not in self._targets:
+            mask = np.asarray(spec.mark_targets(self), dtype=np.bool_)
+            if mask.shape != (self.cells,):
+                raise ValueError(f"behaviour {spec.name} returned a mask of shape {mask.shape}")
+            mask = mask & self.reachable
+            if not mask.any():
+                raise RoomError(self.room.source, f"no targets for behaviour {spec.name!r}")
+            self._targets[spec.name] = mask
+        return self._targets[spec.name]
+
+
+def build_grid(room: Room, world: WorldSettings | None = None) -> RoomGrid:
+    """Lay the grid over a room and run the checks that depend on the world settings."""
+    world = world or WorldSettings()
+    r, g = world.radius, world.cell_size
+    src = room.source
+    xmin, ymin, xmax, ymax = room.bounds
+    ncols = max(1, math.ceil((xmax - xmin) / g))
+    nrows = max(1, math.ceil((ymax - ymin) / g))
+    ii, jj = np.meshgrid(np.arange(ncols), np.arange(nrows))
+    cx = (xmin + (ii.ravel() + 0.5) * g).astype(np.float64)
+    cy = (ymin + (jj.ravel() + 0.5) * g).astype(np.float64)
+    walls = np.ascontiguousarray(room.walls)
+    dist = _cell_wall_distances(cx, cy, walls)
+    free = dist >= r
+    sx, sy = room.start_x, room.start_y
+    clearance = min(
+        point_wall_distance(sx, sy, *map(float, w)) for w in walls
+    )
+    if clearance < r:
+        raise RoomError(src, f"start ({sx}, {sy}) is {clearance:.4g} m from a wall, less than r = {r}")
+    si, sj = math.floor((sx - xmin) / g), math.floor((sy - ymin) / g)
+    if not (0 <= si < ncols and 0 <= sj < nrows):
+        raise RoomError(src, f"start ({sx}, {sy}) lies outside the walls' bounding box")
+    start_cell = sj * ncols + si
+    if not free[start_cell]:
+        raise RoomError(src, f"start cell ({si}, {sj}) is not free (its centre is within r of a wall)")
+    reachable = _reachable(start_cell, free, ncols, nrows, cx, cy, walls, r)
+    cells = np.flatnonzero(reachable).astype(np.int64)
+    bad = _first_open_ray(cells, cx, cy, walls, DIRECTIONS)
+    if bad >= 0:
+        c = int(cells[bad // HEADINGS])
+        raise RoomError(
+            src,
+            f"open room: from the centre of reachable cell ({c % ncols}, {c // ncols}) "
+            f"the ray at heading {bad % HEADINGS} hits no wall",
+        )
+    return RoomGrid(
+        room=room, world=world, xmin=xmin, ymin=ymin, ncols=ncols, nrows=nrows,
+        centre_x=cx, centre_y=cy, wall_distance=dist, free=free, reachable=reachable,
+        start_cell=start_cell,
+    )

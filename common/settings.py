@@ -1,0 +1,160 @@
+"""Validated, frozen settings models: every constant of the robot world and of GP.
+
+One model per concern. They are validated once, where they enter (a job, the command
+line, a message), and written into every result so a run can be reproduced.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from common.errors import SettingsError
+
+FunctionSetName = Literal["MEM0", "MEM1", "MEM2", "MEM3"]
+
+
+class FrozenModel(BaseModel):
+    """Base for settings: immutable, and unknown fields are an error, not ignored."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class WorldSettings(FrozenModel):
+    """The robot world's constants (spec: robot-world.md). Defaults are the spec's."""
+
+    radius: float = Field(0.2, gt=0, description="robot disc radius r (m)")
+    step_length: float = Field(0.3, gt=0, description="MF/MB step length L (m)")
+    cell_size: float = Field(0.5, gt=0, description="grid cell side g (m)")
+    budget: int = Field(600, ge=1, le=1_000_000, description="step budget B per room")
+    sensor_count: Literal[12] = Field(12, description="distance sensors (fixed by the 12 headings)")
+    no_hit_reading: float = Field(100.0, gt=0, description="reading of a ray that hits no wall")
+    memory_offset: float = Field(
+        1e-6, ge=0, description="IMEM1 marks the cell of the point this far short of a hit"
+    )
+
+    @model_validator(mode="after")
+    def _no_wall_jump(self) -> WorldSettings:
+        if not self.step_length < 2 * self.radius:
+            raise ValueError(
+                f"step_length ({self.step_length}) must be less than 2 * radius "
+                f"({2 * self.radius}) so that no wall can be jumped"
+            )
+        return self
+
+    @property
+    def near_wall(self) -> float:
+        """r + g: the range of IMEM1 marks and of wall-following targets."""
+        return self.radius + self.cell_size
+
+
+class GPSettings(FrozenModel):
+    """Genetic programming settings (spec: Evolution defaults)."""
+
+    functions: FunctionSetName = Field("MEM3", description="function set MEM0..MEM3")
+    init_depth: tuple[int, int] = Field(
+        (2, 4), description="ramped half-and-half depth range (inclusive)"
+    )
+    max_depth: int = Field(17, ge=0, le=64, description="maximum tree depth (edges)")
+    tournament: int = Field(7, ge=1, description="tournament size")
+    crossover_rate: float = Field(0.9, ge=0, le=1, description="subtree crossover probability")
+    internal_node_rate: float = Field(
+        0.9, ge=0, le=1, description="crossover picks an internal node with this probability"
+    )
+    mutation_rate: float = Field(0.1, ge=0, le=1, description="subtree mutation probability")
+    mutation_depth: int = Field(4, ge=0, le=17, description="maximum depth of a mutation subtree")
+    grow_function_rate: float = Field(
+        0.5, ge=0, le=1, description="grow: chance of a function node above the depth limit"
+    )
+    elitism: int = Field(1, ge=0, description="best programs copied unchanged")
+
+    @field_validator("init_depth")
+    @classmethod
+    def _depth_range(cls, value: tuple[int, int]) -> tuple[int, int]:
+        low, high = value
+        if low < 0 or high < low:
+            raise ValueError(f"init_depth must be [low, high] with 0 <= low <= high, got {value}")
+        return value
+
+    @model_validator(mode="after")
+    def _consistent(self) -> GPSettings:
+        if self.crossover_rate + self.mutation_rate > 1 + 1e-12:
+            raise ValueError("crossover_rate + mutation_rate must not exceed 1")
+        if self.init_depth[1] > self.max_depth:
+            raise ValueError(
+                f"init_depth upper bound {self.init_depth[1]} exceeds max_depth {self.max_depth}"
+            )
+        if self.mutation_depth > self.max_depth:
+            raise ValueError("mutation_depth must not exceed max_depth")
+        return self
+
+
+class RunSettings(FrozenModel):
+    """One population's run: what to evolve, on which rooms, for how long."""
+
+    behaviour: str = Field("wall", description="a registered behaviour: wall or coverage")
+    rooms: str | list[str] = Field(
+        "learning", description="a room set name, or a list of room names or room file paths"
+    )
+    population: int = Field(1000, ge=2, le=1_000_000)
+    generations: int = Field(500, ge=0, le=1_000_000)
+    seed: int = Field(0, ge=0, lt=2**63)
+    gp: GPSettings = Field(default_factory=GPSettings)
+    world: WorldSettings = Field(default_factory=WorldSettings)
+
+    @field_validator("behaviour")
+    @classmethod
+    def _known_behaviour(cls, value: str) -> str:
+        from common.behaviours import behaviour_names, canonical_behaviour
+
+        try:
+            return canonical_behaviour(value)
+        except KeyError:
+            raise ValueError(
+                f"unknown behaviour {value!r}; known: {', '.join(behaviour_names())}"
+            ) from None
+
+    @field_validator("rooms")
+    @classmethod
+    def _some_rooms(cls, value: str | list[str]) -> str | list[str]:
+        if isinstance(value, list) and not value:
+            raise ValueError("rooms must name at least one room")
+        if isinstance(value, str) and not value.strip():
+            raise ValueError("rooms must not be empty")
+        return value
+
+    @model_validator(mode="after")
+    def _elitism_fits(self) -> RunSettings:
+        if self.gp.elitism >= self.population:
+            raise ValueError("gp.elitism must be smaller than the population")
+        return self
+
+
+def evaluation_hash(behaviour: str, room_digests: list[str], world: WorldSettings) -> str:
+    """A digest of everything a score depends on: equal digests give equal scores."""
+    blob = json.dumps(
+        {"behaviour": behaviour, "rooms": room_digests, "world": world.model_dump()},
+        sort_keys=True,
+    )
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def one_line(error: ValidationError) -> str:
+    """Flatten a pydantic error into 'field.path: reason; ...' for a one-line message."""
+    parts = []
+    for item in error.errors():
+        loc = ".".join(str(p) for p in item["loc"]) or "settings"
+        msg = item["msg"].removeprefix("Value error, ")
+        parts.append(f"{loc}: {msg}")
+    return "; ".join(parts)
+
+
+def parse_settings(model: type[FrozenModel], data: dict) -> FrozenModel:
+    """Validate `data` as `model`, raising SettingsError with a one-line message."""
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        raise SettingsError(one_line(exc)) from None

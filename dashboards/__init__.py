@@ -1,0 +1,1 @@
+"""Live web dashboard served by the coordinator."""

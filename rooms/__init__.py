@@ -1,0 +1,1 @@
+"""Bundled room files, named room sets and their seeded generator."""
