@@ -1,0 +1,453 @@
+"""The compiled evaluator: run programs in rooms and score them.
+
+Three layers, as in stumpy/pynndescent:
+- `Evaluator` (plain Python) validates, packs rooms and programs into flat arrays, keeps
+  the fitness cache, and unpacks results;
+- `_evaluate_batch` (compiled, parallel) spreads (program, room) pairs over the cores;
+- `_run_room` (compiled) is the kernel: one program in one room, exactly as the spec
+  says, walking the tree with an explicit stack.
+
+Speed without changing results: sensor readings are kept per absolute direction, so a
+turn rotates them instead of re-casting rays; rays, wall memory marks and visits are
+recomputed only when the position changes (re-marking or re-visiting from the same
+position changes nothing). The plain-Python oracle in tests/ checks all of this.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+
+from common.geometry import DIRECTIONS, HEADINGS
+from common.jit import jit, parallel_jit, prange
+from common.program import IFLTE, IMEM1, IMEM2, MB, MF, PROGN2, SS, TL, TR, check_program
+from common.program import key as program_key
+from common.program import subtree_ends
+from common.room import RoomGrid
+from common.settings import WorldSettings
+
+# Bits of the action memory, one per motor terminal.
+_ACTION_BIT = np.zeros(32, dtype=np.uint8)
+_ACTION_BIT[MF], _ACTION_BIT[MB], _ACTION_BIT[TL], _ACTION_BIT[TR] = 1, 2, 4, 8
+
+
+@jit
+def _sense(x, y, walls, dens, wbox, dist, hit, mark, xmin, ymin, g, ncols, nrows,
+           nohit, memoff):
+    """Cast the 12 rays from (x, y): dist/hit per absolute direction, and IMEM1 cells."""
+    for k in range(HEADINGS):
+        dist[k] = nohit
+        hit[k] = False
+    for w in range(walls.shape[0]):
+        ax = walls[w, 0]
+        ay = walls[w, 1]
+        ex = walls[w, 2] - ax
+        ey = walls[w, 3] - ay
+        apx = ax - x
+        apy = ay - y
+        tnum = apx * ey - apy * ex
+        for k in range(HEADINGS):
+            den = dens[w, k]
+            if den == 0.0:
+                continue
+            t = tnum / den
+            if t >= 0.0 and (not hit[k] or t < dist[k]):
+                u = (apx * DIRECTIONS[k, 1] - apy * DIRECTIONS[k, 0]) / den
+                if 0.0 <= u <= 1.0:
+                    dist[k] = t
+                    hit[k] = True
+    for k in range(HEADINGS):
+        mark[k] = -1
+        if hit[k]:
+            s = dist[k] - memoff
+            px = x + s * DIRECTIONS[k, 0]
+            py = y + s * DIRECTIONS[k, 1]
+            i = math.floor((px - xmin) / g)
+            j = math.floor((py - ymin) / g)
+            if 0 <= i < ncols and 0 <= j < nrows:
+                mark[k] = j * ncols + i
+
+
+@jit
+def _blocked(qx, qy, walls, wbox, r):
+    """True when q is closer than r to some wall (bounding boxes skip far walls safely)."""
+    reach = r + 1e-9
+    for w in range(walls.shape[0]):
+        if (qx < wbox[w, 0] - reach or qx > wbox[w, 1] + reach
+                or qy < wbox[w, 2] - reach or qy > wbox[w, 3] + reach):
+            continue
+        ax = walls[w, 0]
+        ay = walls[w, 1]
+        ex = walls[w, 2] - ax
+        ey = walls[w, 3] - ay
+        s = ((qx - ax) * ex + (qy - ay) * ey) / (ex * ex + ey * ey)
+        if s < 0.0:
+            s = 0.0
+        elif s > 1.0:
+            s = 1.0
+        dx = qx - (ax + s * ex)
+        dy = qy - (ay + s * ey)
+        if math.sqrt(dx * dx + dy * dy) < r:
+            return True
+    return False
+
+
+@jit
+def _min3(a, b, c):
+    m = a
+    if b < m:
+        m = b
+    if c < m:
+        m = c
+    return m
+
+
+@jit
+def _run_room(code, ends, root, walls, dens, wbox, targets, xmin, ymin, ncols, nrows,
+              sx, sy, sh, ntargets, r, step, g, budget, nohit, near, memoff,
+              visit_out, record_visits, path, record_path):
+    """One program in one room. Returns (targets visited, steps, node evaluations).
+
+    `code`/`ends` may hold many programs; the tree starts at `root`, and `ends[i]` is the
+    global index one past node i's subtree. `path` gets (x, y, h) after every action.
+    """
+    ncells = ncols * nrows
+    visited = np.zeros(ncells, dtype=np.bool_)
+    wallmem = np.zeros(ncells, dtype=np.bool_)
+    actmem = np.zeros(ncells, dtype=np.uint8)
+    dist = np.empty(HEADINGS)
+    hit = np.zeros(HEADINGS, dtype=np.bool_)
+    mark = np.empty(HEADINGS, dtype=np.int64)
+    n = ends[root] - root
+    st_node = np.empty(n + 1, dtype=np.int64)
+    st_phase = np.empty(n + 1, dtype=np.int8)
+    st_val = np.empty(n + 1)
+
+    x = sx
+    y = sy
+    h = sh
+    cell = math.floor((y - ymin) / g) * ncols + math.floor((x - xmin) / g)
+    _sense(x, y, walls, dens, wbox, dist, hit, mark, xmin, ymin, g, ncols, nrows, nohit, memoff)
+    nvisited = 0
+    if targets[cell]:
+        nvisited = 1
+    visited[cell] = True
+    if record_path:
+        path[0, 0] = x
+        path[0, 1] = y
+        path[0, 2] = h
+    steps = 0
+    nodes = 0
+    marked = False  # wall memory not yet updated (it never is at time 0)
+    ended = nvisited == ntargets or budget <= 0
+
+    while not ended:
+        acted = False
+        cur = root
+        sp = 0
+        while True:
+            # descend to a terminal
+            while True:
+                nodes += 1
+                op = code[cur]
+                if op == PROGN2 or op == IFLTE:
+                    st_node[sp] = cur
+                    st_phase[sp] = 0
+                    sp += 1
+                    cur += 1
+                elif op == IMEM1:
+                    known = hit[h] and mark[h] >= 0 and wallmem[mark[h]]
+                    cur = cur + 1 if known else ends[cur + 1]
+                elif op == IMEM2:
+                    a = cur + 2  # the motor argument is not entered
+                    if actmem[cell] & _ACTION_BIT[code[cur + 1]]:
+                        cur = a
+                    else:
+                        cur = ends[a]
+                else:
+                    break
+            # evaluate the terminal
+            if op < SS:
+                val = dist[(h + op) % HEADINGS]
+            elif op == SS:
+                val = dist[0]
+                for k in range(1, HEADINGS):
+                    if dist[k] < val:
+                        val = dist[k]
+            else:
+                if not ended:
+                    acted = True
+                    steps += 1
+                    actmem[cell] |= _ACTION_BIT[op]
+                    moved = False
+                    if op == TL:
+                        h = (h + 1) % HEADINGS
+                    elif op == TR:
+                        h = (h + HEADINGS - 1) % HEADINGS
+                    else:
+                        if op == MF:
+                            qx = x + step * DIRECTIONS[h, 0]
+                            qy = y + step * DIRECTIONS[h, 1]
+                        else:
+                            qx = x - step * DIRECTIONS[h, 0]
+                            qy = y - step * DIRECTIONS[h, 1]
+                        if not _blocked(qx, qy, walls, wbox, r):
+                            x = qx
+                            y = qy
+                            moved = True
+                    if moved:
+                        _sense(x, y, walls, dens, wbox, dist, hit, mark, xmin, ymin, g,
+                               ncols, nrows, nohit, memoff)
+                    if moved or not marked:
+                        for k in range(HEADINGS):
+                            if hit[k] and dist[k] <= near and mark[k] >= 0:
+                                wallmem[mark[k]] = True
+                        marked = True
+                    if moved:
+                        cell = math.floor((y - ymin) / g) * ncols + math.floor((x - xmin) / g)
+                        if not visited[cell]:
+                            visited[cell] = True
+                            if targets[cell]:
+                                nvisited += 1
+                    if record_path:
+                        path[steps, 0] = x
+                        path[steps, 1] = y
+                        path[steps, 2] = h
+                    if nvisited == ntargets or steps >= budget:
+                        ended = True
+                val = _min3(dist[(h + 11) % HEADINGS], dist[h], dist[(h + 1) % HEADINGS])
+            # return the value to the innermost pending function (each continues by a descent)
+            if sp == 0:
+                break
+            top = sp - 1
+            node = st_node[top]
+            if code[node] == PROGN2:
+                sp -= 1
+                cur = ends[node + 1]
+            elif st_phase[top] == 0:
+                st_val[top] = val
+                st_phase[top] = 1
+                cur = ends[node + 1]
+            else:
+                sp -= 1
+                c = ends[ends[node + 1]]
+                cur = c if st_val[top] <= val else ends[c]
+        if not acted:
+            ended = True
+
+    if record_visits:
+        for c in range(ncells):
+            visit_out[c] = visited[c] and targets[c]
+    return nvisited, steps, nodes
+
+
+@parallel_jit
+def _evaluate_batch(code, ends, offs, walls, dens, wbox, woff, targets, coff, xmin, ymin,
+                    ncols, nrows, sx, sy, sh, ntargets, r, step, g, budget, nohit, near,
+                    memoff, record_visits, visits, vstride):
+    nprog = offs.shape[0] - 1
+    nroom = woff.shape[0] - 1
+    out_visited = np.zeros((nprog, nroom), dtype=np.int64)
+    out_steps = np.zeros((nprog, nroom), dtype=np.int64)
+    out_nodes = np.zeros((nprog, nroom), dtype=np.int64)
+    nopath = np.zeros((1, 3))
+    for item in prange(nprog * nroom):
+        p = item // nroom
+        q = item % nroom
+        w0 = woff[q]
+        w1 = woff[q + 1]
+        c0 = coff[q]
+        c1 = coff[q + 1]
+        if record_visits:
+            vout = visits[p * vstride + c0:p * vstride + c1]
+        else:
+            vout = visits[0:0]
+        v, s, nd = _run_room(code, ends, offs[p], walls[w0:w1], dens[w0:w1], wbox[w0:w1],
+                             targets[c0:c1], xmin[q], ymin[q], ncols[q], nrows[q], sx[q],
+                             sy[q], sh[q], ntargets[q], r, step, g, budget, nohit, near,
+                             memoff, vout, record_visits, nopath, False)
+        out_visited[p, q] = v
+        out_steps[p, q] = s
+        out_nodes[p, q] = nd
+    return out_visited, out_steps, out_nodes
+
+
+@dataclass
+class BatchResult:
+    """Figures for P programs over R rooms (score and steps summed over the rooms)."""
+
+    score: np.ndarray  # (P,) 100 * sum(visited) / sum(targets)
+    steps: np.ndarray  # (P,) summed steps
+    visited: np.ndarray  # (P, R) targets visited
+    room_steps: np.ndarray  # (P, R)
+    nodes: np.ndarray  # (P, R) node evaluations
+    targets: np.ndarray  # (R,)
+    visit_masks: list[list[np.ndarray]] | None = None  # [p][r] bool over the room's cells
+
+
+@dataclass
+class Trace:
+    """The path of one program in one room: (x, y, heading) at time 0 and after each step."""
+
+    room: str
+    x: np.ndarray
+    y: np.ndarray
+    heading: np.ndarray
+    visited_mask: np.ndarray
+    targets_mask: np.ndarray
+    visited: int
+    targets: int
+    steps: int
+    nodes: int
+
+
+class _PackedRooms:
+    """Rooms flattened into the arrays the kernels take."""
+
+    def __init__(self, grids: list[RoomGrid], behaviour: str, world: WorldSettings):
+        if not grids:
+            raise ValueError("at least one room is needed")
+        for grid in grids:
+            if grid.world != world:
+                raise ValueError(f"room {grid.room.name} was gridded with other world settings")
+        self.grids = grids
+        walls = [np.ascontiguousarray(gr.room.walls, dtype=np.float64) for gr in grids]
+        self.walls = np.concatenate(walls)
+        ex = self.walls[:, 2] - self.walls[:, 0]
+        ey = self.walls[:, 3] - self.walls[:, 1]
+        # den = cross(d, e) for every wall and direction, exactly as the spec orders it
+        self.dens = DIRECTIONS[None, :, 0] * ey[:, None] - DIRECTIONS[None, :, 1] * ex[:, None]
+        self.dens = np.ascontiguousarray(self.dens)
+        self.wbox = np.ascontiguousarray(np.stack([
+            np.minimum(self.walls[:, 0], self.walls[:, 2]),
+            np.maximum(self.walls[:, 0], self.walls[:, 2]),
+            np.minimum(self.walls[:, 1], self.walls[:, 3]),
+            np.maximum(self.walls[:, 1], self.walls[:, 3]),
+        ], axis=1))
+        self.woff = np.concatenate([[0], np.cumsum([w.shape[0] for w in walls])]).astype(np.int64)
+        masks = [gr.targets(behaviour) for gr in grids]
+        self.targets = np.concatenate(masks).astype(np.bool_)
+        self.coff = np.concatenate([[0], np.cumsum([m.shape[0] for m in masks])]).astype(np.int64)
+        self.ntargets = np.array([int(m.sum()) for m in masks], dtype=np.int64)
+        self.xmin = np.array([gr.xmin for gr in grids], dtype=np.float64)
+        self.ymin = np.array([gr.ymin for gr in grids], dtype=np.float64)
+        self.ncols = np.array([gr.ncols for gr in grids], dtype=np.int64)
+        self.nrows = np.array([gr.nrows for gr in grids], dtype=np.int64)
+        self.sx = np.array([gr.room.start_x for gr in grids], dtype=np.float64)
+        self.sy = np.array([gr.room.start_y for gr in grids], dtype=np.float64)
+        self.sh = np.array([gr.room.start_heading for gr in grids], dtype=np.int64)
+
+    def room_args(self, q: int) -> tuple:
+        w0, w1 = self.woff[q], self.woff[q + 1]
+        c0, c1 = self.coff[q], self.coff[q + 1]
+        return (self.walls[w0:w1], self.dens[w0:w1], self.wbox[w0:w1], self.targets[c0:c1],
+                self.xmin[q], self.ymin[q], self.ncols[q], self.nrows[q], self.sx[q],
+                self.sy[q], self.sh[q], self.ntargets[q])
+
+
+def _world_args(world: WorldSettings) -> tuple:
+    return (world.radius, world.step_length, world.cell_size, world.budget,
+            world.no_hit_reading, world.near_wall, world.memory_offset)
+
+
+def pack_programs(programs: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Concatenate opcode arrays; ends hold global indexes (one past each subtree)."""
+    sizes = np.fromiter((p.shape[0] for p in programs), dtype=np.int64, count=len(programs))
+    offs = np.zeros(len(programs) + 1, dtype=np.int64)
+    np.cumsum(sizes, out=offs[1:])
+    code = np.concatenate(programs).astype(np.int8) if programs else np.zeros(0, np.int8)
+    ends = np.empty(code.shape[0], dtype=np.int64)
+    for k, prog in enumerate(programs):
+        ends[offs[k]:offs[k + 1]] = subtree_ends(prog) + offs[k]
+    return code, ends, offs
+
+
+class Evaluator:
+    """Scores programs on a fixed set of rooms, with a cache keyed by program encoding."""
+
+    def __init__(self, grids: list[RoomGrid], behaviour: str, world: WorldSettings | None = None,
+                 cache_size: int = 200_000):
+        self.world = world or grids[0].world
+        self.behaviour = behaviour
+        self.rooms = _PackedRooms(grids, behaviour, self.world)
+        self.total_targets = int(self.rooms.ntargets.sum())
+        self.cache: OrderedDict[bytes, tuple[float, int]] = OrderedDict()
+        self.cache_size = cache_size
+
+    @property
+    def grids(self) -> list[RoomGrid]:
+        return self.rooms.grids
+
+    def evaluate(self, programs: list[np.ndarray], record_visits: bool = False,
+                 validate: bool = True) -> BatchResult:
+        """Run every program in every room in one compiled, parallel batch."""
+        if validate:
+            programs = [check_program(p) for p in programs]
+        code, ends, offs = pack_programs(programs)
+        rm = self.rooms
+        vstride = int(rm.coff[-1])
+        visits = np.zeros(len(programs) * vstride if record_visits else 0, dtype=np.bool_)
+        visited, steps, nodes = _evaluate_batch(
+            code, ends, offs, rm.walls, rm.dens, rm.wbox, rm.woff, rm.targets, rm.coff,
+            rm.xmin, rm.ymin, rm.ncols, rm.nrows, rm.sx, rm.sy, rm.sh, rm.ntargets,
+            *_world_args(self.world), record_visits, visits, vstride,
+        )
+        score = 100.0 * visited.sum(axis=1) / self.total_targets
+        masks = None
+        if record_visits:
+            per = visits.reshape(len(programs), vstride) if programs else visits.reshape(0, 0)
+            masks = [[per[p, rm.coff[q]:rm.coff[q + 1]].copy() for q in range(len(rm.grids))]
+                     for p in range(len(programs))]
+        return BatchResult(score=score, steps=steps.sum(axis=1), visited=visited,
+                           room_steps=steps, nodes=nodes, targets=rm.ntargets.copy(),
+                           visit_masks=masks)
+
+    def fitness(self, programs: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, dict]:
+        """(scores, steps, counts) for a population: each distinct program is run once,
+        and programs seen before come from the cache. counts: distinct, evaluated, seconds."""
+        t0 = time.perf_counter()
+        keys = [program_key(p) for p in programs]
+        todo: dict[bytes, np.ndarray] = {}
+        for k, p in zip(keys, programs, strict=True):
+            if k not in self.cache and k not in todo:
+                todo[k] = p
+        if todo:
+            res = self.evaluate(list(todo.values()), validate=False)
+            for k, s, st in zip(todo, res.score.tolist(), res.steps.tolist(), strict=True):
+                self.cache[k] = (s, st)
+        scores = np.empty(len(programs))
+        steps = np.empty(len(programs), dtype=np.int64)
+        for i, k in enumerate(keys):
+            s, st = self.cache[k]
+            self.cache.move_to_end(k)
+            scores[i] = s
+            steps[i] = st
+        while len(self.cache) > self.cache_size:
+            self.cache.popitem(last=False)
+        counts = {"distinct": len(set(keys)), "evaluated": len(todo),
+                  "seconds": time.perf_counter() - t0}
+        return scores, steps, counts
+
+    def trace(self, program: np.ndarray, room_index: int = 0) -> Trace:
+        """Record the path of one program in one room (same kernel as the batch)."""
+        program = check_program(program)
+        code, ends, offs = pack_programs([program])
+        rm = self.rooms
+        grid = rm.grids[room_index]
+        path = np.zeros((self.world.budget + 1, 3))
+        vout = np.zeros(grid.cells, dtype=np.bool_)
+        v, s, nd = _run_room(code, ends, 0, *rm.room_args(room_index), *_world_args(self.world),
+                             vout, True, path, True)
+        return Trace(room=grid.room.name, x=path[:s + 1, 0].copy(), y=path[:s + 1, 1].copy(),
+                     heading=path[:s + 1, 2].astype(np.int64), visited_mask=vout,
+                     targets_mask=grid.targets(self.behaviour).copy(), visited=int(v),
+                     targets=int(rm.ntargets[room_index]), steps=int(s), nodes=int(nd))
+
+
+def rank_order(scores: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    """Indexes from best to worst: higher score first, then fewer steps (stable)."""
+    return np.lexsort((steps, -scores))

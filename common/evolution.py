@@ -1,0 +1,192 @@
+"""The seeded evolution loop of one population, usable alone or as an island.
+
+    engine = Evolution(settings, grids)
+    state, report = engine.init(seed)        # generation 0, evaluated
+    state, report = engine.step(state)       # the next generation
+    blob = engine.checkpoint(state); state = engine.restore(blob)
+
+`step` returns a new state and leaves its argument untouched. The engine holds only
+frozen settings, the rooms and a fitness cache, which changes speed, never results:
+the same seed gives the same run, and a run restored from a checkpoint continues
+bit-identically. `generations = G` means generation 0 (the initial population) and
+G bred generations after it, so G + 1 reports.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from common import operators
+from common.evaluator import Evaluator, rank_order
+from common.messages import MessageError, decode_checkpoint, encode_checkpoint
+from common.program import check_program, to_text
+from common.room import RoomGrid
+from common.settings import RunSettings
+
+
+def make_rng(seed: int, island: int = 0) -> np.random.Generator:
+    """The generator for (job seed, island index): independent streams per island."""
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence([seed, island])))
+
+
+def _copy_rng(rng: np.random.Generator) -> np.random.Generator:
+    new = np.random.Generator(np.random.PCG64())
+    new.bit_generator.state = rng.bit_generator.state
+    return new
+
+
+@dataclass(frozen=True)
+class IslandState:
+    """Everything that evolves: population, fitness, generation and the RNG state."""
+
+    generation: int
+    population: list[np.ndarray]
+    scores: np.ndarray
+    steps: np.ndarray
+    rng: np.random.Generator = field(repr=False)
+    evaluations: int = 0  # programs actually run, over the whole run
+    seed: int = 0
+    island: int = 0
+
+    def best_index(self) -> int:
+        return int(rank_order(self.scores, self.steps)[0])
+
+
+@dataclass(frozen=True)
+class GenerationReport:
+    generation: int
+    best_score: float
+    mean_score: float
+    median_score: float
+    best_steps: int
+    mean_size: float
+    max_size: int
+    distinct: int
+    evaluations: int
+    seconds: float
+    best_program: str
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class Evolution:
+    """A population's evolution on fixed rooms with fixed settings."""
+
+    def __init__(self, settings: RunSettings, grids: list[RoomGrid],
+                 evaluator: Evaluator | None = None):
+        self.settings = settings
+        self.grids = grids
+        self.evaluator = evaluator or Evaluator(grids, settings.behaviour, settings.world)
+
+    # --- the loop --------------------------------------------------------------------------
+
+    def init(self, seed: int | None = None, island: int = 0) -> tuple[IslandState, GenerationReport]:
+        t0 = time.perf_counter()
+        seed = self.settings.seed if seed is None else seed
+        rng = make_rng(seed, island)
+        population = operators.init_ramped(rng, self.settings.gp, self.settings.population)
+        scores, steps, counts = self.evaluator.fitness(population)
+        state = IslandState(0, population, scores, steps, rng, counts["evaluated"], seed, island)
+        return state, self._report(state, counts, time.perf_counter() - t0)
+
+    def step(self, state: IslandState) -> tuple[IslandState, GenerationReport]:
+        t0 = time.perf_counter()
+        gp = self.settings.gp
+        rng = _copy_rng(state.rng)
+        n = len(state.population)
+        order = rank_order(state.scores, state.steps)
+        rank = np.empty(n, dtype=np.int64)
+        rank[order] = np.arange(n)
+        pop = state.population
+        children = [pop[i].copy() for i in order[: gp.elitism]]
+        while len(children) < n:
+            u = rng.random()
+            if u < gp.crossover_rate:
+                a, b = operators.sel_tournament(rng, rank, gp.tournament, 2)
+                children.append(operators.cx_subtree(rng, pop[a], pop[b], gp))
+            elif u < gp.crossover_rate + gp.mutation_rate:
+                (a,) = operators.sel_tournament(rng, rank, gp.tournament, 1)
+                children.append(operators.mut_subtree(rng, pop[a], gp))
+            else:
+                (a,) = operators.sel_tournament(rng, rank, gp.tournament, 1)
+                children.append(pop[a].copy())
+        scores, steps, counts = self.evaluator.fitness(children)
+        new = IslandState(state.generation + 1, children, scores, steps, rng,
+                          state.evaluations + counts["evaluated"], state.seed, state.island)
+        return new, self._report(new, counts, time.perf_counter() - t0)
+
+    def _report(self, state: IslandState, counts: dict, seconds: float) -> GenerationReport:
+        sizes = np.fromiter((p.shape[0] for p in state.population), dtype=np.int64)
+        best = state.best_index()
+        return GenerationReport(
+            generation=state.generation,
+            best_score=float(state.scores[best]),
+            mean_score=float(state.scores.mean()),
+            median_score=float(np.median(state.scores)),
+            best_steps=int(state.steps[best]),
+            mean_size=float(sizes.mean()),
+            max_size=int(sizes.max()),
+            distinct=counts["distinct"],
+            evaluations=counts["evaluated"],
+            seconds=seconds,
+            best_program=to_text(state.population[best]),
+        )
+
+    # --- migration hooks ------------------------------------------------------------------
+
+    def emigrants(self, state: IslandState, k: int) -> list[tuple[np.ndarray, float, int]]:
+        """The best k programs with their scores and steps (best first)."""
+        order = rank_order(state.scores, state.steps)[:k]
+        return [(state.population[i].copy(), float(state.scores[i]), int(state.steps[i]))
+                for i in order]
+
+    def immigrate(self, state: IslandState, programs: list[np.ndarray]) -> IslandState:
+        """Put programs in, replacing the worst (they are validated and evaluated here)."""
+        if not programs:
+            return state
+        gp = self.settings.gp
+        programs = [check_program(p, max_depth=gp.max_depth) for p in programs]
+        n = len(state.population)
+        k = min(len(programs), n - gp.elitism)
+        if k <= 0:
+            return state
+        scores_in, steps_in, counts = self.evaluator.fitness(programs[:k])
+        worst = rank_order(state.scores, state.steps)[::-1][:k]
+        population = list(state.population)
+        scores = state.scores.copy()
+        steps = state.steps.copy()
+        for j, i in enumerate(worst):
+            population[i] = programs[j]
+            scores[i] = scores_in[j]
+            steps[i] = steps_in[j]
+        return IslandState(state.generation, population, scores, steps, _copy_rng(state.rng),
+                           state.evaluations + counts["evaluated"], state.seed, state.island)
+
+    # --- checkpoints ----------------------------------------------------------------------
+
+    def checkpoint(self, state: IslandState) -> bytes:
+        return encode_checkpoint(
+            generation=state.generation, population=state.population, scores=state.scores,
+            steps=state.steps, rng_state=state.rng.bit_generator.state,
+            evaluations=state.evaluations, settings=self.settings.model_dump(mode="json"),
+            seed=state.seed, island=state.island,
+        )
+
+    def restore(self, blob: bytes) -> IslandState:
+        data = decode_checkpoint(blob)
+        if data["settings"] != self.settings.model_dump(mode="json"):
+            raise MessageError("checkpoint was made with other settings")
+        gp = self.settings.gp
+        population = [check_program(p, functions=gp.functions, max_depth=gp.max_depth)
+                      for p in data["population"]]
+        rng = np.random.Generator(np.random.PCG64())
+        try:
+            rng.bit_generator.state = data["rng"]
+        except (TypeError, ValueError, KeyError) as exc:
+            raise MessageError(f"bad RNG state in checkpoint: {exc}") from None
+        return IslandState(data["generation"], population, data["scores"], data["steps"], rng,
+                           data["evaluations"], data["seed"], data["island"])
