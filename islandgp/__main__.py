@@ -1,0 +1,6 @@
+"""Allow `python -m islandgp`."""
+import sys
+
+from islandgp.cli import main
+
+sys.exit(main())

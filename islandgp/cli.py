@@ -1,0 +1,316 @@
+"""The `islandgp` command: evolve, eval, render and rooms.
+
+User mistakes (unknown room, bad program text, bad setting) print one line starting
+with `islandgp: error:` and exit with status 2; no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+from common.errors import IslandGPError, SettingsError
+
+
+def _env_default(name: str, default):
+    """Every flag also reads ISLANDGP_<FLAG> from the environment."""
+    return os.environ.get("ISLANDGP_" + name.upper().replace("-", "_"), default)
+
+
+def _add_world(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--budget", type=int, default=_env_default("budget", None),
+                   help="step budget per room (default 600)")
+
+
+def _add_rooms(p: argparse.ArgumentParser, default: str | None = "learning") -> None:
+    p.add_argument("--rooms", default=_env_default("rooms", default), required=default is None,
+                   help="room set name, comma-separated room names, or room file paths "
+                        "(default: %(default)s)")
+    p.add_argument("--behaviour", "--behavior", default=_env_default("behaviour", "wall"),
+                   help="wall or coverage (default: %(default)s)")
+
+
+def _world(args) -> dict:
+    return {} if args.budget is None else {"budget": int(args.budget)}
+
+
+def _load_grids(spec, behaviour: str, world_json: dict):
+    from common.room import build_grid
+    from common.roomsets import resolve_rooms
+    from common.settings import WorldSettings, parse_settings
+
+    world = parse_settings(WorldSettings, world_json)
+    rooms = resolve_rooms(spec)
+    grids = [build_grid(r, world) for r in rooms]
+    for g in grids:
+        g.targets(behaviour)  # checks the room has targets for this behaviour
+    return world, grids
+
+
+def _canonical_behaviour(name: str) -> str:
+    from common.behaviours import behaviour_names, canonical_behaviour
+
+    try:
+        return canonical_behaviour(name)
+    except KeyError:
+        raise SettingsError(
+            f"unknown behaviour {name!r}; known: {', '.join(behaviour_names())}"
+        ) from None
+
+
+# --- evolve ---------------------------------------------------------------------------------
+
+
+def cmd_evolve(args) -> int:
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from common.evolution import Evolution
+    from common.jit import set_threads
+    from common.settings import RunSettings, parse_settings
+    from islandgp import run_folder
+
+    if args.threads:
+        set_threads(args.threads)
+    gp = {"functions": args.functions}
+    if args.init_depth:
+        low, _, high = args.init_depth.partition(",")
+        try:
+            gp["init_depth"] = (int(low), int(high or low))
+        except ValueError:
+            raise SettingsError(f"--init-depth must be LOW,HIGH, got {args.init_depth!r}") from None
+    settings = parse_settings(RunSettings, {
+        "behaviour": args.behaviour, "rooms": args.rooms, "population": args.population,
+        "generations": args.generations, "seed": args.seed, "gp": gp, "world": _world(args),
+    })
+    world, grids = _load_grids(settings.rooms, settings.behaviour,
+                               settings.world.model_dump(mode="json"))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    run_folder.write_settings(out, settings, grids, {"command": "evolve"})
+    engine = Evolution(settings, grids)
+    history: list[dict] = []
+    columns = [TextColumn("gen {task.completed:>4.0f}/{task.total:.0f}"), BarColumn(),
+               TextColumn("best {task.fields[best]:6.2f}  steps {task.fields[steps]:>6}"),
+               TimeElapsedColumn()]
+    with Progress(*columns, disable=args.quiet, transient=False) as progress:
+        task = progress.add_task("evolve", total=settings.generations, best=0.0, steps=0)
+        state, report = engine.init()
+        history.append(report.to_dict())
+        progress.update(task, completed=0, best=report.best_score, steps=report.best_steps)
+        for _ in range(settings.generations):
+            state, report = engine.step(state)
+            history.append(report.to_dict())
+            progress.update(task, completed=state.generation, best=report.best_score,
+                            steps=report.best_steps)
+    run_folder.write_history(out, history)
+    (out / "checkpoint.bin").write_bytes(engine.checkpoint(state))
+    from common.render import render_convergence
+
+    render_convergence(history, out / "convergence.png",
+                       f"{settings.behaviour} on {len(grids)} rooms, population {settings.population}")
+    best = state.population[state.best_index()]
+    pictures = run_folder.write_best(out, engine.evaluator, best, settings,
+                                     {"generation": state.generation})
+    print(f"best program (score {state.scores[state.best_index()]:.2f}, "
+          f"steps {int(state.steps[state.best_index()])}):")
+    print((out / "best.txt").read_text().strip())
+    print(f"run folder: {out}")
+    print(f"path pictures: {pictures[0].parent}/ ({len(pictures)} rooms, e.g. {pictures[0]})")
+    print(f"convergence plot: {out / 'convergence.png'}")
+    return 0
+
+
+# --- eval -----------------------------------------------------------------------------------
+
+
+def _read_programs(args) -> list[tuple[str, object]]:
+    from common.errors import ProgramError
+    from common.program import parse
+
+    texts: list[tuple[str, str]] = []
+    for text in args.program or []:
+        texts.append(("--program", text))
+    if args.programs:
+        source = sys.stdin if args.programs == "-" else None
+        try:
+            lines = (source or open(args.programs, encoding="utf-8")).read().splitlines()
+        except OSError as exc:
+            raise SettingsError(f"{args.programs}: cannot read: {exc.strerror}") from None
+        for n, line in enumerate(lines, 1):
+            if line.strip() and not line.lstrip().startswith("#"):
+                texts.append((f"{args.programs}:{n}", line))
+    if not texts:
+        raise SettingsError("give --program TEXT or --programs FILE")
+    out = []
+    for where, text in texts:
+        try:
+            out.append((where, parse(text)))
+        except ProgramError as exc:
+            raise SettingsError(f"{where}: bad program {exc}") from None
+    return out
+
+
+def cmd_eval(args) -> int:
+    from common.evaluator import Evaluator
+    from islandgp.run_folder import program_results
+
+    behaviour = _canonical_behaviour(args.behaviour)
+    world, grids = _load_grids(args.rooms, behaviour, _world(args))
+    programs = _read_programs(args)
+    docs = program_results(Evaluator(grids, behaviour, world), [p for _, p in programs])
+    for doc in docs:
+        if args.json:
+            print(json.dumps(doc))
+        else:
+            print(f"{doc['score']:7.2f}  {doc['steps']:>7} steps  {doc['program']}")
+    return 0
+
+
+# --- render ---------------------------------------------------------------------------------
+
+
+def cmd_render(args) -> int:
+    from common.errors import ProgramError
+    from common.evaluator import Evaluator
+    from common.program import parse
+    from common.render import render_trace
+
+    behaviour = _canonical_behaviour(args.behaviour)
+    world, grids = _load_grids(args.room, behaviour, _world(args))
+    if len(grids) != 1:
+        raise SettingsError("--room must name exactly one room")
+    try:
+        program = parse(args.program)
+    except ProgramError as exc:
+        raise SettingsError(f"--program: bad program {exc}") from None
+    if Path(args.out).suffix.lower() not in (".png", ".svg"):
+        raise SettingsError(f"--out {args.out}: must end in .png or .svg")
+    trace = Evaluator(grids, behaviour, world).trace(program, 0)
+    out = render_trace(trace, grids[0], args.out)
+    print(f"{out}: {trace.visited}/{trace.targets} targets visited in {trace.steps} steps")
+    return 0
+
+
+# --- rooms ----------------------------------------------------------------------------------
+
+
+def cmd_rooms(args) -> int:
+    from common.behaviours import behaviour_names
+    from common.room import build_grid, load_room
+    from common.roomsets import expand, read_set, resolve_rooms, room_names, rooms_dir, set_names
+
+    base = rooms_dir()
+    if args.action == "list":
+        membership: dict[str, list[str]] = {}
+        for s in set_names(base):
+            for name in read_set(s, base):
+                membership.setdefault(name, []).append(s)
+        for name in room_names(base):
+            room = load_room(base / f"{name}.json")
+            sets = ",".join(membership.get(name, [])) or "-"
+            print(f"{name:<20} {len(room.walls):>3} walls  sets: {sets}")
+        print(f"{len(room_names(base))} rooms; sets: "
+              + ", ".join(f"{s} ({len(read_set(s, base))})" for s in set_names(base)))
+        return 0
+    if args.action == "check":
+        names = expand(args.names or room_names(base))
+        failures = 0
+        for item in names:
+            path = Path(item) if ("/" in item or item.endswith(".json")) else base / f"{item}.json"
+            try:
+                grid = build_grid(load_room(path))
+                counts = {b: int(grid.targets(b).sum()) for b in behaviour_names()}
+                print(f"ok    {item:<20} {grid.ncols}x{grid.nrows} cells, "
+                      + ", ".join(f"{b} {n}" for b, n in counts.items()))
+            except IslandGPError as exc:
+                failures += 1
+                print(f"FAIL  {exc}")
+        print(f"{len(names) - failures} ok, {failures} failed")
+        return 1 if failures else 0
+    if args.action == "show":
+        from common.render import render_room
+
+        if not args.names:
+            raise SettingsError("rooms show needs a room name")
+        behaviour = _canonical_behaviour(args.behaviour)
+        for room in resolve_rooms(args.names):
+            grid = build_grid(room)
+            out = Path(args.out) if args.out and len(args.names) == 1 else Path(
+                args.out or ".") / f"{room.name}.png"
+            if args.out and len(args.names) == 1 and out.suffix == "":
+                out = out / f"{room.name}.png"
+            render_room(grid, behaviour, out)
+            print(f"{out}: {room.name}, {int(grid.targets(behaviour).sum())} {behaviour} targets")
+        return 0
+    raise SettingsError(f"unknown rooms action {args.action!r}")
+
+
+# --- parser ---------------------------------------------------------------------------------
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from islandgp import __version__
+
+    parser = argparse.ArgumentParser(prog="islandgp", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"islandgp {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("evolve", help="evolve one population on this machine")
+    _add_rooms(p)
+    p.add_argument("--population", type=int, default=int(_env_default("population", 1000)))
+    p.add_argument("--generations", type=int, default=int(_env_default("generations", 500)))
+    p.add_argument("--functions", default=_env_default("functions", "MEM3"),
+                   help="function set MEM0..MEM3 (default: %(default)s)")
+    p.add_argument("--init-depth", default=_env_default("init_depth", None),
+                   help="ramped half-and-half depth range LOW,HIGH (default 2,4)")
+    p.add_argument("--seed", type=int, default=int(_env_default("seed", 0)))
+    p.add_argument("--out", default=_env_default("out", "runs/evolve"), help="run folder")
+    p.add_argument("--threads", type=int, default=None, help="evaluator threads (default: all)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_world(p)
+    p.set_defaults(func=cmd_evolve)
+
+    p = sub.add_parser("eval", help="score programs on rooms")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--program", action="append", help="program text (repeatable)")
+    g.add_argument("--programs", help="file with one program per line ('-' for stdin)")
+    _add_rooms(p)
+    p.add_argument("--json", action="store_true", help="one JSON line per program")
+    _add_world(p)
+    p.set_defaults(func=cmd_eval)
+
+    p = sub.add_parser("render", help="draw a program's path in a room")
+    p.add_argument("--program", required=True)
+    p.add_argument("--room", required=True, help="room name or room file path")
+    p.add_argument("--behaviour", "--behavior", default="wall")
+    p.add_argument("--out", required=True, help="FILE.png or FILE.svg")
+    _add_world(p)
+    p.set_defaults(func=cmd_render)
+
+    p = sub.add_parser("rooms", help="list, check or show rooms")
+    p.add_argument("action", choices=["list", "check", "show"])
+    p.add_argument("names", nargs="*", help="room names, set names or room files")
+    p.add_argument("--behaviour", "--behavior", default="wall")
+    p.add_argument("--out", default=None, help="show: output PNG (or folder for several rooms)")
+    p.set_defaults(func=cmd_rooms)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except IslandGPError as exc:
+        print(f"islandgp: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("islandgp: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
