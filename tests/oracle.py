@@ -1,0 +1,654 @@
+"""A deliberately simple, independent reading of /work/shared/spec/robot-world.md.
+
+This module is the test oracle for the fast evaluator. It is written for clarity, not
+speed, and shares no code with the project's `common/` package: only the standard
+library's `math` and `json` are used. Everything is plain Python float64 arithmetic,
+each formula evaluated in the order the spec writes it (Python never fuses a multiply
+and an add), and no cos/sin: directions come from the spec's table.
+
+Deliberately naive choices, so that the oracle is easy to trust:
+- all 12 sensors are recomputed from scratch after every action;
+- the wall memory is updated after every action from all 12 fresh readings;
+- the program tree is evaluated recursively, node by node.
+
+Readings of the spec that needed a choice are marked "READING:" below.
+
+Public API
+----------
+parse_program(text) -> tree            (tree: nested tuples, see parse_program)
+format_program(tree) -> str
+OracleWorld(radius=0.2, step_length=0.3, cell_size=0.5, budget=600,
+            no_hit_reading=100.0, memory_offset=1e-6)
+room_targets(room, behaviour, **world) -> dict
+run_room(program_text, room, behaviour, **world) -> dict
+run_rooms(program_text, rooms, behaviour, **world) -> dict
+Lower level, for tests: load_room, Room, RoomRun, sensor_readings,
+point_wall_distance, segment_wall_distance, DIRECTIONS.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+# --------------------------------------------------------------------------------------
+# Constants of the spec
+# --------------------------------------------------------------------------------------
+
+C = 0.8660254037844386  # the float64 nearest to sqrt(3)/2, as the spec gives it
+
+# d(h) for h = 0..11, copied from the spec's table (never computed with cos/sin).
+DIRECTIONS = (
+    (1.0, 0.0),
+    (C, 0.5),
+    (0.5, C),
+    (0.0, 1.0),
+    (-0.5, C),
+    (-C, 0.5),
+    (-1.0, 0.0),
+    (-C, -0.5),
+    (-0.5, -C),
+    (0.0, -1.0),
+    (0.5, -C),
+    (C, -0.5),
+)
+
+SENSORS = tuple(f"S{k:02d}" for k in range(12))  # S00 .. S11
+MOTORS = ("MF", "MB", "TL", "TR")
+TERMINALS = SENSORS + ("SS",) + MOTORS
+FUNCTIONS = {"PROGN2": 2, "IFLTE": 4, "IMEM1": 2, "IMEM2": 3}
+
+WHITESPACE = " \t\r\n\f\v"
+
+BEHAVIOUR_ALIASES = {
+    "wall": "wall",
+    "wall-following": "wall",
+    "wall_following": "wall",
+    "coverage": "coverage",
+    "cover": "coverage",
+}
+
+
+class OracleWorld:
+    """The robot world's constants. Defaults are the spec's."""
+
+    def __init__(
+        self,
+        radius=0.2,
+        step_length=0.3,
+        cell_size=0.5,
+        budget=600,
+        no_hit_reading=100.0,
+        memory_offset=1e-6,
+    ):
+        self.radius = float(radius)
+        self.step_length = float(step_length)
+        self.cell_size = float(cell_size)
+        self.budget = int(budget)
+        self.no_hit_reading = float(no_hit_reading)
+        self.memory_offset = float(memory_offset)
+
+    @property
+    def near_wall(self):
+        """r + g: the range of wall-memory marks and of wall-following targets."""
+        return self.radius + self.cell_size
+
+    def __repr__(self):
+        return (
+            f"OracleWorld(radius={self.radius!r}, step_length={self.step_length!r}, "
+            f"cell_size={self.cell_size!r}, budget={self.budget!r}, "
+            f"no_hit_reading={self.no_hit_reading!r}, memory_offset={self.memory_offset!r})"
+        )
+
+
+# --------------------------------------------------------------------------------------
+# Program text form
+# --------------------------------------------------------------------------------------
+
+
+class OracleParseError(ValueError):
+    """A bad program text; `offset` is the 0-based offset of the offending character."""
+
+    def __init__(self, offset, reason):
+        super().__init__(f"at offset {offset}: {reason}")
+        self.offset = offset
+        self.reason = reason
+
+
+def _tokenize(text):
+    """Split into tokens (kind, value, offset); kind is '(', ')' or 'name'."""
+    tokens = []
+    i = 0
+    n = len(text)
+    while i < n:
+        ch = text[i]
+        if ch in WHITESPACE:
+            i += 1
+        elif ch == "(" or ch == ")":
+            tokens.append((ch, ch, i))
+            i += 1
+        else:
+            start = i
+            while i < n and text[i] not in WHITESPACE and text[i] not in "()":
+                i += 1
+            tokens.append(("name", text[start:i], start))
+    return tokens
+
+
+def parse_program(text):
+    """Parse the S-expression text form into a tree of nested tuples.
+
+    Every node is a tuple whose first item is its name and whose other items are its
+    children: a terminal is `("MF",)`, a function is e.g. `("PROGN2", ("MF",), ("TL",))`.
+    IMEM2's first child is the motor terminal's node, e.g. `("IMEM2", ("MF",), a, b)`;
+    it is never evaluated. Raises OracleParseError (a ValueError) on bad input.
+    """
+    if not isinstance(text, str):
+        raise TypeError("program text must be a str")
+    tokens = _tokenize(text)
+    if not tokens:
+        raise OracleParseError(len(text), "empty program")
+    position = [0]  # index of the next token
+
+    def parse_node():
+        if position[0] >= len(tokens):
+            raise OracleParseError(len(text), "unexpected end of program")
+        kind, value, offset = tokens[position[0]]
+        if kind == ")":
+            raise OracleParseError(offset, "unexpected ')'")
+        if kind == "name":
+            position[0] += 1
+            if value in TERMINALS:
+                return (value,)
+            if value in FUNCTIONS:
+                raise OracleParseError(offset, f"function {value} must be written in (...)")
+            raise OracleParseError(offset, f"unknown name {value!r}")
+        # kind == "(": a function application
+        position[0] += 1
+        if position[0] >= len(tokens):
+            raise OracleParseError(len(text), "unexpected end of program after '('")
+        kind, name, name_offset = tokens[position[0]]
+        if kind != "name":
+            raise OracleParseError(name_offset, "expected a function name after '('")
+        if name in TERMINALS:
+            raise OracleParseError(name_offset, f"terminal {name} cannot be applied")
+        if name not in FUNCTIONS:
+            raise OracleParseError(name_offset, f"unknown name {name!r}")
+        position[0] += 1
+        arity = FUNCTIONS[name]
+        children = []
+        while True:
+            if position[0] >= len(tokens):
+                raise OracleParseError(len(text), f"unclosed '(' of {name}")
+            kind, value, offset = tokens[position[0]]
+            if kind == ")":
+                if len(children) < arity:
+                    raise OracleParseError(
+                        offset, f"{name} needs {arity} arguments, got {len(children)}"
+                    )
+                position[0] += 1
+                break
+            if len(children) == arity:
+                raise OracleParseError(offset, f"{name} takes {arity} arguments, got more")
+            if name == "IMEM2" and not children and not (kind == "name" and value in MOTORS):
+                raise OracleParseError(
+                    offset, "the first argument of IMEM2 must be a motor terminal"
+                )
+            children.append(parse_node())
+        return (name, *children)
+
+    tree = parse_node()
+    if position[0] != len(tokens):
+        raise OracleParseError(tokens[position[0]][2], "text after the end of the program")
+    return tree
+
+
+def format_program(tree):
+    """Print a tree in the canonical text form (single spaces, nothing else)."""
+    if len(tree) == 1:
+        return tree[0]
+    return "(" + " ".join([tree[0]] + [format_program(child) for child in tree[1:]]) + ")"
+
+
+# --------------------------------------------------------------------------------------
+# Geometry, exactly as the spec writes it
+# --------------------------------------------------------------------------------------
+
+
+def cross(vx, vy, wx, wy):
+    """cross(v, w) = v.x*w.y - v.y*w.x"""
+    return vx * wy - vy * wx
+
+
+def dot(vx, vy, wx, wy):
+    """dot(v, w) = v.x*w.x + v.y*w.y"""
+    return vx * wx + vy * wy
+
+
+def ray_wall(px, py, dx, dy, wall):
+    """The t of the ray p + t*d hitting wall a + u*e, or None when it does not hit."""
+    ax, ay, bx, by = wall
+    ex = bx - ax
+    ey = by - ay
+    den = cross(dx, dy, ex, ey)
+    if den == 0:
+        return None
+    apx = ax - px
+    apy = ay - py
+    t = cross(apx, apy, ex, ey) / den
+    u = cross(apx, apy, dx, dy) / den
+    if t >= 0 and 0 <= u <= 1:
+        return t
+    return None
+
+
+def ray_reading(walls, px, py, dx, dy):
+    """(hit, t): the smallest hit t over all walls, or (False, None) when none hits."""
+    best = None
+    for wall in walls:
+        t = ray_wall(px, py, dx, dy, wall)
+        if t is not None and (best is None or t < best):
+            best = t
+    return (best is not None, best)
+
+
+def sensor_readings(walls, x, y, h, world=None):
+    """The 12 readings S00..S11 at (x, y) with heading h: a list of 12 floats."""
+    world = world or OracleWorld()
+    readings = []
+    for k in range(12):
+        dx, dy = DIRECTIONS[(h + k) % 12]
+        hit, t = ray_reading(walls, x, y, dx, dy)
+        readings.append(t if hit else world.no_hit_reading)
+    return readings
+
+
+def point_wall_distance(qx, qy, wall):
+    """Distance from q to wall a, b: clamped projection, then sqrt(dx*dx + dy*dy)."""
+    ax, ay, bx, by = wall
+    ex = bx - ax
+    ey = by - ay
+    s = dot(qx - ax, qy - ay, ex, ey) / dot(ex, ey, ex, ey)
+    if s < 0:
+        s = 0.0
+    elif s > 1:
+        s = 1.0
+    cx = ax + s * ex
+    cy = ay + s * ey
+    dx = qx - cx
+    dy = qy - cy
+    return math.sqrt(dx * dx + dy * dy)
+
+
+def _side(ax, ay, bx, by, qx, qy):
+    """The sign-carrying value cross(b - a, q - a)."""
+    return cross(bx - ax, by - ay, qx - ax, qy - ay)
+
+
+def _strictly_opposite(s1, s2):
+    return (s1 > 0 and s2 < 0) or (s1 < 0 and s2 > 0)
+
+
+def segment_wall_distance(p1x, p1y, p2x, p2y, wall):
+    """Distance between segment p1-p2 (a link) and a wall, by the spec's rule.
+
+    0 when each segment's end points lie strictly on opposite sides of the other's
+    line (by the sign of cross(b - a, q - a)); otherwise the smallest of the four
+    end-point-to-segment distances, each by the point-to-wall formula.
+    """
+    ax, ay, bx, by = wall
+    link_ends_split_by_wall = _strictly_opposite(
+        _side(ax, ay, bx, by, p1x, p1y), _side(ax, ay, bx, by, p2x, p2y)
+    )
+    wall_ends_split_by_link = _strictly_opposite(
+        _side(p1x, p1y, p2x, p2y, ax, ay), _side(p1x, p1y, p2x, p2y, bx, by)
+    )
+    if link_ends_split_by_wall and wall_ends_split_by_link:
+        return 0.0
+    link = (p1x, p1y, p2x, p2y)
+    return min(
+        point_wall_distance(p1x, p1y, wall),
+        point_wall_distance(p2x, p2y, wall),
+        point_wall_distance(ax, ay, link),
+        point_wall_distance(bx, by, link),
+    )
+
+
+# --------------------------------------------------------------------------------------
+# Rooms: grid, free cells, links, reachability, targets
+# --------------------------------------------------------------------------------------
+
+
+class Room:
+    """A room dict read into floats: name, walls (tuples of 4 floats), start."""
+
+    def __init__(self, room):
+        if isinstance(room, Room):
+            room = room.as_dict()
+        self.name = room.get("name", "")
+        self.walls = [tuple(float(v) for v in wall) for wall in room["walls"]]
+        for wall in self.walls:
+            if len(wall) != 4:
+                raise ValueError(f"a wall must be four numbers: {wall!r}")
+        if not self.walls:
+            raise ValueError("a room needs walls")
+        start = room["start"]
+        self.start_x = float(start["x"])
+        self.start_y = float(start["y"])
+        self.start_h = int(start["heading"])
+        if not 0 <= self.start_h <= 11:
+            raise ValueError(f"heading must be 0..11, got {self.start_h}")
+
+    def as_dict(self):
+        return {
+            "name": self.name,
+            "walls": [list(w) for w in self.walls],
+            "start": {"x": self.start_x, "y": self.start_y, "heading": self.start_h},
+        }
+
+
+def load_room(path):
+    """Read a room JSON file into a dict."""
+    with open(path, encoding="utf-8") as handle:
+        return json.load(handle)
+
+
+def _canonical_behaviour(behaviour):
+    try:
+        return BEHAVIOUR_ALIASES[behaviour]
+    except KeyError:
+        raise ValueError(f"unknown behaviour {behaviour!r}") from None
+
+
+class Grid:
+    """The room's grid and its target cells for one behaviour."""
+
+    def __init__(self, room, behaviour, world):
+        self.room = room
+        self.world = world
+        g = world.cell_size
+        r = world.radius
+        xs = [w[0] for w in room.walls] + [w[2] for w in room.walls]
+        ys = [w[1] for w in room.walls] + [w[3] for w in room.walls]
+        self.xmin = min(xs)
+        self.ymin = min(ys)
+        width = max(xs) - self.xmin
+        height = max(ys) - self.ymin
+        self.ncols = math.ceil(width / g)
+        self.nrows = math.ceil(height / g)
+
+        # Free cells: centre at least r from every wall.
+        self.free = set()
+        for i in range(self.ncols):
+            for j in range(self.nrows):
+                cx, cy = self.centre(i, j)
+                if all(point_wall_distance(cx, cy, wall) >= r for wall in room.walls):
+                    self.free.add((i, j))
+
+        # Links between free cells sharing a side.
+        self.links = {cell: [] for cell in self.free}
+        for i, j in self.free:
+            for ni, nj in ((i + 1, j), (i, j + 1)):
+                if (ni, nj) not in self.free:
+                    continue
+                ax, ay = self.centre(i, j)
+                bx, by = self.centre(ni, nj)
+                if all(segment_wall_distance(ax, ay, bx, by, wall) >= r for wall in room.walls):
+                    self.links[(i, j)].append((ni, nj))
+                    self.links[(ni, nj)].append((i, j))
+
+        # Reachable: free cells linked, step by step, to the start's cell.
+        self.start_cell = self.cell_of(room.start_x, room.start_y)
+        if self.start_cell not in self.free:
+            # READING: the spec calls this an invalid room; the oracle refuses it.
+            raise ValueError(f"start cell {self.start_cell} is not free")
+        self.reachable = {self.start_cell}
+        frontier = [self.start_cell]
+        while frontier:
+            cell = frontier.pop(0)
+            for other in sorted(self.links[cell]):
+                if other not in self.reachable:
+                    self.reachable.add(other)
+                    frontier.append(other)
+
+        kind = _canonical_behaviour(behaviour)
+        if kind == "coverage":
+            self.targets = set(self.reachable)
+        else:
+            self.targets = set()
+            for i, j in self.reachable:
+                cx, cy = self.centre(i, j)
+                nearest = min(point_wall_distance(cx, cy, wall) for wall in room.walls)
+                if nearest <= world.near_wall:
+                    self.targets.add((i, j))
+
+    def centre(self, i, j):
+        g = self.world.cell_size
+        return (self.xmin + (i + 0.5) * g, self.ymin + (j + 0.5) * g)
+
+    def cell_of(self, x, y):
+        g = self.world.cell_size
+        return (math.floor((x - self.xmin) / g), math.floor((y - self.ymin) / g))
+
+    def in_grid(self, cell):
+        i, j = cell
+        return 0 <= i < self.ncols and 0 <= j < self.nrows
+
+
+def _world(world_kwargs):
+    world = world_kwargs.pop("world", None)
+    if world is not None:
+        if world_kwargs:
+            raise TypeError("give either world= or keyword overrides, not both")
+        return world
+    return OracleWorld(**world_kwargs)
+
+
+def room_targets(room, behaviour, **world):
+    """The grid and target cells of `room` for `behaviour` ("wall" or "coverage")."""
+    w = _world(dict(world))
+    grid = Grid(Room(room), behaviour, w)
+    return {
+        "xmin": grid.xmin,
+        "ymin": grid.ymin,
+        "ncols": grid.ncols,
+        "nrows": grid.nrows,
+        "free": set(grid.free),
+        "reachable": set(grid.reachable),
+        "targets": set(grid.targets),
+    }
+
+
+# --------------------------------------------------------------------------------------
+# Running a program in one room
+# --------------------------------------------------------------------------------------
+
+
+class RoomRun:
+    """One program in one room: the robot's state, both memories, and the evaluator."""
+
+    def __init__(self, tree, room, behaviour, world=None):
+        if isinstance(tree, str):
+            tree = parse_program(tree)
+        self.tree = tree
+        self.world = world or OracleWorld()
+        self.room = Room(room)
+        self.grid = Grid(self.room, behaviour, self.world)
+        self.x = self.room.start_x
+        self.y = self.room.start_y
+        self.h = self.room.start_h
+        self.steps = 0
+        self.nodes = 0
+        self.wall_memory = set()  # known-wall cells (i, j), only cells inside the grid
+        self.action_memory = {}  # cell (i, j) -> set of motor names performed from it
+        self.trajectory = [(self.x, self.y, self.h)]
+        self.read_sensors()  # time 0: read the sensors, but do not mark the wall memory
+        # The start cell is visited at time 0.
+        self.visited = set()
+        self.visit()
+        self.ended = False
+        self.check_end()
+
+    # -- state ----------------------------------------------------------------------
+
+    def read_sensors(self):
+        """Recompute all 12 readings and whether each ray met a wall."""
+        self.readings = []
+        self.hits = []
+        for k in range(12):
+            dx, dy = DIRECTIONS[(self.h + k) % 12]
+            hit, t = ray_reading(self.room.walls, self.x, self.y, dx, dy)
+            self.hits.append(hit)
+            self.readings.append(t if hit else self.world.no_hit_reading)
+
+    def memory_point_cell(self, k):
+        """The cell of p + (t - offset) * d for sensor k, or None if its ray met no wall."""
+        if not self.hits[k]:
+            return None  # a ray that met no wall is unknown (whatever its reading)
+        dx, dy = DIRECTIONS[(self.h + k) % 12]
+        s = self.readings[k] - self.world.memory_offset
+        px = self.x + s * dx
+        py = self.y + s * dy
+        return self.grid.cell_of(px, py)
+
+    def mark_wall_memory(self):
+        """Each reading t <= r + g of a ray that hit marks its short-of-hit point's cell."""
+        for k in range(12):
+            if self.hits[k] and self.readings[k] <= self.world.near_wall:
+                cell = self.memory_point_cell(k)
+                # READING: a point whose cell falls outside the grid is never marked.
+                if self.grid.in_grid(cell):
+                    self.wall_memory.add(cell)
+
+    def current_cell(self):
+        return self.grid.cell_of(self.x, self.y)
+
+    def visit(self):
+        cell = self.current_cell()
+        if cell in self.grid.targets:
+            self.visited.add(cell)
+
+    def check_end(self):
+        # READING: a budget of 0 (or less) counts as already spent at time 0.
+        if len(self.visited) == len(self.grid.targets) or self.steps >= self.world.budget:
+            self.ended = True
+
+    def front_value(self):
+        """What a motor terminal returns: the smallest of S11, S00, S01."""
+        return min(self.readings[11], self.readings[0], self.readings[1])
+
+    # -- actions --------------------------------------------------------------------
+
+    def act(self, motor):
+        """Perform one action (if the room has not ended) and return min(S11, S00, S01)."""
+        if self.ended:
+            return self.front_value()
+        start_cell = self.current_cell()
+        # READING: like the wall memory, the action memory holds only cells inside the
+        # grid (the robot's centre is always inside the grid of a valid, closed room).
+        if self.grid.in_grid(start_cell):
+            self.action_memory.setdefault(start_cell, set()).add(motor)
+        if motor == "TL":
+            self.h = (self.h + 1) % 12
+        elif motor == "TR":
+            self.h = (self.h - 1) % 12
+        else:
+            dx, dy = DIRECTIONS[self.h]
+            step = self.world.step_length
+            if motor == "MF":
+                nx = self.x + step * dx
+                ny = self.y + step * dy
+            else:  # MB
+                nx = self.x - step * dx
+                ny = self.y - step * dy
+            blocked = any(
+                point_wall_distance(nx, ny, wall) < self.world.radius for wall in self.room.walls
+            )
+            if not blocked:
+                self.x = nx
+                self.y = ny
+        self.steps += 1
+        self.trajectory.append((self.x, self.y, self.h))
+        # After every action, in this order: sensors, wall memory, visit, end check.
+        self.read_sensors()
+        self.mark_wall_memory()
+        self.visit()
+        self.check_end()
+        return self.front_value()
+
+    # -- program evaluation ---------------------------------------------------------
+
+    def evaluate(self, node):
+        """Evaluate one node recursively; every node entered counts once."""
+        self.nodes += 1
+        name = node[0]
+        if name == "SS":
+            return min(self.readings)
+        if name in SENSORS:
+            return self.readings[int(name[1:])]
+        if name in MOTORS:
+            return self.act(name)
+        if name == "PROGN2":
+            self.evaluate(node[1])
+            return self.evaluate(node[2])
+        if name == "IFLTE":
+            a = self.evaluate(node[1])
+            b = self.evaluate(node[2])
+            if a <= b:
+                return self.evaluate(node[3])
+            return self.evaluate(node[4])
+        if name == "IMEM1":
+            # The S00 point of the current state; an unhit S00 ray is unknown -> b.
+            cell = self.memory_point_cell(0)
+            if cell is not None and cell in self.wall_memory:
+                return self.evaluate(node[1])
+            return self.evaluate(node[2])
+        if name == "IMEM2":
+            motor = node[1][0]  # not entered, not counted, not executed
+            if motor in self.action_memory.get(self.current_cell(), ()):
+                return self.evaluate(node[2])
+            return self.evaluate(node[3])
+        raise ValueError(f"unknown node {name!r}")
+
+    def run(self):
+        """Evaluate the tree from the root again and again until the room ends."""
+        while not self.ended:
+            steps_before = self.steps
+            self.evaluate(self.tree)
+            if self.steps == steps_before:
+                self.ended = True  # a whole evaluation performed no action: inert
+        return self.result()
+
+    def result(self):
+        return {
+            "steps": self.steps,
+            "visited": len(self.visited),
+            "targets": len(self.grid.targets),
+            "visited_cells": sorted([i, j] for i, j in self.visited),
+            "nodes": self.nodes,
+            "trajectory": list(self.trajectory),
+        }
+
+
+def run_room(program_text, room, behaviour, **world):
+    """Run one program in one room; see the module docstring for the result's keys."""
+    w = _world(dict(world))
+    tree = parse_program(program_text) if isinstance(program_text, str) else program_text
+    return RoomRun(tree, room, behaviour, w).run()
+
+
+def run_rooms(program_text, rooms, behaviour, **world):
+    """Run one program in each room (memories start empty in each) and score it."""
+    w = _world(dict(world))
+    tree = parse_program(program_text) if isinstance(program_text, str) else program_text
+    results = [RoomRun(tree, room, behaviour, w).run() for room in rooms]
+    visited = sum(r["visited"] for r in results)
+    targets = sum(r["targets"] for r in results)
+    return {
+        "score": 100 * visited / targets,
+        "steps": sum(r["steps"] for r in results),
+        "visited": visited,
+        "targets": targets,
+        "nodes": sum(r["nodes"] for r in results),
+        "rooms": results,
+    }
