@@ -1,0 +1,138 @@
+"""The compiled evaluator gives exactly the oracle's score, steps, visited set and node count.
+
+The oracle (tests/oracle.py) is a plain-Python reading of the spec that shares no code
+with common/. `make test` checks 200+ programs (all function sets, depths 2..6, and
+evolved ones) on 4 varied rooms per behaviour; `make verify` checks 2,000 programs
+spread over every bundled room. The `nojit` pass runs the kernel as plain Python.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+
+import numpy as np
+import pytest
+
+import oracle
+from common import operators
+from common.evaluator import Evaluator
+from common.evolution import Evolution
+from common.program import FUNCTION_SETS, parse, to_text
+from common.room import build_grid
+from common.roomsets import room_names, rooms_dir
+from common.settings import GPSettings, RunSettings
+
+VARIED_ROOMS = ["rect-01", "doors-04", "free-walls-07", "pillars-05"]
+NOJIT = os.environ.get("NUMBA_DISABLE_JIT") == "1"
+
+
+def random_programs(count: int, seed: int) -> list[str]:
+    """Programs over every function set, full and grow, depths 2..6."""
+    rng = np.random.default_rng(seed)
+    sets = sorted(FUNCTION_SETS)
+    out = []
+    for k in range(count):
+        functions = sets[k % len(sets)]
+        depth = 2 + (k // len(sets)) % 5
+        make = operators.init_full if k % 2 else operators.init_grow
+        out.append(to_text(make(rng, functions, depth)))
+    return out
+
+
+def evolved_programs(grids, behaviour: str, count: int) -> list[str]:
+    """Programs from a short evolution: they move and use memory more than random ones."""
+    settings = RunSettings(behaviour=behaviour, population=count, generations=3, seed=3,
+                           gp=GPSettings(init_depth=(3, 5)))
+    engine = Evolution(settings, grids)
+    state, _ = engine.init()
+    for _ in range(3):
+        state, _ = engine.step(state)
+    return [to_text(p) for p in state.population]
+
+
+def load(name: str) -> dict:
+    return json.loads((rooms_dir() / f"{name}.json").read_text())
+
+
+def oracle_job(args):
+    text, room_names_, behaviour = args
+    return [oracle.run_room(text, load(n), behaviour) for n in room_names_]
+
+
+def run_oracle(jobs):
+    ctx = get_context("spawn")
+    with ProcessPoolExecutor(max_workers=2, mp_context=ctx) as pool:
+        return list(pool.map(oracle_job, jobs, chunksize=8))
+
+
+def compare(texts: list[str], names_per_program: list[list[str]], behaviour: str):
+    """Evaluate every program on its rooms both ways and report every mismatch."""
+    by_rooms: dict[tuple[str, ...], list[int]] = {}
+    for k, names in enumerate(names_per_program):
+        by_rooms.setdefault(tuple(names), []).append(k)
+    expected = run_oracle([(t, n, behaviour) for t, n in zip(texts, names_per_program, strict=True)])
+    mismatches = []
+    for names, idx in by_rooms.items():
+        grids = [build_grid(oracle_room_to_engine(n)) for n in names]
+        ev = Evaluator(grids, behaviour)
+        res = ev.evaluate([parse(texts[k]) for k in idx], record_visits=True)
+        for row, k in enumerate(idx):
+            exp = expected[k]
+            for q, grid in enumerate(grids):
+                e = exp[q]
+                got_cells = sorted([int(c % grid.ncols), int(c // grid.ncols)]
+                                   for c in np.flatnonzero(res.visit_masks[row][q]))
+                got = (int(res.visited[row, q]), int(res.room_steps[row, q]),
+                       int(res.nodes[row, q]), int(res.targets[q]), got_cells)
+                want = (e["visited"], e["steps"], e["nodes"], e["targets"],
+                        sorted(list(c) for c in e["visited_cells"]))
+                if got != want:
+                    mismatches.append((texts[k], names[q], got[:4], want[:4]))
+            score = 100.0 * sum(e["visited"] for e in exp) / sum(e["targets"] for e in exp)
+            if res.score[row] != score:
+                mismatches.append((texts[k], "score", res.score[row], score))
+    assert not mismatches, f"{len(mismatches)} mismatches, first: {mismatches[:3]}"
+    return len(texts)
+
+
+def oracle_room_to_engine(name):
+    from common.room import load_room
+
+    return load_room(rooms_dir() / f"{name}.json")
+
+
+@pytest.mark.parametrize("behaviour", ["wall", "coverage"])
+def test_compiled_matches_oracle_on_varied_rooms(behaviour):
+    """200 random programs (MEM0..MEM3, depths 2..6) plus 40 evolved ones agree with the oracle
+    on 4 varied rooms: same visited targets, steps, node count, visited cells and score."""
+    if NOJIT:
+        pytest.skip("the full agreement check runs compiled; the nojit pass runs a subset")
+    grids = [build_grid(oracle_room_to_engine(n)) for n in VARIED_ROOMS]
+    texts = random_programs(200, seed=11 if behaviour == "wall" else 12)
+    texts += evolved_programs(grids, behaviour, 40)
+    assert compare(texts, [VARIED_ROOMS] * len(texts), behaviour) == 240
+
+
+@pytest.mark.nojit
+@pytest.mark.parametrize("behaviour", ["wall", "coverage"])
+def test_kernel_logic_matches_oracle(behaviour):
+    """The same check on fewer programs; under NUMBA_DISABLE_JIT=1 it runs the kernel's
+    Python source, so coverage tools see every branch of it."""
+    texts = random_programs(24, seed=21) + ["(IMEM1 (PROGN2 MF TL) (PROGN2 MB TR))",
+                                             "(IMEM2 MF (PROGN2 TL MF) (PROGN2 MF MF))"]
+    compare(texts, [VARIED_ROOMS[:2]] * len(texts), behaviour)
+
+
+@pytest.mark.slow
+def test_compiled_matches_oracle_on_every_bundled_room():
+    """2,000 programs, each on 4 rooms, cycling through every bundled room, both behaviours."""
+    names = room_names()
+    assert len(names) >= 60
+    texts = random_programs(2000, seed=99)
+    per = [[names[(4 * k + j) % len(names)] for j in range(4)] for k in range(len(texts))]
+    half = len(texts) // 2
+    assert compare(texts[:half], per[:half], "wall") == half
+    assert compare(texts[half:], per[half:], "coverage") == len(texts) - half
