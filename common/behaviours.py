@@ -54,7 +54,9 @@ def get_behaviour(name: str) -> Behaviour:
     try:
         return _REGISTRY[_ALIASES[name]]
     except KeyError:
-        raise KeyError(f"unknown behaviour {name!r}; known: {', '.join(behaviour_names())}") from None
+        raise KeyError(
+            f"unknown behaviour {name!r}; known: {', '.join(behaviour_names())}"
+        ) from None
 
 
 def behaviour_names() -> list[str]:

@@ -24,9 +24,20 @@ import numpy as np
 
 from common.geometry import DIRECTIONS, HEADINGS
 from common.jit import jit, parallel_jit, prange
-from common.program import IFLTE, IMEM1, IMEM2, MB, MF, PROGN2, SS, TL, TR, check_program
+from common.program import (
+    IFLTE,
+    IMEM1,
+    IMEM2,
+    MB,
+    MF,
+    PROGN2,
+    SS,
+    TL,
+    TR,
+    check_program,
+    subtree_ends,
+)
 from common.program import key as program_key
-from common.program import subtree_ends
 from common.room import RoomGrid
 from common.settings import WorldSettings
 
@@ -36,8 +47,7 @@ _ACTION_BIT[MF], _ACTION_BIT[MB], _ACTION_BIT[TL], _ACTION_BIT[TR] = 1, 2, 4, 8
 
 
 @jit
-def _sense(x, y, walls, dens, wbox, dist, hit, mark, xmin, ymin, g, ncols, nrows,
-           nohit, memoff):
+def _sense(x, y, walls, dens, wbox, dist, hit, mark, xmin, ymin, g, ncols, nrows, nohit, memoff):
     """Cast the 12 rays from (x, y): dist/hit per absolute direction, and IMEM1 cells."""
     for k in range(HEADINGS):
         dist[k] = nohit
@@ -77,8 +87,12 @@ def _blocked(qx, qy, walls, wbox, r):
     """True when q is closer than r to some wall (bounding boxes skip far walls safely)."""
     reach = r + 1e-9
     for w in range(walls.shape[0]):
-        if (qx < wbox[w, 0] - reach or qx > wbox[w, 1] + reach
-                or qy < wbox[w, 2] - reach or qy > wbox[w, 3] + reach):
+        if (
+            qx < wbox[w, 0] - reach
+            or qx > wbox[w, 1] + reach
+            or qy < wbox[w, 2] - reach
+            or qy > wbox[w, 3] + reach
+        ):
             continue
         ax = walls[w, 0]
         ay = walls[w, 1]
@@ -107,9 +121,34 @@ def _min3(a, b, c):
 
 
 @jit
-def _run_room(code, ends, root, walls, dens, wbox, targets, xmin, ymin, ncols, nrows,
-              sx, sy, sh, ntargets, r, step, g, budget, nohit, near, memoff,
-              visit_out, record_visits, path, record_path):
+def _run_room(
+    code,
+    ends,
+    root,
+    walls,
+    dens,
+    wbox,
+    targets,
+    xmin,
+    ymin,
+    ncols,
+    nrows,
+    sx,
+    sy,
+    sh,
+    ntargets,
+    r,
+    step,
+    g,
+    budget,
+    nohit,
+    near,
+    memoff,
+    visit_out,
+    record_visits,
+    path,
+    record_path,
+):
     """One program in one room. Returns (targets visited, steps, node evaluations).
 
     `code`/`ends` may hold many programs; the tree starts at `root`, and `ends[i]` is the
@@ -200,8 +239,23 @@ def _run_room(code, ends, root, walls, dens, wbox, targets, xmin, ymin, ncols, n
                             y = qy
                             moved = True
                     if moved:
-                        _sense(x, y, walls, dens, wbox, dist, hit, mark, xmin, ymin, g,
-                               ncols, nrows, nohit, memoff)
+                        _sense(
+                            x,
+                            y,
+                            walls,
+                            dens,
+                            wbox,
+                            dist,
+                            hit,
+                            mark,
+                            xmin,
+                            ymin,
+                            g,
+                            ncols,
+                            nrows,
+                            nohit,
+                            memoff,
+                        )
                     if moved or not marked:
                         for k in range(HEADINGS):
                             if hit[k] and dist[k] <= near and mark[k] >= 0:
@@ -246,9 +300,35 @@ def _run_room(code, ends, root, walls, dens, wbox, targets, xmin, ymin, ncols, n
 
 
 @parallel_jit
-def _evaluate_batch(code, ends, offs, walls, dens, wbox, woff, targets, coff, xmin, ymin,
-                    ncols, nrows, sx, sy, sh, ntargets, r, step, g, budget, nohit, near,
-                    memoff, record_visits, visits, vstride):
+def _evaluate_batch(
+    code,
+    ends,
+    offs,
+    walls,
+    dens,
+    wbox,
+    woff,
+    targets,
+    coff,
+    xmin,
+    ymin,
+    ncols,
+    nrows,
+    sx,
+    sy,
+    sh,
+    ntargets,
+    r,
+    step,
+    g,
+    budget,
+    nohit,
+    near,
+    memoff,
+    record_visits,
+    visits,
+    vstride,
+):
     nprog = offs.shape[0] - 1
     nroom = woff.shape[0] - 1
     out_visited = np.zeros((nprog, nroom), dtype=np.int64)
@@ -263,13 +343,37 @@ def _evaluate_batch(code, ends, offs, walls, dens, wbox, woff, targets, coff, xm
         c0 = coff[q]
         c1 = coff[q + 1]
         if record_visits:
-            vout = visits[p * vstride + c0:p * vstride + c1]
+            vout = visits[p * vstride + c0 : p * vstride + c1]
         else:
             vout = visits[0:0]
-        v, s, nd = _run_room(code, ends, offs[p], walls[w0:w1], dens[w0:w1], wbox[w0:w1],
-                             targets[c0:c1], xmin[q], ymin[q], ncols[q], nrows[q], sx[q],
-                             sy[q], sh[q], ntargets[q], r, step, g, budget, nohit, near,
-                             memoff, vout, record_visits, nopath, False)
+        v, s, nd = _run_room(
+            code,
+            ends,
+            offs[p],
+            walls[w0:w1],
+            dens[w0:w1],
+            wbox[w0:w1],
+            targets[c0:c1],
+            xmin[q],
+            ymin[q],
+            ncols[q],
+            nrows[q],
+            sx[q],
+            sy[q],
+            sh[q],
+            ntargets[q],
+            r,
+            step,
+            g,
+            budget,
+            nohit,
+            near,
+            memoff,
+            vout,
+            record_visits,
+            nopath,
+            False,
+        )
         out_visited[p, q] = v
         out_steps[p, q] = s
         out_nodes[p, q] = nd
@@ -322,12 +426,17 @@ class _PackedRooms:
         # den = cross(d, e) for every wall and direction, exactly as the spec orders it
         self.dens = DIRECTIONS[None, :, 0] * ey[:, None] - DIRECTIONS[None, :, 1] * ex[:, None]
         self.dens = np.ascontiguousarray(self.dens)
-        self.wbox = np.ascontiguousarray(np.stack([
-            np.minimum(self.walls[:, 0], self.walls[:, 2]),
-            np.maximum(self.walls[:, 0], self.walls[:, 2]),
-            np.minimum(self.walls[:, 1], self.walls[:, 3]),
-            np.maximum(self.walls[:, 1], self.walls[:, 3]),
-        ], axis=1))
+        self.wbox = np.ascontiguousarray(
+            np.stack(
+                [
+                    np.minimum(self.walls[:, 0], self.walls[:, 2]),
+                    np.maximum(self.walls[:, 0], self.walls[:, 2]),
+                    np.minimum(self.walls[:, 1], self.walls[:, 3]),
+                    np.maximum(self.walls[:, 1], self.walls[:, 3]),
+                ],
+                axis=1,
+            )
+        )
         self.woff = np.concatenate([[0], np.cumsum([w.shape[0] for w in walls])]).astype(np.int64)
         masks = [gr.targets(behaviour) for gr in grids]
         self.targets = np.concatenate(masks).astype(np.bool_)
@@ -344,14 +453,32 @@ class _PackedRooms:
     def room_args(self, q: int) -> tuple:
         w0, w1 = self.woff[q], self.woff[q + 1]
         c0, c1 = self.coff[q], self.coff[q + 1]
-        return (self.walls[w0:w1], self.dens[w0:w1], self.wbox[w0:w1], self.targets[c0:c1],
-                self.xmin[q], self.ymin[q], self.ncols[q], self.nrows[q], self.sx[q],
-                self.sy[q], self.sh[q], self.ntargets[q])
+        return (
+            self.walls[w0:w1],
+            self.dens[w0:w1],
+            self.wbox[w0:w1],
+            self.targets[c0:c1],
+            self.xmin[q],
+            self.ymin[q],
+            self.ncols[q],
+            self.nrows[q],
+            self.sx[q],
+            self.sy[q],
+            self.sh[q],
+            self.ntargets[q],
+        )
 
 
 def _world_args(world: WorldSettings) -> tuple:
-    return (world.radius, world.step_length, world.cell_size, world.budget,
-            world.no_hit_reading, world.near_wall, world.memory_offset)
+    return (
+        world.radius,
+        world.step_length,
+        world.cell_size,
+        world.budget,
+        world.no_hit_reading,
+        world.near_wall,
+        world.memory_offset,
+    )
 
 
 def pack_programs(programs: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -362,15 +489,20 @@ def pack_programs(programs: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, n
     code = np.concatenate(programs).astype(np.int8) if programs else np.zeros(0, np.int8)
     ends = np.empty(code.shape[0], dtype=np.int64)
     for k, prog in enumerate(programs):
-        ends[offs[k]:offs[k + 1]] = subtree_ends(prog) + offs[k]
+        ends[offs[k] : offs[k + 1]] = subtree_ends(prog) + offs[k]
     return code, ends, offs
 
 
 class Evaluator:
     """Scores programs on a fixed set of rooms, with a cache keyed by program encoding."""
 
-    def __init__(self, grids: list[RoomGrid], behaviour: str, world: WorldSettings | None = None,
-                 cache_size: int = 200_000):
+    def __init__(
+        self,
+        grids: list[RoomGrid],
+        behaviour: str,
+        world: WorldSettings | None = None,
+        cache_size: int = 200_000,
+    ):
         self.world = world or grids[0].world
         self.behaviour = behaviour
         self.rooms = _PackedRooms(grids, behaviour, self.world)
@@ -382,8 +514,9 @@ class Evaluator:
     def grids(self) -> list[RoomGrid]:
         return self.rooms.grids
 
-    def evaluate(self, programs: list[np.ndarray], record_visits: bool = False,
-                 validate: bool = True) -> BatchResult:
+    def evaluate(
+        self, programs: list[np.ndarray], record_visits: bool = False, validate: bool = True
+    ) -> BatchResult:
         """Run every program in every room in one compiled, parallel batch."""
         if validate:
             programs = [check_program(p) for p in programs]
@@ -392,19 +525,45 @@ class Evaluator:
         vstride = int(rm.coff[-1])
         visits = np.zeros(len(programs) * vstride if record_visits else 0, dtype=np.bool_)
         visited, steps, nodes = _evaluate_batch(
-            code, ends, offs, rm.walls, rm.dens, rm.wbox, rm.woff, rm.targets, rm.coff,
-            rm.xmin, rm.ymin, rm.ncols, rm.nrows, rm.sx, rm.sy, rm.sh, rm.ntargets,
-            *_world_args(self.world), record_visits, visits, vstride,
+            code,
+            ends,
+            offs,
+            rm.walls,
+            rm.dens,
+            rm.wbox,
+            rm.woff,
+            rm.targets,
+            rm.coff,
+            rm.xmin,
+            rm.ymin,
+            rm.ncols,
+            rm.nrows,
+            rm.sx,
+            rm.sy,
+            rm.sh,
+            rm.ntargets,
+            *_world_args(self.world),
+            record_visits,
+            visits,
+            vstride,
         )
         score = 100.0 * visited.sum(axis=1) / self.total_targets
         masks = None
         if record_visits:
             per = visits.reshape(len(programs), vstride) if programs else visits.reshape(0, 0)
-            masks = [[per[p, rm.coff[q]:rm.coff[q + 1]].copy() for q in range(len(rm.grids))]
-                     for p in range(len(programs))]
-        return BatchResult(score=score, steps=steps.sum(axis=1), visited=visited,
-                           room_steps=steps, nodes=nodes, targets=rm.ntargets.copy(),
-                           visit_masks=masks)
+            masks = [
+                [per[p, rm.coff[q] : rm.coff[q + 1]].copy() for q in range(len(rm.grids))]
+                for p in range(len(programs))
+            ]
+        return BatchResult(
+            score=score,
+            steps=steps.sum(axis=1),
+            visited=visited,
+            room_steps=steps,
+            nodes=nodes,
+            targets=rm.ntargets.copy(),
+            visit_masks=masks,
+        )
 
     def fitness(self, programs: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, dict]:
         """(scores, steps, counts) for a population: each distinct program is run once,
@@ -428,8 +587,11 @@ class Evaluator:
             steps[i] = st
         while len(self.cache) > self.cache_size:
             self.cache.popitem(last=False)
-        counts = {"distinct": len(set(keys)), "evaluated": len(todo),
-                  "seconds": time.perf_counter() - t0}
+        counts = {
+            "distinct": len(set(keys)),
+            "evaluated": len(todo),
+            "seconds": time.perf_counter() - t0,
+        }
         return scores, steps, counts
 
     def trace(self, program: np.ndarray, room_index: int = 0) -> Trace:
@@ -440,12 +602,29 @@ class Evaluator:
         grid = rm.grids[room_index]
         path = np.zeros((self.world.budget + 1, 3))
         vout = np.zeros(grid.cells, dtype=np.bool_)
-        v, s, nd = _run_room(code, ends, 0, *rm.room_args(room_index), *_world_args(self.world),
-                             vout, True, path, True)
-        return Trace(room=grid.room.name, x=path[:s + 1, 0].copy(), y=path[:s + 1, 1].copy(),
-                     heading=path[:s + 1, 2].astype(np.int64), visited_mask=vout,
-                     targets_mask=grid.targets(self.behaviour).copy(), visited=int(v),
-                     targets=int(rm.ntargets[room_index]), steps=int(s), nodes=int(nd))
+        v, s, nd = _run_room(
+            code,
+            ends,
+            0,
+            *rm.room_args(room_index),
+            *_world_args(self.world),
+            vout,
+            True,
+            path,
+            True,
+        )
+        return Trace(
+            room=grid.room.name,
+            x=path[: s + 1, 0].copy(),
+            y=path[: s + 1, 1].copy(),
+            heading=path[: s + 1, 2].astype(np.int64),
+            visited_mask=vout,
+            targets_mask=grid.targets(self.behaviour).copy(),
+            visited=int(v),
+            targets=int(rm.ntargets[room_index]),
+            steps=int(s),
+            nodes=int(nd),
+        )
 
 
 def rank_order(scores: np.ndarray, steps: np.ndarray) -> np.ndarray:

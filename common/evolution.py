@@ -76,15 +76,18 @@ class GenerationReport:
 class Evolution:
     """A population's evolution on fixed rooms with fixed settings."""
 
-    def __init__(self, settings: RunSettings, grids: list[RoomGrid],
-                 evaluator: Evaluator | None = None):
+    def __init__(
+        self, settings: RunSettings, grids: list[RoomGrid], evaluator: Evaluator | None = None
+    ):
         self.settings = settings
         self.grids = grids
         self.evaluator = evaluator or Evaluator(grids, settings.behaviour, settings.world)
 
     # --- the loop --------------------------------------------------------------------------
 
-    def init(self, seed: int | None = None, island: int = 0) -> tuple[IslandState, GenerationReport]:
+    def init(
+        self, seed: int | None = None, island: int = 0
+    ) -> tuple[IslandState, GenerationReport]:
         t0 = time.perf_counter()
         seed = self.settings.seed if seed is None else seed
         rng = make_rng(seed, island)
@@ -115,8 +118,16 @@ class Evolution:
                 (a,) = operators.sel_tournament(rng, rank, gp.tournament, 1)
                 children.append(pop[a].copy())
         scores, steps, counts = self.evaluator.fitness(children)
-        new = IslandState(state.generation + 1, children, scores, steps, rng,
-                          state.evaluations + counts["evaluated"], state.seed, state.island)
+        new = IslandState(
+            state.generation + 1,
+            children,
+            scores,
+            steps,
+            rng,
+            state.evaluations + counts["evaluated"],
+            state.seed,
+            state.island,
+        )
         return new, self._report(new, counts, time.perf_counter() - t0)
 
     def _report(self, state: IslandState, counts: dict, seconds: float) -> GenerationReport:
@@ -141,8 +152,9 @@ class Evolution:
     def emigrants(self, state: IslandState, k: int) -> list[tuple[np.ndarray, float, int]]:
         """The best k programs with their scores and steps (best first)."""
         order = rank_order(state.scores, state.steps)[:k]
-        return [(state.population[i].copy(), float(state.scores[i]), int(state.steps[i]))
-                for i in order]
+        return [
+            (state.population[i].copy(), float(state.scores[i]), int(state.steps[i])) for i in order
+        ]
 
     def immigrate(self, state: IslandState, programs: list[np.ndarray]) -> IslandState:
         """Put programs in, replacing the worst (they are validated and evaluated here)."""
@@ -163,17 +175,30 @@ class Evolution:
             population[i] = programs[j]
             scores[i] = scores_in[j]
             steps[i] = steps_in[j]
-        return IslandState(state.generation, population, scores, steps, _copy_rng(state.rng),
-                           state.evaluations + counts["evaluated"], state.seed, state.island)
+        return IslandState(
+            state.generation,
+            population,
+            scores,
+            steps,
+            _copy_rng(state.rng),
+            state.evaluations + counts["evaluated"],
+            state.seed,
+            state.island,
+        )
 
     # --- checkpoints ----------------------------------------------------------------------
 
     def checkpoint(self, state: IslandState) -> bytes:
         return encode_checkpoint(
-            generation=state.generation, population=state.population, scores=state.scores,
-            steps=state.steps, rng_state=state.rng.bit_generator.state,
-            evaluations=state.evaluations, settings=self.settings.model_dump(mode="json"),
-            seed=state.seed, island=state.island,
+            generation=state.generation,
+            population=state.population,
+            scores=state.scores,
+            steps=state.steps,
+            rng_state=state.rng.bit_generator.state,
+            evaluations=state.evaluations,
+            settings=self.settings.model_dump(mode="json"),
+            seed=state.seed,
+            island=state.island,
         )
 
     def restore(self, blob: bytes) -> IslandState:
@@ -181,12 +206,22 @@ class Evolution:
         if data["settings"] != self.settings.model_dump(mode="json"):
             raise MessageError("checkpoint was made with other settings")
         gp = self.settings.gp
-        population = [check_program(p, functions=gp.functions, max_depth=gp.max_depth)
-                      for p in data["population"]]
+        population = [
+            check_program(p, functions=gp.functions, max_depth=gp.max_depth)
+            for p in data["population"]
+        ]
         rng = np.random.Generator(np.random.PCG64())
         try:
             rng.bit_generator.state = data["rng"]
         except (TypeError, ValueError, KeyError) as exc:
             raise MessageError(f"bad RNG state in checkpoint: {exc}") from None
-        return IslandState(data["generation"], population, data["scores"], data["steps"], rng,
-                           data["evaluations"], data["seed"], data["island"])
+        return IslandState(
+            data["generation"],
+            population,
+            data["scores"],
+            data["steps"],
+            rng,
+            data["evaluations"],
+            data["seed"],
+            data["island"],
+        )

@@ -18,8 +18,18 @@ from common.jit import jit
 C = 0.8660254037844386
 DIRECTIONS = np.array(
     [
-        (1.0, 0.0), (C, 0.5), (0.5, C), (0.0, 1.0), (-0.5, C), (-C, 0.5),
-        (-1.0, 0.0), (-C, -0.5), (-0.5, -C), (0.0, -1.0), (0.5, -C), (C, -0.5),
+        (1.0, 0.0),
+        (C, 0.5),
+        (0.5, C),
+        (0.0, 1.0),
+        (-0.5, C),
+        (-C, 0.5),
+        (-1.0, 0.0),
+        (-C, -0.5),
+        (-0.5, -C),
+        (0.0, -1.0),
+        (0.5, -C),
+        (C, -0.5),
     ],
     dtype=np.float64,
 )
@@ -27,8 +37,9 @@ HEADINGS = 12
 
 
 @jit
-def ray_wall(px: float, py: float, dx: float, dy: float,
-             ax: float, ay: float, bx: float, by: float) -> float:
+def ray_wall(
+    px: float, py: float, dx: float, dy: float, ax: float, ay: float, bx: float, by: float
+) -> float:
     """Distance t along ray p + t*d to wall a-b, or -1.0 when the ray misses it."""
     ex = bx - ax
     ey = by - ay
@@ -45,8 +56,7 @@ def ray_wall(px: float, py: float, dx: float, dy: float,
 
 
 @jit
-def point_wall_distance(qx: float, qy: float,
-                        ax: float, ay: float, bx: float, by: float) -> float:
+def point_wall_distance(qx: float, qy: float, ax: float, ay: float, bx: float, by: float) -> float:
     """Distance from point q to wall a-b (clamped projection, then sqrt)."""
     ex = bx - ax
     ey = by - ay
@@ -67,8 +77,9 @@ def _side(ax: float, ay: float, bx: float, by: float, qx: float, qy: float) -> f
 
 
 @jit
-def segment_wall_distance(px: float, py: float, qx: float, qy: float,
-                          ax: float, ay: float, bx: float, by: float) -> float:
+def segment_wall_distance(
+    px: float, py: float, qx: float, qy: float, ax: float, ay: float, bx: float, by: float
+) -> float:
     """Distance between segment p-q and wall a-b, as the spec defines it for links."""
     s1 = _side(ax, ay, bx, by, px, py)
     s2 = _side(ax, ay, bx, by, qx, qy)

@@ -33,8 +33,13 @@ def decode(blob: bytes, expect: str, max_bytes: int = MAX_MESSAGE_BYTES) -> dict
     if len(blob) > max_bytes:
         raise MessageError(f"message of {len(blob)} bytes exceeds the limit of {max_bytes}")
     try:
-        msg = msgpack.unpackb(bytes(blob), raw=False, strict_map_key=True,
-                              max_bin_len=max_bytes, max_str_len=max_bytes)
+        msg = msgpack.unpackb(
+            bytes(blob),
+            raw=False,
+            strict_map_key=True,
+            max_bin_len=max_bytes,
+            max_str_len=max_bytes,
+        )
     except Exception as exc:  # msgpack raises several unrelated types
         raise MessageError(f"not msgpack: {exc}") from None
     if not isinstance(msg, dict):
@@ -57,20 +62,32 @@ def _require(msg: dict, key: str, kind: type | tuple[type, ...]) -> Any:
 # --- checkpoint: the whole state of one population ----------------------------------------
 
 
-def encode_checkpoint(*, generation: int, population: list[np.ndarray], scores: np.ndarray,
-                      steps: np.ndarray, rng_state: dict, evaluations: int,
-                      settings: dict, seed: int, island: int) -> bytes:
-    return encode("checkpoint", {
-        "generation": generation,
-        "population": [np.ascontiguousarray(p, dtype=np.int8).tobytes() for p in population],
-        "scores": np.ascontiguousarray(scores, dtype=np.float64).tobytes(),
-        "steps": np.ascontiguousarray(steps, dtype=np.int64).tobytes(),
-        "rng": json.dumps(rng_state),
-        "evaluations": evaluations,
-        "settings": json.dumps(settings, sort_keys=True),
-        "seed": seed,
-        "island": island,
-    })
+def encode_checkpoint(
+    *,
+    generation: int,
+    population: list[np.ndarray],
+    scores: np.ndarray,
+    steps: np.ndarray,
+    rng_state: dict,
+    evaluations: int,
+    settings: dict,
+    seed: int,
+    island: int,
+) -> bytes:
+    return encode(
+        "checkpoint",
+        {
+            "generation": generation,
+            "population": [np.ascontiguousarray(p, dtype=np.int8).tobytes() for p in population],
+            "scores": np.ascontiguousarray(scores, dtype=np.float64).tobytes(),
+            "steps": np.ascontiguousarray(steps, dtype=np.int64).tobytes(),
+            "rng": json.dumps(rng_state),
+            "evaluations": evaluations,
+            "settings": json.dumps(settings, sort_keys=True),
+            "seed": seed,
+            "island": island,
+        },
+    )
 
 
 def decode_checkpoint(blob: bytes) -> dict[str, Any]:

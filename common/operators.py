@@ -27,8 +27,13 @@ _MOTORS = np.array(MOTORS, dtype=np.int8)
 _TERMINALS = np.array(TERMINALS, dtype=np.int8)
 
 
-def _gen_tree(rng: np.random.Generator, functions: tuple[int, ...], depth: int, full: bool,
-              function_rate: float) -> np.ndarray:
+def _gen_tree(
+    rng: np.random.Generator,
+    functions: tuple[int, ...],
+    depth: int,
+    full: bool,
+    function_rate: float,
+) -> np.ndarray:
     """A random tree of depth at most `depth` (exactly `depth` for full trees)."""
     funcs = np.array(functions, dtype=np.int8)
     out: list[int] = []
@@ -55,8 +60,9 @@ def init_full(rng: np.random.Generator, functions: str, depth: int) -> np.ndarra
     return _gen_tree(rng, FUNCTION_SETS[functions], depth, True, 1.0)
 
 
-def init_grow(rng: np.random.Generator, functions: str, depth: int,
-              function_rate: float = 0.5) -> np.ndarray:
+def init_grow(
+    rng: np.random.Generator, functions: str, depth: int, function_rate: float = 0.5
+) -> np.ndarray:
     return _gen_tree(rng, FUNCTION_SETS[functions], depth, False, function_rate)
 
 
@@ -96,8 +102,9 @@ def _replace(code: np.ndarray, point: int, end: int, donor: np.ndarray) -> np.nd
     return np.concatenate([code[:point], donor, code[end:]])
 
 
-def cx_subtree(rng: np.random.Generator, parent1: np.ndarray, parent2: np.ndarray,
-               gp: GPSettings) -> np.ndarray:
+def cx_subtree(
+    rng: np.random.Generator, parent1: np.ndarray, parent2: np.ndarray, gp: GPSettings
+) -> np.ndarray:
     """Subtree crossover: a subtree of parent2 replaces one of parent1 (one child).
 
     Points are internal nodes with probability gp.internal_node_rate. A child deeper

@@ -226,14 +226,14 @@ def parse(text: str) -> np.ndarray:
             raise ProgramError(noff, f"unknown name {name!r}")
         arity = int(ARITY[op])
         if arity == 0:
-            raise ProgramError(noff, f"terminal {name} takes no arguments and cannot be written ({name})")
+            raise ProgramError(
+                noff, f"terminal {name} takes no arguments and cannot be written ({name})"
+            )
         out.append(op)
         pos += 1
         for k in range(arity):
             if pos < len(tokens) and tokens[pos][1] == ")":
-                raise ProgramError(
-                    tokens[pos][0], f"{name} takes {arity} arguments, got {k}"
-                )
+                raise ProgramError(tokens[pos][0], f"{name} takes {arity} arguments, got {k}")
             if op == IMEM2 and k == 0:
                 if pos < len(tokens):
                     aoff, arg = tokens[pos]

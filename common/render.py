@@ -54,8 +54,11 @@ def render_room(grid: RoomGrid, behaviour: str, out: str | Path) -> Path:
     _draw_room(ax, grid, targets, None)
     r = grid.room
     ax.plot([r.start_x], [r.start_y], "o", color="tab:orange", markersize=8)
-    ax.set_title(f"{r.name}: {int(targets.sum())} {behaviour} targets, "
-                 f"{int(grid.reachable.sum())} reachable cells", fontsize=9)
+    ax.set_title(
+        f"{r.name}: {int(targets.sum())} {behaviour} targets, "
+        f"{int(grid.reachable.sum())} reachable cells",
+        fontsize=9,
+    )
     return _save(fig, out)
 
 
@@ -67,8 +70,10 @@ def render_trace(trace: Trace, grid: RoomGrid, out: str | Path, title: str | Non
     ax.plot([trace.x[0]], [trace.y[0]], "o", color="tab:orange", markersize=8, label="start")
     ax.plot([trace.x[-1]], [trace.y[-1]], "s", color="tab:purple", markersize=7, label="end")
     ax.legend(loc="upper right", fontsize=7, framealpha=0.7)
-    ax.set_title(title or f"{trace.room}: {trace.visited}/{trace.targets} targets, "
-                 f"{trace.steps} steps", fontsize=9)
+    ax.set_title(
+        title or f"{trace.room}: {trace.visited}/{trace.targets} targets, {trace.steps} steps",
+        fontsize=9,
+    )
     return _save(fig, out)
 
 

@@ -156,7 +156,9 @@ def _cell_wall_distances(cx, cy, walls):
 @jit
 def _link_clear(x1, y1, x2, y2, walls, r):
     for w in range(walls.shape[0]):
-        d = segment_wall_distance(x1, y1, x2, y2, walls[w, 0], walls[w, 1], walls[w, 2], walls[w, 3])
+        d = segment_wall_distance(
+            x1, y1, x2, y2, walls[w, 0], walls[w, 1], walls[w, 2], walls[w, 3]
+        )
         if d < r:
             return False
     return True
@@ -198,8 +200,16 @@ def _first_open_ray(cells, cx, cy, walls, directions):
         for h in range(directions.shape[0]):
             hit = False
             for w in range(walls.shape[0]):
-                t = ray_wall(cx[c], cy[c], directions[h, 0], directions[h, 1],
-                             walls[w, 0], walls[w, 1], walls[w, 2], walls[w, 3])
+                t = ray_wall(
+                    cx[c],
+                    cy[c],
+                    directions[h, 0],
+                    directions[h, 1],
+                    walls[w, 0],
+                    walls[w, 1],
+                    walls[w, 2],
+                    walls[w, 3],
+                )
                 if t >= 0.0:
                     hit = True
                     break
@@ -265,17 +275,19 @@ def build_grid(room: Room, world: WorldSettings | None = None) -> RoomGrid:
     dist = _cell_wall_distances(cx, cy, walls)
     free = dist >= r
     sx, sy = room.start_x, room.start_y
-    clearance = min(
-        point_wall_distance(sx, sy, *map(float, w)) for w in walls
-    )
+    clearance = min(point_wall_distance(sx, sy, *map(float, w)) for w in walls)
     if clearance < r:
-        raise RoomError(src, f"start ({sx}, {sy}) is {clearance:.4g} m from a wall, less than r = {r}")
+        raise RoomError(
+            src, f"start ({sx}, {sy}) is {clearance:.4g} m from a wall, less than r = {r}"
+        )
     si, sj = math.floor((sx - xmin) / g), math.floor((sy - ymin) / g)
     if not (0 <= si < ncols and 0 <= sj < nrows):
         raise RoomError(src, f"start ({sx}, {sy}) lies outside the walls' bounding box")
     start_cell = sj * ncols + si
     if not free[start_cell]:
-        raise RoomError(src, f"start cell ({si}, {sj}) is not free (its centre is within r of a wall)")
+        raise RoomError(
+            src, f"start cell ({si}, {sj}) is not free (its centre is within r of a wall)"
+        )
     reachable = _reachable(start_cell, free, ncols, nrows, cx, cy, walls, r)
     cells = np.flatnonzero(reachable).astype(np.int64)
     bad = _first_open_ray(cells, cx, cy, walls, DIRECTIONS)
@@ -287,7 +299,16 @@ def build_grid(room: Room, world: WorldSettings | None = None) -> RoomGrid:
             f"the ray at heading {bad % HEADINGS} hits no wall",
         )
     return RoomGrid(
-        room=room, world=world, xmin=xmin, ymin=ymin, ncols=ncols, nrows=nrows,
-        centre_x=cx, centre_y=cy, wall_distance=dist, free=free, reachable=reachable,
+        room=room,
+        world=world,
+        xmin=xmin,
+        ymin=ymin,
+        ncols=ncols,
+        nrows=nrows,
+        centre_x=cx,
+        centre_y=cy,
+        wall_distance=dist,
+        free=free,
+        reachable=reachable,
         start_cell=start_cell,
     )

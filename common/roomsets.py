@@ -52,8 +52,9 @@ def _looks_like_path(item: str) -> bool:
     return "/" in item or os.sep in item or item.endswith(".json")
 
 
-def expand(spec: str | list[str], *, allow_paths: bool = True,
-           base: Path | None = None) -> list[str]:
+def expand(
+    spec: str | list[str], *, allow_paths: bool = True, base: Path | None = None
+) -> list[str]:
     """Turn a room spec into a list of room names and (if allowed) paths, in order."""
     base = base or rooms_dir()
     items = spec.split(",") if isinstance(spec, str) else list(spec)
@@ -81,8 +82,9 @@ def expand(spec: str | list[str], *, allow_paths: bool = True,
     return out
 
 
-def resolve_rooms(spec: str | list[str], *, allow_paths: bool = True,
-                  base: Path | None = None) -> list[Room]:
+def resolve_rooms(
+    spec: str | list[str], *, allow_paths: bool = True, base: Path | None = None
+) -> list[Room]:
     """Load the rooms a spec names (RoomSetError or RoomError on any fault)."""
     base = base or rooms_dir()
     rooms = []

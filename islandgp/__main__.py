@@ -1,4 +1,5 @@
 """Allow `python -m islandgp`."""
+
 import sys
 
 from islandgp.cli import main

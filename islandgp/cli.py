@@ -21,16 +21,27 @@ def _env_default(name: str, default):
 
 
 def _add_world(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--budget", type=int, default=_env_default("budget", None),
-                   help="step budget per room (default 600)")
+    p.add_argument(
+        "--budget",
+        type=int,
+        default=_env_default("budget", None),
+        help="step budget per room (default 600)",
+    )
 
 
 def _add_rooms(p: argparse.ArgumentParser, default: str | None = "learning") -> None:
-    p.add_argument("--rooms", default=_env_default("rooms", default), required=default is None,
-                   help="room set name, comma-separated room names, or room file paths "
-                        "(default: %(default)s)")
-    p.add_argument("--behaviour", "--behavior", default=_env_default("behaviour", "wall"),
-                   help="wall or coverage (default: %(default)s)")
+    p.add_argument(
+        "--rooms",
+        default=_env_default("rooms", default),
+        required=default is None,
+        help="room set name, comma-separated room names, or room file paths (default: %(default)s)",
+    )
+    p.add_argument(
+        "--behaviour",
+        "--behavior",
+        default=_env_default("behaviour", "wall"),
+        help="wall or coverage (default: %(default)s)",
+    )
 
 
 def _world(args) -> dict:
@@ -81,20 +92,32 @@ def cmd_evolve(args) -> int:
             gp["init_depth"] = (int(low), int(high or low))
         except ValueError:
             raise SettingsError(f"--init-depth must be LOW,HIGH, got {args.init_depth!r}") from None
-    settings = parse_settings(RunSettings, {
-        "behaviour": args.behaviour, "rooms": args.rooms, "population": args.population,
-        "generations": args.generations, "seed": args.seed, "gp": gp, "world": _world(args),
-    })
-    world, grids = _load_grids(settings.rooms, settings.behaviour,
-                               settings.world.model_dump(mode="json"))
+    settings = parse_settings(
+        RunSettings,
+        {
+            "behaviour": args.behaviour,
+            "rooms": args.rooms,
+            "population": args.population,
+            "generations": args.generations,
+            "seed": args.seed,
+            "gp": gp,
+            "world": _world(args),
+        },
+    )
+    world, grids = _load_grids(
+        settings.rooms, settings.behaviour, settings.world.model_dump(mode="json")
+    )
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     run_folder.write_settings(out, settings, grids, {"command": "evolve"})
     engine = Evolution(settings, grids)
     history: list[dict] = []
-    columns = [TextColumn("gen {task.completed:>4.0f}/{task.total:.0f}"), BarColumn(),
-               TextColumn("best {task.fields[best]:6.2f}  steps {task.fields[steps]:>6}"),
-               TimeElapsedColumn()]
+    columns = [
+        TextColumn("gen {task.completed:>4.0f}/{task.total:.0f}"),
+        BarColumn(),
+        TextColumn("best {task.fields[best]:6.2f}  steps {task.fields[steps]:>6}"),
+        TimeElapsedColumn(),
+    ]
     with Progress(*columns, disable=args.quiet, transient=False) as progress:
         task = progress.add_task("evolve", total=settings.generations, best=0.0, steps=0)
         state, report = engine.init()
@@ -103,19 +126,26 @@ def cmd_evolve(args) -> int:
         for _ in range(settings.generations):
             state, report = engine.step(state)
             history.append(report.to_dict())
-            progress.update(task, completed=state.generation, best=report.best_score,
-                            steps=report.best_steps)
+            progress.update(
+                task, completed=state.generation, best=report.best_score, steps=report.best_steps
+            )
     run_folder.write_history(out, history)
     (out / "checkpoint.bin").write_bytes(engine.checkpoint(state))
     from common.render import render_convergence
 
-    render_convergence(history, out / "convergence.png",
-                       f"{settings.behaviour} on {len(grids)} rooms, population {settings.population}")
+    render_convergence(
+        history,
+        out / "convergence.png",
+        f"{settings.behaviour} on {len(grids)} rooms, population {settings.population}",
+    )
     best = state.population[state.best_index()]
-    pictures = run_folder.write_best(out, engine.evaluator, best, settings,
-                                     {"generation": state.generation})
-    print(f"best program (score {state.scores[state.best_index()]:.2f}, "
-          f"steps {int(state.steps[state.best_index()])}):")
+    pictures = run_folder.write_best(
+        out, engine.evaluator, best, settings, {"generation": state.generation}
+    )
+    print(
+        f"best program (score {state.scores[state.best_index()]:.2f}, "
+        f"steps {int(state.steps[state.best_index()])}):"
+    )
     print((out / "best.txt").read_text().strip())
     print(f"run folder: {out}")
     print(f"path pictures: {pictures[0].parent}/ ({len(pictures)} rooms, e.g. {pictures[0]})")
@@ -212,8 +242,10 @@ def cmd_rooms(args) -> int:
             room = load_room(base / f"{name}.json")
             sets = ",".join(membership.get(name, [])) or "-"
             print(f"{name:<20} {len(room.walls):>3} walls  sets: {sets}")
-        print(f"{len(room_names(base))} rooms; sets: "
-              + ", ".join(f"{s} ({len(read_set(s, base))})" for s in set_names(base)))
+        print(
+            f"{len(room_names(base))} rooms; sets: "
+            + ", ".join(f"{s} ({len(read_set(s, base))})" for s in set_names(base))
+        )
         return 0
     if args.action == "check":
         names = expand(args.names or room_names(base))
@@ -223,8 +255,10 @@ def cmd_rooms(args) -> int:
             try:
                 grid = build_grid(load_room(path))
                 counts = {b: int(grid.targets(b).sum()) for b in behaviour_names()}
-                print(f"ok    {item:<20} {grid.ncols}x{grid.nrows} cells, "
-                      + ", ".join(f"{b} {n}" for b, n in counts.items()))
+                print(
+                    f"ok    {item:<20} {grid.ncols}x{grid.nrows} cells, "
+                    + ", ".join(f"{b} {n}" for b, n in counts.items())
+                )
             except IslandGPError as exc:
                 failures += 1
                 print(f"FAIL  {exc}")
@@ -238,8 +272,11 @@ def cmd_rooms(args) -> int:
         behaviour = _canonical_behaviour(args.behaviour)
         for room in resolve_rooms(args.names):
             grid = build_grid(room)
-            out = Path(args.out) if args.out and len(args.names) == 1 else Path(
-                args.out or ".") / f"{room.name}.png"
+            out = (
+                Path(args.out)
+                if args.out and len(args.names) == 1
+                else Path(args.out or ".") / f"{room.name}.png"
+            )
             if args.out and len(args.names) == 1 and out.suffix == "":
                 out = out / f"{room.name}.png"
             render_room(grid, behaviour, out)
@@ -262,10 +299,16 @@ def build_parser() -> argparse.ArgumentParser:
     _add_rooms(p)
     p.add_argument("--population", type=int, default=int(_env_default("population", 1000)))
     p.add_argument("--generations", type=int, default=int(_env_default("generations", 500)))
-    p.add_argument("--functions", default=_env_default("functions", "MEM3"),
-                   help="function set MEM0..MEM3 (default: %(default)s)")
-    p.add_argument("--init-depth", default=_env_default("init_depth", None),
-                   help="ramped half-and-half depth range LOW,HIGH (default 2,4)")
+    p.add_argument(
+        "--functions",
+        default=_env_default("functions", "MEM3"),
+        help="function set MEM0..MEM3 (default: %(default)s)",
+    )
+    p.add_argument(
+        "--init-depth",
+        default=_env_default("init_depth", None),
+        help="ramped half-and-half depth range LOW,HIGH (default 2,4)",
+    )
     p.add_argument("--seed", type=int, default=int(_env_default("seed", 0)))
     p.add_argument("--out", default=_env_default("out", "runs/evolve"), help="run folder")
     p.add_argument("--threads", type=int, default=None, help="evaluator threads (default: all)")

@@ -13,23 +13,44 @@ from common.room import RoomGrid
 from common.settings import RunSettings
 from islandgp import __version__
 
-HISTORY_FIELDS = ["generation", "best_score", "mean_score", "median_score", "best_steps",
-                  "mean_size", "max_size", "distinct", "evaluations", "seconds"]
+HISTORY_FIELDS = [
+    "generation",
+    "best_score",
+    "mean_score",
+    "median_score",
+    "best_steps",
+    "mean_size",
+    "max_size",
+    "distinct",
+    "evaluations",
+    "seconds",
+]
 
 
 def software_versions() -> dict:
     import numba
     import numpy
 
-    return {"islandgp": __version__, "python": platform.python_version(),
-            "numpy": numpy.__version__, "numba": numba.__version__}
+    return {
+        "islandgp": __version__,
+        "python": platform.python_version(),
+        "numpy": numpy.__version__,
+        "numba": numba.__version__,
+    }
 
 
 def write_settings(out: Path, settings: RunSettings, grids: list[RoomGrid], extra: dict) -> None:
     doc = {
         "settings": settings.model_dump(mode="json"),
-        "rooms": [{"name": g.room.name, "source": g.room.source, "digest": g.room.digest,
-                   "targets": int(g.targets(settings.behaviour).sum())} for g in grids],
+        "rooms": [
+            {
+                "name": g.room.name,
+                "source": g.room.source,
+                "digest": g.room.digest,
+                "targets": int(g.targets(settings.behaviour).sum()),
+            }
+            for g in grids
+        ],
         "software": software_versions(),
         **extra,
     }
@@ -53,23 +74,33 @@ def program_results(evaluator: Evaluator, programs: list) -> list[dict]:
         rooms = []
         for q, grid in enumerate(evaluator.grids):
             t, v = int(res.targets[q]), int(res.visited[k, q])
-            rooms.append({"room": grid.room.name, "score": 100.0 * v / t,
-                          "steps": int(res.room_steps[k, q]), "visited": v, "targets": t,
-                          "node_evaluations": int(res.nodes[k, q])})
-        docs.append({
-            "program": to_text(program),
-            "score": float(res.score[k]),
-            "steps": int(res.steps[k]),
-            "visited": int(res.visited[k].sum()),
-            "targets": int(res.targets.sum()),
-            "node_evaluations": int(res.nodes[k].sum()),
-            "rooms": rooms,
-        })
+            rooms.append(
+                {
+                    "room": grid.room.name,
+                    "score": 100.0 * v / t,
+                    "steps": int(res.room_steps[k, q]),
+                    "visited": v,
+                    "targets": t,
+                    "node_evaluations": int(res.nodes[k, q]),
+                }
+            )
+        docs.append(
+            {
+                "program": to_text(program),
+                "score": float(res.score[k]),
+                "steps": int(res.steps[k]),
+                "visited": int(res.visited[k].sum()),
+                "targets": int(res.targets.sum()),
+                "node_evaluations": int(res.nodes[k].sum()),
+                "rooms": rooms,
+            }
+        )
     return docs
 
 
-def write_best(out: Path, evaluator: Evaluator, program, settings: RunSettings,
-               extra: dict | None = None) -> list[Path]:
+def write_best(
+    out: Path, evaluator: Evaluator, program, settings: RunSettings, extra: dict | None = None
+) -> list[Path]:
     """best.txt, best.json and a path picture per room; returns the picture paths."""
     from common.render import render_trace
 

@@ -14,9 +14,9 @@ from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 
 import numpy as np
+import oracle
 import pytest
 
-import oracle
 from common import operators
 from common.evaluator import Evaluator
 from common.evolution import Evolution
@@ -44,8 +44,13 @@ def random_programs(count: int, seed: int) -> list[str]:
 
 def evolved_programs(grids, behaviour: str, count: int) -> list[str]:
     """Programs from a short evolution: they move and use memory more than random ones."""
-    settings = RunSettings(behaviour=behaviour, population=count, generations=3, seed=3,
-                           gp=GPSettings(init_depth=(3, 5)))
+    settings = RunSettings(
+        behaviour=behaviour,
+        population=count,
+        generations=3,
+        seed=3,
+        gp=GPSettings(init_depth=(3, 5)),
+    )
     engine = Evolution(settings, grids)
     state, _ = engine.init()
     for _ in range(3):
@@ -73,7 +78,9 @@ def compare(texts: list[str], names_per_program: list[list[str]], behaviour: str
     by_rooms: dict[tuple[str, ...], list[int]] = {}
     for k, names in enumerate(names_per_program):
         by_rooms.setdefault(tuple(names), []).append(k)
-    expected = run_oracle([(t, n, behaviour) for t, n in zip(texts, names_per_program, strict=True)])
+    expected = run_oracle(
+        [(t, n, behaviour) for t, n in zip(texts, names_per_program, strict=True)]
+    )
     mismatches = []
     for names, idx in by_rooms.items():
         grids = [build_grid(oracle_room_to_engine(n)) for n in names]
@@ -83,12 +90,24 @@ def compare(texts: list[str], names_per_program: list[list[str]], behaviour: str
             exp = expected[k]
             for q, grid in enumerate(grids):
                 e = exp[q]
-                got_cells = sorted([int(c % grid.ncols), int(c // grid.ncols)]
-                                   for c in np.flatnonzero(res.visit_masks[row][q]))
-                got = (int(res.visited[row, q]), int(res.room_steps[row, q]),
-                       int(res.nodes[row, q]), int(res.targets[q]), got_cells)
-                want = (e["visited"], e["steps"], e["nodes"], e["targets"],
-                        sorted(list(c) for c in e["visited_cells"]))
+                got_cells = sorted(
+                    [int(c % grid.ncols), int(c // grid.ncols)]
+                    for c in np.flatnonzero(res.visit_masks[row][q])
+                )
+                got = (
+                    int(res.visited[row, q]),
+                    int(res.room_steps[row, q]),
+                    int(res.nodes[row, q]),
+                    int(res.targets[q]),
+                    got_cells,
+                )
+                want = (
+                    e["visited"],
+                    e["steps"],
+                    e["nodes"],
+                    e["targets"],
+                    sorted(list(c) for c in e["visited_cells"]),
+                )
                 if got != want:
                     mismatches.append((texts[k], names[q], got[:4], want[:4]))
             score = 100.0 * sum(e["visited"] for e in exp) / sum(e["targets"] for e in exp)
@@ -121,8 +140,10 @@ def test_compiled_matches_oracle_on_varied_rooms(behaviour):
 def test_kernel_logic_matches_oracle(behaviour):
     """The same check on fewer programs; under NUMBA_DISABLE_JIT=1 it runs the kernel's
     Python source, so coverage tools see every branch of it."""
-    texts = random_programs(24, seed=21) + ["(IMEM1 (PROGN2 MF TL) (PROGN2 MB TR))",
-                                             "(IMEM2 MF (PROGN2 TL MF) (PROGN2 MF MF))"]
+    texts = random_programs(24, seed=21) + [
+        "(IMEM1 (PROGN2 MF TL) (PROGN2 MB TR))",
+        "(IMEM2 MF (PROGN2 TL MF) (PROGN2 MF MF))",
+    ]
     compare(texts, [VARIED_ROOMS[:2]] * len(texts), behaviour)
 
 

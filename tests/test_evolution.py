@@ -92,8 +92,9 @@ def test_checkpoint_resume_is_bit_identical(grids):
     # cache: it is a speed figure, everything else must match exactly.
     perf = ("seconds", "evaluations")
     assert strip_time(later, perf) == strip_time(reports[4:], perf)
-    assert all(np.array_equal(x, y)
-               for x, y in zip(resumed.population, straight.population, strict=True))
+    assert all(
+        np.array_equal(x, y) for x, y in zip(resumed.population, straight.population, strict=True)
+    )
     assert np.array_equal(resumed.scores, straight.scores)
     assert resumed.rng.bit_generator.state == straight.rng.bit_generator.state
 

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from strategies import function_sets, rng_from, seeds
 
 from common import operators
 from common.program import ARITY, FUNCTION_SETS, IMEM2, MOTORS, PROGN2, check_program, tree_depth
 from common.settings import GPSettings
-from strategies import function_sets, rng_from, seeds
 
 
 def assert_valid(code, gp: GPSettings):
@@ -40,16 +40,23 @@ def test_ramped_half_and_half_depths(seed, functions, low, span):
 @settings(max_examples=150, deadline=None)
 def test_crossover_and_mutation_keep_invariants(seed, functions, max_depth):
     """Offspring stay well-formed, typed and within max_depth over many generations."""
-    gp = GPSettings(functions=functions, max_depth=max_depth, init_depth=(2, min(4, max_depth)),
-                    mutation_depth=min(4, max_depth))
+    gp = GPSettings(
+        functions=functions,
+        max_depth=max_depth,
+        init_depth=(2, min(4, max_depth)),
+        mutation_depth=min(4, max_depth),
+    )
     rng = rng_from(seed)
     pop = operators.init_ramped(rng, gp, 12)
     for _ in range(10):
         nxt = []
         for _ in range(len(pop)):
             a, b = rng.integers(len(pop), size=2)
-            child = (operators.cx_subtree(rng, pop[a], pop[b], gp) if rng.random() < 0.7
-                     else operators.mut_subtree(rng, pop[a], gp))
+            child = (
+                operators.cx_subtree(rng, pop[a], pop[b], gp)
+                if rng.random() < 0.7
+                else operators.mut_subtree(rng, pop[a], gp)
+            )
             assert_valid(child, gp)
             nxt.append(child)
         pop = nxt

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from hypothesis import given, settings
+from strategies import function_sets, program_texts
 
 from common.errors import ProgramError
 from common.program import (
@@ -19,7 +20,6 @@ from common.program import (
     to_text,
     tree_depth,
 )
-from strategies import function_sets, program_texts
 
 
 @given(program_texts(max_depth=6))
@@ -43,11 +43,14 @@ def test_spec_example_prints_canonically():
     assert to_text(parse(text)) == text
 
 
-@pytest.mark.parametrize("messy", [
-    " (PROGN2\tMF\nTL) ",
-    "(PROGN2(PROGN2 MF TL)MF)",
-    "\r\n(IFLTE\fS00\vSS MF TL)\n",
-])
+@pytest.mark.parametrize(
+    "messy",
+    [
+        " (PROGN2\tMF\nTL) ",
+        "(PROGN2(PROGN2 MF TL)MF)",
+        "\r\n(IFLTE\fS00\vSS MF TL)\n",
+    ],
+)
 def test_white_space_accepted_around_items(messy):
     """White space (space, tab, CR, LF, FF, VT) is accepted around any item."""
     again = to_text(parse(messy))
@@ -55,23 +58,26 @@ def test_white_space_accepted_around_items(messy):
     assert "\t" not in again and "\n" not in again and "  " not in again
 
 
-@pytest.mark.parametrize("text, offset, reason", [
-    ("FOO", 0, "unknown name"),
-    ("(PROGN2 MF XX)", 11, "unknown name"),
-    ("(MF)", 1, "terminal MF"),
-    ("(PROGN2 MF)", 10, "takes 2 arguments, got 1"),
-    ("(IFLTE S00 SS MF)", 16, "takes 4 arguments, got 3"),
-    ("(PROGN2 MF TL TR)", 14, "got more"),
-    ("(IMEM2 S00 MF TL)", 7, "first argument of IMEM2"),
-    ("(IMEM2 (PROGN2 MF TL) MF TL)", 7, "first argument of IMEM2"),
-    ("(PROGN2 MF TL", 13, "missing ')'"),
-    ("", 0, "unexpected end"),
-    (")", 0, "unexpected ')'"),
-    ("MF TL", 3, "after the end"),
-    ("PROGN2", 0, "must be written"),
-    ("()", 1, "function name was expected"),
-    ("(progn2 MF TL)", 1, "unknown name"),
-])
+@pytest.mark.parametrize(
+    "text, offset, reason",
+    [
+        ("FOO", 0, "unknown name"),
+        ("(PROGN2 MF XX)", 11, "unknown name"),
+        ("(MF)", 1, "terminal MF"),
+        ("(PROGN2 MF)", 10, "takes 2 arguments, got 1"),
+        ("(IFLTE S00 SS MF)", 16, "takes 4 arguments, got 3"),
+        ("(PROGN2 MF TL TR)", 14, "got more"),
+        ("(IMEM2 S00 MF TL)", 7, "first argument of IMEM2"),
+        ("(IMEM2 (PROGN2 MF TL) MF TL)", 7, "first argument of IMEM2"),
+        ("(PROGN2 MF TL", 13, "missing ')'"),
+        ("", 0, "unexpected end"),
+        (")", 0, "unexpected ')'"),
+        ("MF TL", 3, "after the end"),
+        ("PROGN2", 0, "must be written"),
+        ("()", 1, "function name was expected"),
+        ("(progn2 MF TL)", 1, "unknown name"),
+    ],
+)
 def test_parse_errors_give_offset_and_reason(text, offset, reason):
     """Each parse error names the 0-based offset of the first offending character and why."""
     with pytest.raises(ProgramError) as info:
@@ -106,13 +112,16 @@ def test_full_depth_4_ifelte_tree_has_341_nodes():
     assert code.shape[0] == 341 and tree_depth(code) == 4
 
 
-@pytest.mark.parametrize("array, offset, reason", [
-    ([], 0, "non-empty"),
-    ([99], 0, "unknown opcode"),
-    ([OPCODE["PROGN2"], OPCODE["MF"]], 2, "incomplete"),
-    ([OPCODE["MF"], OPCODE["TL"]], 1, "extra nodes"),
-    ([IMEM2, OPCODE["S00"], OPCODE["MF"], OPCODE["TL"]], 1, "IMEM2"),
-])
+@pytest.mark.parametrize(
+    "array, offset, reason",
+    [
+        ([], 0, "non-empty"),
+        ([99], 0, "unknown opcode"),
+        ([OPCODE["PROGN2"], OPCODE["MF"]], 2, "incomplete"),
+        ([OPCODE["MF"], OPCODE["TL"]], 1, "extra nodes"),
+        ([IMEM2, OPCODE["S00"], OPCODE["MF"], OPCODE["TL"]], 1, "IMEM2"),
+    ],
+)
 def test_array_validation(array, offset, reason):
     """Arrays from the wire are checked: opcodes, arity, IMEM2 typing."""
     with pytest.raises(ProgramError) as info:

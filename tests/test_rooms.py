@@ -12,7 +12,6 @@ import pytest
 from common.errors import RoomError, RoomSetError
 from common.room import build_grid, load_room, parse_room
 from common.roomsets import expand, read_set, resolve_rooms, room_names, rooms_dir
-from common.settings import WorldSettings
 
 SQUARE = [[0, 0, 4, 0], [4, 0, 4, 4], [4, 4, 0, 4], [0, 4, 0, 0]]
 
@@ -29,21 +28,24 @@ def write(tmp_path, data, name="bad.json"):
     return path
 
 
-@pytest.mark.parametrize("data, fault", [
-    ({"walls": SQUARE, "start": {"x": 1.25, "y": 1.25, "heading": 0}}, "missing key 'name'"),
-    (room(colour="red"), "unknown key 'colour'"),
-    (room(name=3), "name must be a string"),
-    (room(walls=[]), "no walls"),
-    (room(walls=[[0, 0, 4]] + SQUARE[1:]), "wall 0 must be four numbers"),
-    (room(walls=[[0, 0, "4", 0]] + SQUARE[1:]), "wall 0 must be four numbers"),
-    (room(walls=SQUARE + [[1, 1, 1, 1]]), "wall 4 is degenerate"),
-    (room(start={"x": 1.25, "y": 1.25}), "start: missing key 'heading'"),
-    (room(start={"x": 1.25, "y": 1.25, "heading": 0, "z": 1}), "start: unknown key 'z'"),
-    (room(start={"x": 1.25, "y": 1.25, "heading": 1.0}), "integer 0..11"),
-    (room(start={"x": 1.25, "y": 1.25, "heading": 12}), "in 0..11"),
-    (room(start={"x": 1.25, "y": 1.25, "heading": True}), "integer"),
-    (room(start={"x": "a", "y": 1.25, "heading": 0}), "start.x must be a finite number"),
-])
+@pytest.mark.parametrize(
+    "data, fault",
+    [
+        ({"walls": SQUARE, "start": {"x": 1.25, "y": 1.25, "heading": 0}}, "missing key 'name'"),
+        (room(colour="red"), "unknown key 'colour'"),
+        (room(name=3), "name must be a string"),
+        (room(walls=[]), "no walls"),
+        (room(walls=[[0, 0, 4]] + SQUARE[1:]), "wall 0 must be four numbers"),
+        (room(walls=[[0, 0, "4", 0]] + SQUARE[1:]), "wall 0 must be four numbers"),
+        (room(walls=SQUARE + [[1, 1, 1, 1]]), "wall 4 is degenerate"),
+        (room(start={"x": 1.25, "y": 1.25}), "start: missing key 'heading'"),
+        (room(start={"x": 1.25, "y": 1.25, "heading": 0, "z": 1}), "start: unknown key 'z'"),
+        (room(start={"x": 1.25, "y": 1.25, "heading": 1.0}), "integer 0..11"),
+        (room(start={"x": 1.25, "y": 1.25, "heading": 12}), "in 0..11"),
+        (room(start={"x": 1.25, "y": 1.25, "heading": True}), "integer"),
+        (room(start={"x": "a", "y": 1.25, "heading": 0}), "start.x must be a finite number"),
+    ],
+)
 def test_structural_errors_name_file_and_fault(tmp_path, data, fault):
     """Each structural fault is reported with the file's path and what is wrong."""
     path = write(tmp_path, data)
@@ -68,13 +70,18 @@ def test_not_json_and_missing_file(tmp_path):
         load_room(tmp_path / "none.json")
 
 
-@pytest.mark.parametrize("data, fault", [
-    (room(start={"x": 0.1, "y": 1.25, "heading": 0}), "less than r"),
-    (room(walls=SQUARE + [[1.4, 0.5, 1.4, 3.5]], start={"x": 1.0, "y": 1.25, "heading": 0}),
-     "not free"),
-    (room(start={"x": 9.0, "y": 9.0, "heading": 0}), "outside"),
-    (room(walls=SQUARE[:3] + [[0, 4, 0, 2.2], [0, 1.8, 0, 0]]), "open room"),
-])
+@pytest.mark.parametrize(
+    "data, fault",
+    [
+        (room(start={"x": 0.1, "y": 1.25, "heading": 0}), "less than r"),
+        (
+            room(walls=SQUARE + [[1.4, 0.5, 1.4, 3.5]], start={"x": 1.0, "y": 1.25, "heading": 0}),
+            "not free",
+        ),
+        (room(start={"x": 9.0, "y": 9.0, "heading": 0}), "outside"),
+        (room(walls=SQUARE[:3] + [[0, 4, 0, 2.2], [0, 1.8, 0, 0]]), "open room"),
+    ],
+)
 def test_world_errors(data, fault):
     """Start too close, start cell not free, start outside, and open rooms are refused."""
     with pytest.raises(RoomError, match=fault):
@@ -85,8 +92,11 @@ def test_room_without_targets_is_refused(monkeypatch):
     """A room with no targets for the behaviour asked for is an error naming the room."""
     from common import behaviours
 
-    monkeypatch.setitem(behaviours._REGISTRY, "nothing",
-                        behaviours.Behaviour("nothing", lambda g: g.reachable & False, "none"))
+    monkeypatch.setitem(
+        behaviours._REGISTRY,
+        "nothing",
+        behaviours.Behaviour("nothing", lambda g: g.reachable & False, "none"),
+    )
     monkeypatch.setitem(behaviours._ALIASES, "nothing", "nothing")
     grid = build_grid(parse_room(room(), "r.json"))
     with pytest.raises(RoomError, match="r.json: no targets for behaviour 'nothing'"):
@@ -141,7 +151,7 @@ def test_bundled_rooms_are_valid_and_varied():
         grid = build_grid(r)
         assert grid.targets("wall").any() and grid.targets("coverage").any()
         xmin, ymin, xmax, ymax = r.bounds
-        on_edge = lambda x, y: x in (xmin, xmax) or y in (ymin, ymax)  # noqa: E731
+        edge_x, edge_y = (xmin, xmax), (ymin, ymax)
         endpoints = {}
         for x1, y1, x2, y2 in r.walls.tolist():
             endpoints.setdefault((x1, y1), []).append((x2, y2))
@@ -160,7 +170,7 @@ def test_bundled_rooms_are_valid_and_varied():
                 comp.append(p)
                 stack.extend(endpoints[p])
             comps.append(comp)
-        if any(not any(on_edge(*p) for p in comp) for comp in comps):
+        if any(not any(x in edge_x or y in edge_y for x, y in comp) for comp in comps):
             free_standing += 1
     assert free_standing >= 15
 
@@ -175,8 +185,12 @@ def test_room_sets():
 
 def test_generator_reproduces_the_bundled_files():
     """Regenerating the rooms gives byte-identical files (`python -m rooms.generate --check`)."""
-    proc = subprocess.run([sys.executable, "-m", "rooms.generate", "--check", "--quiet"],
-                          capture_output=True, text=True, cwd=rooms_dir().parent)
+    proc = subprocess.run(
+        [sys.executable, "-m", "rooms.generate", "--check", "--quiet"],
+        capture_output=True,
+        text=True,
+        cwd=rooms_dir().parent,
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr
 
 

@@ -1,0 +1,1 @@
+"""Benchmarks: speed figures printed by `make bench`, never asserted in tests."""
