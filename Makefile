@@ -18,7 +18,7 @@ install: $(STAMP)
 
 ## run: evolve on the learning rooms with small defaults; prints the best program and its picture
 run: $(STAMP)
-	$(BIN)/islandgp evolve --rooms learning --behaviour wall --population 200 --generations 25 \
+	$(BIN)/islandgp evolve --rooms learning --behaviour wall --population 300 --generations 40 \
 		--seed 1 --out runs/make-run
 
 ## test: the whole test suite (fast pass, then the evaluator tests with NUMBA_DISABLE_JIT=1)

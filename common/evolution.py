@@ -22,6 +22,7 @@ import numpy as np
 from common import operators
 from common.evaluator import Evaluator, rank_order
 from common.messages import MessageError, decode_checkpoint, encode_checkpoint
+from common.migration import REPLACEMENTS, SELECTIONS, migration_rng
 from common.program import check_program, to_text
 from common.room import RoomGrid
 from common.settings import RunSettings
@@ -149,39 +150,61 @@ class Evolution:
 
     # --- migration hooks ------------------------------------------------------------------
 
-    def emigrants(self, state: IslandState, k: int) -> list[tuple[np.ndarray, float, int]]:
-        """The best k programs with their scores and steps (best first)."""
-        order = rank_order(state.scores, state.steps)[:k]
+    def emigrants(
+        self, state: IslandState, k: int, selection: str = "best"
+    ) -> list[tuple[np.ndarray, float, int]]:
+        """k programs chosen by an emigrant selection policy, with their scores and steps."""
+        k = max(0, min(k, len(state.population)))
+        rng = migration_rng(state.seed, state.island, state.generation, 1)
+        idx = SELECTIONS[selection](rng, state.scores, state.steps, k, self.settings.gp.tournament)
         return [
-            (state.population[i].copy(), float(state.scores[i]), int(state.steps[i])) for i in order
+            (state.population[i].copy(), float(state.scores[i]), int(state.steps[i])) for i in idx
         ]
 
-    def immigrate(self, state: IslandState, programs: list[np.ndarray]) -> IslandState:
-        """Put programs in, replacing the worst (they are validated and evaluated here)."""
+    def immigrate(
+        self,
+        state: IslandState,
+        programs: list[np.ndarray],
+        scores: list[float] | None = None,
+        steps: list[int] | None = None,
+        replacement: str = "worst",
+    ) -> IslandState:
+        """Put programs in, replacing programs chosen by a replacement policy (never the
+        elites). Programs are validated; without trusted scores they are evaluated here."""
         if not programs:
             return state
         gp = self.settings.gp
-        programs = [check_program(p, max_depth=gp.max_depth) for p in programs]
+        programs = [
+            check_program(p, functions=gp.functions, max_depth=gp.max_depth) for p in programs
+        ]
         n = len(state.population)
         k = min(len(programs), n - gp.elitism)
         if k <= 0:
             return state
-        scores_in, steps_in, counts = self.evaluator.fitness(programs[:k])
-        worst = rank_order(state.scores, state.steps)[::-1][:k]
+        evaluated = 0
+        if scores is None or steps is None:
+            scores_in, steps_in, counts = self.evaluator.fitness(programs[:k])
+            evaluated = counts["evaluated"]
+        else:
+            scores_in, steps_in = list(scores[:k]), list(steps[:k])
+        rng = migration_rng(state.seed, state.island, state.generation, 2)
+        slots = REPLACEMENTS[replacement](
+            rng, state.scores, state.steps, k, gp.elitism, gp.tournament
+        )
         population = list(state.population)
-        scores = state.scores.copy()
-        steps = state.steps.copy()
-        for j, i in enumerate(worst):
+        new_scores = state.scores.copy()
+        new_steps = state.steps.copy()
+        for j, i in enumerate(slots):
             population[i] = programs[j]
-            scores[i] = scores_in[j]
-            steps[i] = steps_in[j]
+            new_scores[i] = scores_in[j]
+            new_steps[i] = steps_in[j]
         return IslandState(
             state.generation,
             population,
-            scores,
-            steps,
+            new_scores,
+            new_steps,
             _copy_rng(state.rng),
-            state.evaluations + counts["evaluated"],
+            state.evaluations + evaluated,
             state.seed,
             state.island,
         )

@@ -95,3 +95,22 @@ def render_convergence(history: Sequence[dict], out: str | Path, title: str = ""
     if title:
         a1.set_title(title, fontsize=10)
     return _save(fig, out)
+
+
+def render_islands(histories: dict[int, Sequence[dict]], out: str | Path) -> Path:
+    """Best score and best steps per island over generations."""
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    for island, hist in sorted(histories.items()):
+        if not hist:
+            continue
+        gens = [h["generation"] for h in hist]
+        a1.plot(gens, [h["best_score"] for h in hist], label=f"island {island}")
+        a2.plot(gens, [h["best_steps"] for h in hist])
+    a1.set_ylabel("best score")
+    a1.set_ylim(0, 102)
+    a1.legend(fontsize=7, ncol=2)
+    a1.grid(alpha=0.3)
+    a2.set_ylabel("steps of the best")
+    a2.set_xlabel("generation")
+    a2.grid(alpha=0.3)
+    return _save(fig, out)

@@ -158,3 +158,91 @@ def parse_settings(model: type[FrozenModel], data: dict) -> FrozenModel:
         return model.model_validate(data)
     except ValidationError as exc:
         raise SettingsError(one_line(exc)) from None
+
+
+# --- islands and jobs -----------------------------------------------------------------------
+
+TopologyName = Literal["fully_connected", "ring", "random_k"]
+SelectionName = Literal["best", "tournament", "random"]
+ReplacementName = Literal["worst", "random", "tournament_worst"]
+
+
+class MigrationSettings(FrozenModel):
+    """How islands exchange programs (spec: every 5 generations, 10%, fully connected)."""
+
+    interval: int = Field(5, ge=1, description="generations between migration points")
+    fraction: float = Field(0.1, gt=0, le=0.5, description="share of the island that emigrates")
+    count: int | None = Field(
+        None, ge=1, description="number of emigrants (overrides fraction when set)"
+    )
+    topology: TopologyName = Field("fully_connected", description="who accepts whose migrants")
+    k: int = Field(2, ge=1, description="random_k: senders each island accepts")
+    selection: SelectionName = Field("best", description="which programs emigrate")
+    replacement: ReplacementName = Field("worst", description="which programs immigrants replace")
+    mode: Literal["async", "sync"] = Field(
+        "async", description="async never waits; sync waits for every neighbour's batch"
+    )
+    sync_timeout: float = Field(60.0, gt=0, description="sync: seconds to wait per point")
+
+    def emigrant_count(self, population: int) -> int:
+        if self.count is not None:
+            return min(self.count, population - 1)
+        return max(1, round(self.fraction * population))
+
+
+class JobSpec(RunSettings):
+    """A whole island-model job: what REST, `islandgp island --job-file` and experiments take.
+
+    `population` is per island; `seed` is the job seed (island i draws from (seed, i)).
+    """
+
+    name: str | None = Field(None, max_length=100, description="optional label")
+    islands: int = Field(5, ge=1, le=256, description="number of islands")
+    population: int = Field(400, ge=2, le=1_000_000, description="programs per island")
+    migration: MigrationSettings = Field(default_factory=MigrationSettings)
+    checkpoint_every: int = Field(5, ge=1, description="generations between checkpoints")
+
+    def run_settings(self) -> RunSettings:
+        """The settings of one island's population (what its checkpoints record)."""
+        return RunSettings(**{k: getattr(self, k) for k in RunSettings.model_fields})
+
+    def job_id(self) -> str:
+        """A stable id derived from the spec: islands started from one file agree on it."""
+        blob = json.dumps(self.model_dump(mode="json"), sort_keys=True)
+        return "j" + hashlib.sha256(blob.encode()).hexdigest()[:12]
+
+
+class ZenohSettings(FrozenModel):
+    """How a process joins the Zenoh network (one helper turns this into a zenoh.Config)."""
+
+    mode: Literal["peer", "client", "router"] = Field("peer")
+    connect: list[str] = Field(default_factory=list, description="endpoints to connect to")
+    listen: list[str] = Field(default_factory=list, description="endpoints to listen on")
+    multicast: bool = Field(False, description="multicast scouting (off unless asked for)")
+    tls_root_ca: str | None = Field(None, description="CA certificate file (TLS)")
+    tls_certificate: str | None = Field(None, description="own certificate (TLS listen / mTLS)")
+    tls_private_key: str | None = Field(None, description="own private key (TLS listen / mTLS)")
+    tls_mtls: bool = Field(False, description="require client certificates (mTLS)")
+    user: str | None = Field(None, description="user/password authentication: user")
+    password: str | None = Field(None, description="user/password authentication: password")
+    credentials_file: str | None = Field(
+        None, description="router side: file of user:password lines"
+    )
+    lease_ms: int = Field(3000, ge=500, description="link lease: how fast a frozen peer is lost")
+
+    @field_validator("connect", "listen")
+    @classmethod
+    def _endpoints(cls, value: list[str]) -> list[str]:
+        for ep in value:
+            proto, sep, rest = ep.partition("/")
+            if not sep or proto not in ("tcp", "udp", "tls", "quic", "unixsock-stream", "ws"):
+                raise ValueError(f"endpoint {ep!r} must look like tcp/HOST:PORT or tls/HOST:PORT")
+        return value
+
+    @model_validator(mode="after")
+    def _auth_pairs(self) -> ZenohSettings:
+        if (self.user is None) != (self.password is None):
+            raise ValueError("user and password must be given together")
+        if self.mode == "client" and not self.connect:
+            raise ValueError("client mode needs at least one connect endpoint")
+        return self

@@ -72,6 +72,113 @@ def _canonical_behaviour(name: str) -> str:
         ) from None
 
 
+def add_zenoh_args(p: argparse.ArgumentParser, default_mode: str | None = None) -> None:
+    """Flags that say how a process joins the Zenoh network (see README: Connecting)."""
+    p.add_argument(
+        "--connect",
+        action="append",
+        default=None,
+        help="Zenoh endpoint to connect to, e.g. tcp/HOST:7447 (repeatable)",
+    )
+    p.add_argument(
+        "--listen",
+        action="append",
+        default=None,
+        help="Zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7448 (repeatable)",
+    )
+    p.add_argument(
+        "--mode",
+        choices=["peer", "client", "router"],
+        default=_env_default("mode", default_mode),
+        help="Zenoh mode (default: client with --connect only, else peer)",
+    )
+    p.add_argument("--multicast", action="store_true", help="enable multicast scouting")
+    p.add_argument("--tls-root-ca", default=_env_default("tls_root_ca", None))
+    p.add_argument("--tls-cert", default=_env_default("tls_cert", None))
+    p.add_argument("--tls-key", default=_env_default("tls_key", None))
+    p.add_argument("--tls-mtls", action="store_true", help="mutual TLS")
+    p.add_argument("--user", default=_env_default("user", None), help="Zenoh user/password auth")
+    p.add_argument("--password", default=_env_default("password", None))
+    p.add_argument(
+        "--credentials-file",
+        default=_env_default("credentials_file", None),
+        help="router: file of user:password lines",
+    )
+
+
+def zenoh_settings(args):
+    from common.settings import ZenohSettings, parse_settings
+
+    def env_list(name):
+        raw = os.environ.get("ISLANDGP_" + name.upper())
+        return [x for x in raw.split(",") if x] if raw else []
+
+    connect = args.connect or env_list("connect")
+    listen = args.listen or env_list("listen")
+    mode = args.mode or ("client" if connect and not listen else "peer")
+    return parse_settings(
+        ZenohSettings,
+        {
+            "mode": mode,
+            "connect": connect,
+            "listen": listen,
+            "multicast": bool(args.multicast),
+            "tls_root_ca": args.tls_root_ca,
+            "tls_certificate": args.tls_cert,
+            "tls_private_key": args.tls_key,
+            "tls_mtls": bool(args.tls_mtls),
+            "user": args.user,
+            "password": args.password,
+            "credentials_file": args.credentials_file,
+        },
+    )
+
+
+def load_job_file(path: str):
+    from common.settings import JobSpec, parse_settings
+
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise SettingsError(f"{path}: cannot read: {exc.strerror}") from None
+    except json.JSONDecodeError as exc:
+        raise SettingsError(f"{path}: not valid JSON: {exc.msg} at line {exc.lineno}") from None
+    if not isinstance(data, dict):
+        raise SettingsError(f"{path}: a job spec must be a JSON object")
+    try:
+        return parse_settings(JobSpec, data)
+    except SettingsError as exc:
+        raise SettingsError(f"{path}: {exc}") from None
+
+
+def cmd_island(args) -> int:
+    from island.process import run_island_process
+
+    spec = load_job_file(args.job_file)
+    if not 0 <= args.island < spec.islands:
+        raise SettingsError(f"--island {args.island} is outside 0..{spec.islands - 1}")
+    resume = None
+    if args.resume:
+        try:
+            resume = Path(args.resume).read_bytes()
+        except OSError as exc:
+            raise SettingsError(f"--resume {args.resume}: {exc.strerror}") from None
+    summary = run_island_process(
+        spec,
+        args.island,
+        zenoh_settings(args),
+        job=args.job,
+        resume=resume,
+        out=Path(args.out) if args.out else None,
+    )
+    print(
+        f"island {args.island} {summary['state']} at generation {summary['generation']}: "
+        f"best {summary['best_score']:.2f} ({summary['best_steps']} steps), "
+        f"migrants in {summary['migrants_in']} out {summary['migrants_out']}"
+    )
+    return 0 if summary["state"] == "finished" else 3
+
+
 # --- evolve ---------------------------------------------------------------------------------
 
 
@@ -108,6 +215,8 @@ def cmd_evolve(args) -> int:
         settings.rooms, settings.behaviour, settings.world.model_dump(mode="json")
     )
     out = Path(args.out)
+    if args.islands > 1:
+        return _evolve_islands(args, settings, out)
     out.mkdir(parents=True, exist_ok=True)
     run_folder.write_settings(out, settings, grids, {"command": "evolve"})
     engine = Evolution(settings, grids)
@@ -150,6 +259,47 @@ def cmd_evolve(args) -> int:
     print(f"run folder: {out}")
     print(f"path pictures: {pictures[0].parent}/ ({len(pictures)} rooms, e.g. {pictures[0]})")
     print(f"convergence plot: {out / 'convergence.png'}")
+    return 0
+
+
+def _evolve_islands(args, settings, out: Path) -> int:
+    from common.settings import JobSpec, parse_settings
+    from island.archipelago import run_local
+
+    migration = {
+        "interval": args.interval,
+        "topology": args.topology,
+        "mode": args.mode_migration,
+        "selection": args.selection,
+        "replacement": args.replacement,
+    }
+    if args.fraction is not None:
+        migration["fraction"] = args.fraction
+    spec = parse_settings(
+        JobSpec,
+        {**settings.model_dump(mode="json"), "islands": args.islands, "migration": migration},
+    )
+    summary = run_local(spec, out, quiet=args.quiet)
+    best = summary["best"]
+    if best is None:
+        raise SettingsError("no island reported any generation (see the logs/ folder)")
+    island, text, score, steps = best
+    lost = [i for i, st in summary["statuses"].items() if st != "finished"]
+    print(
+        f"best program over {spec.islands} islands (island {island}, score {score:.2f}, "
+        f"steps {steps}):"
+    )
+    print(text)
+    print(f"run folder: {out}  (job {summary['job']})")
+    if summary["pictures"]:
+        print(
+            f"path pictures: {summary['pictures'][0].parent}/ ({len(summary['pictures'])} rooms,"
+            f" e.g. {summary['pictures'][0]})"
+        )
+    print(f"migration log: {out / 'migrations.jsonl'}")
+    if lost:
+        print(f"islands that did not finish: {lost} (see {out / 'logs'})")
+        return 3
     return 0
 
 
@@ -313,8 +463,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=_env_default("out", "runs/evolve"), help="run folder")
     p.add_argument("--threads", type=int, default=None, help="evaluator threads (default: all)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--islands",
+        type=int,
+        default=int(_env_default("islands", 1)),
+        help="island processes on this machine (population is per island)",
+    )
+    p.add_argument("--interval", type=int, default=5, help="generations between migrations")
+    p.add_argument("--fraction", type=float, default=None, help="share that emigrates (0.1)")
+    p.add_argument(
+        "--topology", default="fully_connected", help="fully_connected, ring or random_k"
+    )
+    p.add_argument("--migration-mode", dest="mode_migration", default="async", help="async or sync")
+    p.add_argument("--selection", default="best", help="emigrants: best, tournament, random")
+    p.add_argument(
+        "--replacement", default="worst", help="immigrants replace: worst, random, tournament_worst"
+    )
     _add_world(p)
     p.set_defaults(func=cmd_evolve)
+
+    p = sub.add_parser("island", help="run one island of a job (started by hand anywhere)")
+    p.add_argument("--job-file", required=True, help="the job spec (JSON, as POST /api/v1/jobs)")
+    p.add_argument("--island", type=int, required=True, help="island index 0..islands-1")
+    p.add_argument("--job", default=None, help="job id (default: derived from the spec)")
+    p.add_argument("--resume", default=None, help="checkpoint file to resume from")
+    p.add_argument("--out", default=None, help="folder for this island's history and checkpoint")
+    add_zenoh_args(p)
+    p.set_defaults(func=cmd_island)
 
     p = sub.add_parser("eval", help="score programs on rooms")
     g = p.add_mutually_exclusive_group()

@@ -1,0 +1,413 @@
+"""One island of a job: evolve a population and exchange migrants over Zenoh.
+
+`IslandRunner.run()` does the whole life of an island on an open Zenoh session:
+liveliness token `islandgp/J/islands/<i>`, status on change, a generation report on
+`islandgp/J/stats/<i>` every generation, a checkpoint on `islandgp/J/checkpoints/<i>`
+every K generations, emigrants on `islandgp/J/migrants/<i>` at every migration point,
+and immigrants from `islandgp/J/migrants/*` through a bounded ring channel (a slow
+island drops stale batches instead of blocking anybody).
+
+Every incoming batch is checked (size, schema, version, job, sender, each program) and
+dropped and counted when it fails; nothing a peer sends can crash or corrupt an island.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+import zenoh
+
+from common.errors import ProgramError
+from common.evolution import Evolution, GenerationReport, IslandState
+from common.messages import (
+    CheckpointMessage,
+    GenerationMessage,
+    IslandStatus,
+    MessageError,
+    MigrantBatch,
+    MigrationRecord,
+)
+from common.migration import receivers, senders
+from common.program import check_program
+from common.room import RoomGrid
+from common.settings import JobSpec, evaluation_hash
+from island.zenoh_session import key
+
+MAX_BATCH_BYTES = 8 * 1024 * 1024
+MAX_PROGRAM_NODES = 100_000
+
+
+def settings_hash(spec: JobSpec, grids: list[RoomGrid]) -> str:
+    return evaluation_hash(spec.behaviour, [g.room.digest for g in grids], spec.world)
+
+
+def _reason(exc: MessageError) -> str:
+    text = str(exc)
+    if "exceeds the limit" in text:
+        return "oversized"
+    if "schema version" in text:
+        return "version"
+    if "not msgpack" in text or "must be a map" in text or "must be bytes" in text:
+        return "garbage"
+    return "schema"
+
+
+@dataclass
+class _Inbox:
+    """Valid batches waiting for a migration point, and what was refused."""
+
+    pending: list[MigrantBatch] = field(default_factory=list)
+    rejected: Counter = field(default_factory=Counter)
+    ignored: int = 0
+    dropped: int = 0
+    batches: int = 0
+    last_generation: dict[int, int] = field(default_factory=dict)
+
+
+class IslandRunner:
+    """Runs island `island` of job `job` on `session` until its last generation."""
+
+    def __init__(
+        self,
+        spec: JobSpec,
+        island: int,
+        session: zenoh.Session,
+        job: str,
+        grids: list[RoomGrid],
+        *,
+        resume: bytes | None = None,
+        worker: str | None = None,
+        stop: threading.Event | None = None,
+        evolution: Evolution | None = None,
+        ring_size: int | None = None,
+        clock=time.time,
+    ):
+        if not 0 <= island < spec.islands:
+            raise ValueError(f"island {island} is outside 0..{spec.islands - 1}")
+        self.spec = spec
+        self.island = island
+        self.session = session
+        self.job = job
+        self.grids = grids
+        self.resume = resume
+        self.worker = worker
+        self.stop = stop or threading.Event()
+        self.clock = clock
+        self.engine = evolution or Evolution(spec.run_settings(), grids)
+        m = spec.migration
+        self.accepts = senders(m.topology, island, spec.islands, m.k, spec.seed)
+        self.sends_to = receivers(m.topology, island, spec.islands, m.k, spec.seed)
+        self.hash = settings_hash(spec, grids)
+        self.emigrant_count = m.emigrant_count(spec.population)
+        self.ring_size = ring_size or max(16, 4 * spec.islands)
+        self.inbox = _Inbox()
+        self.migrants_in = 0
+        self.migrants_out = 0
+        self.sync_timeouts = 0
+        self.history: list[dict] = []
+
+    # --- zenoh plumbing --------------------------------------------------------------------
+
+    def _declare(self) -> None:
+        s = self.session
+        block = zenoh.CongestionControl.BLOCK
+        mig_cc = block if self.spec.migration.mode == "sync" else zenoh.CongestionControl.DROP
+        self.pub_migrants = s.declare_publisher(
+            key(self.job, "migrants", self.island), congestion_control=mig_cc
+        )
+        self.pub_stats = s.declare_publisher(
+            key(self.job, "stats", self.island), congestion_control=block
+        )
+        self.pub_status = s.declare_publisher(
+            key(self.job, "status", self.island), congestion_control=block
+        )
+        self.pub_checkpoint = s.declare_publisher(
+            key(self.job, "checkpoints", self.island), congestion_control=block
+        )
+        self.sub = s.declare_subscriber(
+            key(self.job, "migrants", "*"), zenoh.handlers.RingChannel(self.ring_size)
+        )
+        self.token = s.liveliness().declare_token(key(self.job, "islands", self.island))
+
+    def _undeclare(self) -> None:
+        for name in ("token", "sub", "pub_migrants", "pub_stats", "pub_status", "pub_checkpoint"):
+            obj = getattr(self, name, None)
+            if obj is not None:
+                try:
+                    obj.undeclare()
+                except Exception:  # the session may already be closed
+                    pass
+
+    def _status(
+        self,
+        state: str,
+        generation: int = -1,
+        error: str | None = None,
+        best: IslandState | None = None,
+    ) -> None:
+        extra = {}
+        if best is not None:
+            i = best.best_index()
+            from common.program import to_text
+
+            extra = {
+                "best_program": to_text(best.population[i]),
+                "best_score": float(best.scores[i]),
+                "best_steps": int(best.steps[i]),
+            }
+        msg = IslandStatus(
+            job=self.job,
+            island=self.island,
+            state=state,
+            generation=generation,
+            error=error,
+            worker=self.worker,
+            at=self.clock(),
+            **extra,
+        )
+        self.pub_status.put(msg.encode())
+
+    def _report(self, report: GenerationReport, applied: list[MigrationRecord]) -> None:
+        d = report.to_dict()
+        msg = GenerationMessage(
+            job=self.job,
+            island=self.island,
+            migrants_in=self.migrants_in,
+            migrants_out=self.migrants_out,
+            batches_in=self.inbox.batches,
+            dropped=self.inbox.dropped,
+            rejected=dict(self.inbox.rejected),
+            applied=applied,
+            worker=self.worker,
+            sent_at=self.clock(),
+            **d,
+        )
+        self.history.append(msg.model_dump())
+        self.pub_stats.put(msg.encode())
+
+    def _checkpoint(self, state: IslandState) -> None:
+        blob = self.engine.checkpoint(state)
+        msg = CheckpointMessage(
+            job=self.job, island=self.island, generation=state.generation, state=blob
+        )
+        self.pub_checkpoint.put(msg.encode())
+
+    # --- incoming batches ------------------------------------------------------------------
+
+    def _accept(self, sample) -> None:
+        """Validate one sample; keep it in the inbox or count why it was refused."""
+        inbox = self.inbox
+        payload = sample.payload.to_bytes()
+        if len(payload) > MAX_BATCH_BYTES:
+            inbox.rejected["oversized"] += 1
+            return
+        try:
+            batch = MigrantBatch.decode(payload, MAX_BATCH_BYTES)
+        except MessageError as exc:
+            inbox.rejected[_reason(exc)] += 1
+            return
+        if batch.job != self.job:
+            inbox.rejected["job"] += 1
+            return
+        if str(sample.key_expr).rsplit("/", 1)[-1] != str(batch.source) or not (
+            0 <= batch.source < self.spec.islands
+        ):
+            inbox.rejected["source"] += 1
+            return
+        if batch.source == self.island:
+            return  # our own batch, seen through a shared session
+        if batch.source not in self.accepts:
+            inbox.ignored += 1
+            return
+        n = len(batch.programs)
+        if n == 0 or n != len(batch.scores) or n != len(batch.steps) or n > self.spec.population:
+            inbox.rejected["schema"] += 1
+            return
+        gp = self.spec.gp
+        try:
+            for blob in batch.programs:
+                check_program(
+                    np.frombuffer(blob, dtype=np.int8),
+                    functions=gp.functions,
+                    max_depth=gp.max_depth,
+                    max_nodes=MAX_PROGRAM_NODES,
+                )
+        except ProgramError:
+            inbox.rejected["program"] += 1
+            return
+        last = inbox.last_generation.get(batch.source)
+        interval = self.spec.migration.interval
+        if last is not None:
+            if batch.generation <= last:
+                inbox.rejected["stale"] += 1
+                return
+            inbox.dropped += max(0, (batch.generation - last) // interval - 1)
+        inbox.last_generation[batch.source] = batch.generation
+        inbox.batches += 1
+        inbox.pending.append(batch)
+
+    def _drain(self) -> None:
+        while True:
+            try:
+                sample = self.sub.try_recv()
+            except zenoh.ZError:
+                return
+            if sample is None:
+                return
+            try:
+                self._accept(sample)
+            except Exception:  # never let a peer's bytes crash the island
+                self.inbox.rejected["error"] += 1
+
+    def _collect(self, generation: int) -> list[MigrantBatch]:
+        """The batches to apply at this migration point."""
+        self._drain()
+        if self.spec.migration.mode == "async":
+            batches, self.inbox.pending = self.inbox.pending, []
+            return batches
+        deadline = time.monotonic() + self.spec.migration.sync_timeout
+        while True:
+            have = {b.source for b in self.inbox.pending if b.generation == generation}
+            if self.accepts <= have or self.stop.is_set():
+                break
+            if time.monotonic() > deadline:
+                self.sync_timeouts += 1
+                self.inbox.rejected["sync_timeout"] += 1
+                break
+            time.sleep(0.001)
+            self._drain()
+        now = [b for b in self.inbox.pending if b.generation == generation]
+        self.inbox.pending = [b for b in self.inbox.pending if b.generation > generation]
+        return sorted(now, key=lambda b: b.source)
+
+    def _migrate(self, state: IslandState) -> tuple[IslandState, list[MigrationRecord]]:
+        m = self.spec.migration
+        gen = state.generation
+        if self.sends_to:
+            out = self.engine.emigrants(state, self.emigrant_count, m.selection)
+            batch = MigrantBatch(
+                job=self.job,
+                source=self.island,
+                generation=gen,
+                sent_at=self.clock(),
+                settings_hash=self.hash,
+                programs=[p.tobytes() for p, _, _ in out],
+                scores=[s for _, s, _ in out],
+                steps=[st for _, _, st in out],
+            )
+            self.pub_migrants.put(batch.encode())
+            self.migrants_out += len(out)
+        batches = self._collect(gen)
+        if not batches:
+            return state, []
+        programs, scores, steps = [], [], []
+        for b in batches:
+            progs = [np.frombuffer(p, dtype=np.int8).copy() for p in b.programs]
+            if b.settings_hash == self.hash:
+                sc, st = list(b.scores), list(b.steps)
+            else:  # another world: never trust its scores
+                s_arr, st_arr, _ = self.engine.evaluator.fitness(progs)
+                sc, st = s_arr.tolist(), st_arr.tolist()
+            programs += progs
+            scores += sc
+            steps += st
+        state = self.engine.immigrate(state, programs, scores, steps, m.replacement)
+        applied_at = self.clock()
+        self.migrants_in += len(programs)
+        records = [
+            MigrationRecord(
+                generation=b.generation,
+                source=b.source,
+                destination=self.island,
+                count=len(b.programs),
+                sent_at=b.sent_at,
+                applied_at=applied_at,
+                applied_generation=gen,
+            )
+            for b in batches
+        ]
+        return state, records
+
+    # --- the life of an island -------------------------------------------------------------
+
+    def _wait_for_peers(self) -> None:
+        """Sync mode: start only when every island is present, so no batch is missed."""
+        deadline = time.monotonic() + self.spec.migration.sync_timeout
+        want = self.spec.islands
+        while time.monotonic() < deadline and not self.stop.is_set():
+            replies = self.session.liveliness().get(key(self.job, "islands", "*"), timeout=2)
+            alive = {str(r.ok.key_expr) for r in replies if r.ok is not None}
+            if len(alive) >= want:
+                return
+            time.sleep(0.05)
+
+    def run(self) -> dict:
+        self._declare()
+        state = None
+        try:
+            self._status("starting")
+            if self.resume is not None:
+                state = self.engine.restore(self.resume)
+                if state.island != self.island:
+                    raise MessageError(f"checkpoint is of island {state.island}, not {self.island}")
+                report = None
+            else:
+                state, report = self.engine.init(self.spec.seed, self.island)
+            if self.spec.migration.mode == "sync" and self.spec.islands > 1:
+                self._wait_for_peers()
+            self._status("running", state.generation)
+            if report is not None:
+                self._report(report, [])
+                if (
+                    self.spec.checkpoint_every
+                    and state.generation % self.spec.checkpoint_every == 0
+                ):
+                    self._checkpoint(state)
+            interval = self.spec.migration.interval
+            while state.generation < self.spec.generations:
+                if self.stop.is_set():
+                    self._status("cancelled", state.generation, best=state)
+                    return self._summary("cancelled", state)
+                state, report = self.engine.step(state)
+                applied: list[MigrationRecord] = []
+                if self.spec.islands > 1 and state.generation % interval == 0:
+                    state, applied = self._migrate(state)
+                self._report(report, applied)
+                g = state.generation
+                if g % self.spec.checkpoint_every == 0 or g == self.spec.generations:
+                    self._checkpoint(state)
+            self._drain()
+            self._status("finished", state.generation, best=state)
+            return self._summary("finished", state)
+        except BaseException as exc:
+            try:
+                self._status(
+                    "failed",
+                    state.generation if state else -1,
+                    error=f"{type(exc).__name__}: {exc}",
+                )
+            except Exception:
+                pass
+            raise
+        finally:
+            self._undeclare()
+
+    def _summary(self, how: str, state: IslandState) -> dict:
+        i = state.best_index()
+        return {
+            "state": how,
+            "island": self.island,
+            "generation": state.generation,
+            "best": state.population[i],
+            "best_score": float(state.scores[i]),
+            "best_steps": int(state.steps[i]),
+            "final_state": state,
+            "migrants_in": self.migrants_in,
+            "migrants_out": self.migrants_out,
+            "rejected": dict(self.inbox.rejected),
+            "dropped": self.inbox.dropped,
+        }
