@@ -16,6 +16,7 @@ position changes nothing). The plain-Python oracle in tests/ checks all of this.
 from __future__ import annotations
 
 import math
+import threading
 import time
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -40,6 +41,11 @@ from common.program import (
 from common.program import key as program_key
 from common.room import RoomGrid
 from common.settings import WorldSettings
+
+# One batch at a time per process: a batch already uses every core, and numba's
+# workqueue threading layer (the fallback when no OpenMP or TBB is found) must not be
+# entered from two threads at once.
+_BATCH_LOCK = threading.Lock()
 
 # Bits of the action memory, one per motor terminal.
 _ACTION_BIT = np.zeros(32, dtype=np.uint8)
@@ -524,29 +530,30 @@ class Evaluator:
         rm = self.rooms
         vstride = int(rm.coff[-1])
         visits = np.zeros(len(programs) * vstride if record_visits else 0, dtype=np.bool_)
-        visited, steps, nodes = _evaluate_batch(
-            code,
-            ends,
-            offs,
-            rm.walls,
-            rm.dens,
-            rm.wbox,
-            rm.woff,
-            rm.targets,
-            rm.coff,
-            rm.xmin,
-            rm.ymin,
-            rm.ncols,
-            rm.nrows,
-            rm.sx,
-            rm.sy,
-            rm.sh,
-            rm.ntargets,
-            *_world_args(self.world),
-            record_visits,
-            visits,
-            vstride,
-        )
+        with _BATCH_LOCK:
+            visited, steps, nodes = _evaluate_batch(
+                code,
+                ends,
+                offs,
+                rm.walls,
+                rm.dens,
+                rm.wbox,
+                rm.woff,
+                rm.targets,
+                rm.coff,
+                rm.xmin,
+                rm.ymin,
+                rm.ncols,
+                rm.nrows,
+                rm.sx,
+                rm.sy,
+                rm.sh,
+                rm.ntargets,
+                *_world_args(self.world),
+                record_visits,
+                visits,
+                vstride,
+            )
         score = 100.0 * visited.sum(axis=1) / self.total_targets
         masks = None
         if record_visits:

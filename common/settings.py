@@ -183,6 +183,9 @@ class MigrationSettings(FrozenModel):
         "async", description="async never waits; sync waits for every neighbour's batch"
     )
     sync_timeout: float = Field(60.0, gt=0, description="sync: seconds to wait per point")
+    start_timeout: float = Field(
+        30.0, ge=0, description="seconds an island waits at start for the others to be present"
+    )
 
     def emigrant_count(self, population: int) -> int:
         if self.count is not None:

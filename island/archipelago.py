@@ -22,6 +22,7 @@ from common.messages import (
     GenerationMessage,
     IslandStatus,
     MessageError,
+    MigrantBatch,
 )
 from common.settings import JobSpec, ZenohSettings
 from island.zenoh_session import key, open_session
@@ -52,7 +53,11 @@ class Archipelago:
         job: str | None = None,
         python: str = sys.executable,
         env: dict | None = None,
+        connect: list[str] | None = None,
+        watch_migrants: bool = False,
     ):
+        """`connect`: extra endpoints every process also connects to (a shared router);
+        `watch_migrants`: keep every batch and checkpoint seen (for tests and audits)."""
         self.spec = spec
         self.out = Path(out)
         self.job = job or spec.job_id()
@@ -66,6 +71,10 @@ class Archipelago:
         self.session = None
         self.subs: list = []
         self.started_at = 0.0
+        self.connect = list(connect or [])
+        self.watch_migrants = watch_migrants
+        self.batches: dict[tuple[int, int], MigrantBatch] = {}
+        self.all_checkpoints: dict[tuple[int, int], CheckpointMessage] = {}
 
     # --- start and stop -------------------------------------------------------------------
 
@@ -73,8 +82,11 @@ class Archipelago:
         n = self.spec.islands
         ports = free_ports(n + 1)
         ep = [f"tcp/127.0.0.1:{p}" for p in ports]
-        self.session = open_session(ZenohSettings(mode="peer", listen=[ep[0]]))
-        for kind in ("stats", "status", "checkpoints"):
+        self.session = open_session(
+            ZenohSettings(mode="peer", listen=[ep[0]], connect=self.connect)
+        )
+        kinds = ["stats", "status", "checkpoints"] + (["migrants"] if self.watch_migrants else [])
+        for kind in kinds:
             self.subs.append(
                 self.session.declare_subscriber(
                     key(self.job, kind, "*"),
@@ -104,6 +116,8 @@ class Archipelago:
                 "--connect",
                 ep[0],
             ]
+            for extra in self.connect:
+                args += ["--connect", extra]
             for j in range(i):
                 args += ["--connect", ep[j + 1]]
             log = open(self.out / "logs" / f"island-{i}.log", "w")  # noqa: SIM115
@@ -162,10 +176,15 @@ class Archipelago:
                 st = IslandStatus.decode(blob)
                 if st.job == self.job:
                     self.status[st.island] = st
-            else:
+            elif kind == "checkpoints":
                 cp = CheckpointMessage.decode(blob)
                 if cp.job == self.job:
                     self.checkpoints[cp.island] = cp
+                    if self.watch_migrants:
+                        self.all_checkpoints[(cp.island, cp.generation)] = cp
+            else:
+                b = MigrantBatch.decode(blob)
+                self.batches[(b.source, b.generation)] = b
         except MessageError:
             pass
 

@@ -335,8 +335,9 @@ class IslandRunner:
     # --- the life of an island -------------------------------------------------------------
 
     def _wait_for_peers(self) -> None:
-        """Sync mode: start only when every island is present, so no batch is missed."""
-        deadline = time.monotonic() + self.spec.migration.sync_timeout
+        """Start when every island is present (or after start_timeout), so that early
+        batches are not published to nobody."""
+        deadline = time.monotonic() + self.spec.migration.start_timeout
         want = self.spec.islands
         while time.monotonic() < deadline and not self.stop.is_set():
             replies = self.session.liveliness().get(key(self.job, "islands", "*"), timeout=2)
@@ -357,7 +358,7 @@ class IslandRunner:
                 report = None
             else:
                 state, report = self.engine.init(self.spec.seed, self.island)
-            if self.spec.migration.mode == "sync" and self.spec.islands > 1:
+            if self.spec.islands > 1:
                 self._wait_for_peers()
             self._status("running", state.generation)
             if report is not None:

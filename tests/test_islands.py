@@ -1,0 +1,286 @@
+"""Islands over real Zenoh on loopback: real island processes, real sessions, no mocks."""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+
+import msgpack
+import numpy as np
+import zenoh
+
+from common.program import parse
+from common.settings import JobSpec, ZenohSettings
+from island.archipelago import Archipelago, free_ports
+from island.zenoh_session import key, open_session
+
+ROOMS = "rect-01,doors-04"
+
+
+def spec(**kw) -> JobSpec:
+    base = {
+        "rooms": ROOMS,
+        "islands": 3,
+        "population": 30,
+        "generations": 10,
+        "seed": 4,
+        "checkpoint_every": 2,
+        "migration": {"interval": 2, "fraction": 0.1},
+    }
+    migration = {**base["migration"], **kw.pop("migration", {})}
+    return JobSpec(**{**base, **kw, "migration": migration})
+
+
+def run_job(tmp_path, s: JobSpec, name="run", timeout=180, **kw) -> Archipelago:
+    arch = Archipelago(s, tmp_path / name, watch_migrants=True, **kw)
+    try:
+        arch.start()
+        assert arch.wait(timeout=timeout), "the job did not finish in time"
+    finally:
+        arch.close()
+    return arch
+
+
+def records(arch: Archipelago) -> list[dict]:
+    return arch.migrations()
+
+
+def test_fully_connected_islands_hear_every_other_and_migrants_enter(tmp_path):
+    """Fully connected: each island applies batches from every other island, and the best
+    program of each applied batch is in the receiver's population right after that point."""
+    s = spec(islands=3, generations=10)
+    arch = run_job(tmp_path, s)
+    assert all(arch.status[i].state == "finished" for i in range(3))
+    rows = records(arch)
+    for d in range(3):
+        sources = {r["source"] for r in rows if r["destination"] == d}
+        assert sources == {0, 1, 2} - {d}
+    from common.messages import decode_checkpoint
+
+    checked = 0
+    for r in rows:
+        batch = arch.batches[(r["source"], r["generation"])]
+        assert r["count"] == len(batch.programs) == 3  # 10% of 30
+        cp = arch.all_checkpoints[(r["destination"], r["applied_generation"])]
+        population = {p.tobytes() for p in decode_checkpoint(cp.state)["population"]}
+        assert batch.programs[0] in population
+        checked += 1
+    assert checked >= 6
+
+
+def test_ring_islands_hear_only_their_neighbour(tmp_path):
+    """Ring topology: island d applies batches only from island d - 1 (mod n)."""
+    arch = run_job(tmp_path, spec(islands=4, migration={"topology": "ring"}))
+    rows = records(arch)
+    for d in range(4):
+        assert {r["source"] for r in rows if r["destination"] == d} == {(d - 1) % 4}
+
+
+def test_sync_mode_is_bit_identical(tmp_path):
+    """Synchronous mode: a seeded 3-island run gives identical results twice."""
+    s = spec(islands=3, generations=8, migration={"mode": "sync"})
+
+    def result(arch):
+        hist = {
+            i: [
+                {k: v for k, v in h.items() if k not in ("seconds", "sent_at")}
+                for h in arch.island_history(i)
+            ]
+            for i in range(3)
+        }
+        migs = [
+            {k: v for k, v in r.items() if k not in ("sent_at", "applied_at")}
+            for r in arch.migrations()
+        ]
+        return hist, migs, arch.best()
+
+    a = result(run_job(tmp_path, s, "a"))
+    b = result(run_job(tmp_path, s, "b"))
+    assert a == b
+    # every island got exactly one batch from each other island at each migration point
+    assert len(a[1]) == 3 * 2 * (8 // 2)
+
+
+def wait_for_generation(arch: Archipelago, island: int, generation: int, timeout=120):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        arch.poll(0.05)
+        last = arch.latest(island)
+        if last is not None and last.generation >= generation:
+            return
+    raise AssertionError(f"island {island} never reached generation {generation}")
+
+
+def test_stopped_island_does_not_stall_the_others(tmp_path):
+    """Asynchronous mode: with one island frozen by SIGSTOP the others still finish."""
+    s = spec(islands=3, generations=30, population=40)
+    arch = Archipelago(s, tmp_path / "run")
+    try:
+        arch.start()
+        wait_for_generation(arch, 2, 2)
+        os.kill(arch.procs[2].pid, signal.SIGSTOP)
+        frozen_at = arch.latest(2).generation
+        deadline = time.monotonic() + 120
+        while not all(arch._final_seen(i) for i in (0, 1)):
+            assert time.monotonic() < deadline, "islands 0 and 1 stalled"
+            arch.poll(0.1)
+        assert arch.latest(2).generation == frozen_at < 30
+        for i in (0, 1):
+            assert arch.status[i].state == "finished"
+            assert sorted(arch.reports[i]) == list(range(31))
+        os.kill(arch.procs[2].pid, signal.SIGCONT)
+        assert arch.wait(timeout=120)
+        assert arch.status[2].state == "finished"
+    finally:
+        os.kill(arch.procs[2].pid, signal.SIGCONT) if arch.procs[2].poll() is None else None
+        arch.close()
+
+
+def test_killed_island_does_not_stop_the_others(tmp_path):
+    """Asynchronous mode: after SIGKILL of one island the others finish every generation."""
+    s = spec(islands=3, generations=30, population=40)
+    arch = Archipelago(s, tmp_path / "run")
+    try:
+        arch.start()
+        wait_for_generation(arch, 1, 2)
+        arch.procs[1].kill()
+        assert arch.wait(timeout=120)
+    finally:
+        arch.close()
+    for i in (0, 2):
+        assert arch.status[i].state == "finished"
+        assert sorted(arch.reports[i]) == list(range(31))
+    assert arch.procs[1].returncode == -signal.SIGKILL
+    best = arch.best()
+    assert best is not None and best[0] in (0, 1, 2)
+
+
+def test_liveliness_token_vanishes_soon_after_sigkill(tmp_path):
+    """The island's liveliness token is deleted within a few seconds of SIGKILL."""
+    s = spec(islands=2, generations=200, population=40)
+    arch = Archipelago(s, tmp_path / "run")
+    events: list[tuple[str, str, float]] = []
+    try:
+        arch.start()
+        sub = arch.session.liveliness().declare_subscriber(
+            key(arch.job, "islands", "*"),
+            lambda smp: events.append((str(smp.key_expr), str(smp.kind), time.monotonic())),
+            history=True,
+        )
+        try:
+            wait_for_generation(arch, 0, 1)
+            deadline = time.monotonic() + 10
+            while not any(e[0].endswith("/0") and "PUT" in e[1] for e in events):
+                assert time.monotonic() < deadline
+                time.sleep(0.01)
+            killed = time.monotonic()
+            arch.procs[0].kill()
+            while not any(e[0].endswith("/0") and "DELETE" in e[1] for e in events):
+                assert time.monotonic() < killed + 10, "token still there 10 s after SIGKILL"
+                time.sleep(0.005)
+            gone = next(e[2] for e in events if e[0].endswith("/0") and "DELETE" in e[1])
+            print(f"liveliness DELETE seen {1000 * (gone - killed):.1f} ms after SIGKILL")
+            assert gone - killed < 5.0
+        finally:
+            sub.undeclare()
+    finally:
+        arch.close()
+
+
+def hostile_payloads(job: str, source: int) -> dict[str, tuple[str, bytes]]:
+    """(key suffix, payload) for each kind of bad batch, claiming to come from `source`."""
+    good = {
+        "job": job,
+        "source": source,
+        "generation": 2,
+        "sent_at": 0.0,
+        "settings_hash": "x",
+        "programs": [parse("MF").tobytes()],
+        "scores": [1.0],
+        "steps": [1],
+    }
+
+    def pack(**over):
+        return msgpack.packb({"v": 1, "type": "migrants", **good, **over}, use_bin_type=True)
+
+    return {
+        "garbage": (f"{source}", b"\xc1\xff not msgpack at all"),
+        "version": (f"{source}", msgpack.packb({"v": 99, "type": "migrants", **good})),
+        "oversized": (f"{source}", pack(programs=[b"\x0d" * 9_000_000], scores=[1.0], steps=[1])),
+        "program": (f"{source}", pack(programs=[bytes([20, 0, 13, 13])])),  # IMEM2 S00 MF MF
+        "job": (f"{source}", pack(job="another-job")),
+        "schema": (f"{source}", pack(scores="high")),
+        "source": ("evil", pack()),
+    }
+
+
+def test_hostile_batches_are_dropped_and_counted(tmp_path):
+    """Garbage bytes, a wrong version, an oversized batch, a batch with an invalid program
+    and a batch for another job are each dropped and counted; the islands finish normally."""
+    ports = free_ports(1)
+    router = f"tcp/127.0.0.1:{ports[0]}"
+    s = spec(islands=2, generations=40, population=40)
+    with open_session(ZenohSettings(mode="router", listen=[router])) as attacker:
+        arch = Archipelago(s, tmp_path / "run", connect=[router])
+        stop = threading.Event()
+        try:
+            arch.start()
+            bad = [p for src in (0, 1) for p in hostile_payloads(arch.job, src).values()]
+
+            def attack():
+                pubs = {}
+                while not stop.is_set():
+                    for suffix, payload in bad:
+                        if suffix not in pubs:
+                            pubs[suffix] = attacker.declare_publisher(
+                                key(arch.job, "migrants", suffix),
+                                congestion_control=zenoh.CongestionControl.BLOCK,
+                            )
+                        pubs[suffix].put(payload)
+                    time.sleep(0.05)
+                for p in pubs.values():
+                    p.undeclare()
+
+            thread = threading.Thread(target=attack)
+            thread.start()
+            try:
+                assert arch.wait(timeout=180)
+            finally:
+                stop.set()
+                thread.join()
+        finally:
+            arch.close()
+    for i in range(2):
+        assert arch.status[i].state == "finished"
+        assert sorted(arch.reports[i]) == list(range(41))
+        rejected = arch.latest(i).rejected
+        for reason in ("garbage", "version", "oversized", "program", "job", "schema", "source"):
+            assert rejected.get(reason, 0) >= 1, (i, reason, rejected)
+
+
+def test_two_jobs_on_one_network_do_not_mix(tmp_path):
+    """Two jobs at once on one Zenoh network exchange no migrants: each island gets
+    exactly its own job's batches and refuses nothing."""
+    ports = free_ports(1)
+    router = f"tcp/127.0.0.1:{ports[0]}"
+    a = spec(islands=2, generations=8, migration={"mode": "sync"})
+    b = spec(islands=2, generations=8, seed=5, migration={"mode": "sync"})
+    with open_session(ZenohSettings(mode="router", listen=[router])):
+        arch_a = Archipelago(a, tmp_path / "a", job="job-a", connect=[router], watch_migrants=True)
+        arch_b = Archipelago(b, tmp_path / "b", job="job-b", connect=[router], watch_migrants=True)
+        try:
+            arch_a.start()
+            arch_b.start()
+            assert arch_a.wait(timeout=180) and arch_b.wait(timeout=180)
+        finally:
+            arch_a.close()
+            arch_b.close()
+    for arch in (arch_a, arch_b):
+        for i in range(2):
+            last = arch.latest(i)
+            assert last.batches_in == 8 // 2 and last.migrants_in == 3 * (8 // 2)
+            assert last.rejected == {} and last.dropped == 0
+        assert {(r["source"], r["generation"]) for r in arch.migrations()} <= set(arch.batches)
+    assert np.all([b.job == "job-a" for b in arch_a.batches.values()])
