@@ -335,16 +335,25 @@ class IslandRunner:
     # --- the life of an island -------------------------------------------------------------
 
     def _wait_for_peers(self) -> None:
-        """Start when every island is present (or after start_timeout), so that early
-        batches are not published to nobody."""
-        deadline = time.monotonic() + self.spec.migration.start_timeout
-        want = self.spec.islands
-        while time.monotonic() < deadline and not self.stop.is_set():
-            replies = self.session.liveliness().get(key(self.job, "islands", "*"), timeout=2)
-            alive = {str(r.ok.key_expr) for r in replies if r.ok is not None}
-            if len(alive) >= want:
-                return
-            time.sleep(0.05)
+        """Start when every island has been present (or after start_timeout), so that
+        early batches are not published to nobody. An island that came and already
+        finished counts as present: the liveliness subscriber keeps what it saw."""
+        want = {key(self.job, "islands", i) for i in range(self.spec.islands)}
+        seen: set[str] = set()
+        sub = self.session.liveliness().declare_subscriber(
+            key(self.job, "islands", "*"), zenoh.handlers.RingChannel(1024), history=True
+        )
+        try:
+            deadline = time.monotonic() + self.spec.migration.start_timeout
+            while not self.stop.is_set():
+                while (sample := sub.try_recv()) is not None:
+                    if sample.kind == zenoh.SampleKind.PUT:
+                        seen.add(str(sample.key_expr))
+                if want <= seen or time.monotonic() > deadline:
+                    return
+                time.sleep(0.005)
+        finally:
+            sub.undeclare()
 
     def run(self) -> dict:
         self._declare()

@@ -1,0 +1,182 @@
+"""Every combination of topology, selection, replacement and mode, run for real.
+
+Islands run as threads of this process on one real Zenoh session (so 54 jobs fit in
+the test budget); each checks population size, score consistency and the migration
+log's invariants. Also here: scores from a batch with another settings hash are not
+trusted.
+"""
+
+from __future__ import annotations
+
+import itertools
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from common.evolution import Evolution
+from common.messages import MigrantBatch
+from common.migration import REPLACEMENTS, SELECTIONS, TOPOLOGIES, senders
+from common.program import parse, to_text
+from common.settings import JobSpec, ZenohSettings
+from island.process import load_grids
+from island.runner import IslandRunner, settings_hash
+from island.zenoh_session import key, open_session
+
+COMBOS = list(
+    itertools.product(
+        sorted(TOPOLOGIES), sorted(SELECTIONS), sorted(REPLACEMENTS), ("async", "sync")
+    )
+)
+
+
+@pytest.fixture(scope="module")
+def session():
+    with open_session(ZenohSettings(mode="peer", listen=["tcp/127.0.0.1:0"])) as s:
+        yield s
+
+
+@pytest.fixture(scope="module")
+def grids():
+    return load_grids(JobSpec(rooms="rect-01"))
+
+
+def run_threads(spec: JobSpec, session, grids, job: str) -> list[IslandRunner]:
+    runners = [IslandRunner(spec, i, session, job, grids) for i in range(spec.islands)]
+    results: dict[int, object] = {}
+
+    def go(r: IslandRunner):
+        try:
+            results[r.island] = r.run()
+        except BaseException as exc:  # reported below
+            results[r.island] = exc
+
+    threads = [threading.Thread(target=go, args=(r,)) for r in runners]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=120)
+    for r in runners:
+        res = results.get(r.island)
+        assert isinstance(res, dict) and res["state"] == "finished", res
+        r.summary = res
+    return runners
+
+
+def test_every_combination_keeps_its_invariants(session, grids):
+    """54 combinations: sizes stay, stored scores are true scores, and the migration log
+    only holds batches from accepted senders, at migration points, of the right size."""
+    assert len(COMBOS) == 3 * 3 * 3 * 2
+    applied_async = 0
+    for topology, selection, replacement, mode in COMBOS:
+        spec = JobSpec(
+            rooms="rect-01",
+            islands=3,
+            population=16,
+            generations=4,
+            seed=2,
+            migration={
+                "topology": topology,
+                "selection": selection,
+                "replacement": replacement,
+                "mode": mode,
+                "interval": 2,
+                "fraction": 0.2,
+                "k": 1,
+                "sync_timeout": 20,
+            },
+        )
+        job = f"torture-{topology}-{selection}-{replacement}-{mode}"
+        runners = run_threads(spec, session, grids, job)
+        applied_async += mode == "async" and any(r.migrants_in for r in runners)
+        k = spec.migration.emigrant_count(spec.population)
+        for r in runners:
+            state = r.summary["final_state"]
+            assert len(state.population) == spec.population, job
+            assert state.generation == spec.generations
+            scores, steps, _ = Evolution(spec.run_settings(), grids).evaluator.fitness(
+                state.population
+            )
+            assert np.array_equal(scores, state.scores), job
+            assert np.array_equal(steps, state.steps), job
+            accepted = senders(topology, r.island, 3, 1, spec.seed)
+            recs = [a for h in r.history for a in h["applied"]]
+            for rec in recs:
+                assert rec["destination"] == r.island
+                assert rec["source"] in accepted, (job, rec)
+                assert rec["count"] == k
+                assert rec["applied_generation"] % 2 == 0
+                assert rec["sent_at"] <= rec["applied_at"]
+            if mode == "sync":
+                for point in (2, 4):
+                    got = sorted(
+                        rec["source"] for rec in recs if rec["applied_generation"] == point
+                    )
+                    assert got == sorted(accepted), (job, point, got)
+                    assert all(rec["generation"] == rec["applied_generation"] for rec in recs)
+            assert r.summary["rejected"] == {}, job
+            assert sum(rec["count"] for rec in recs) == r.migrants_in
+    assert applied_async >= 5, "async runs should usually see some migrants"
+
+
+def test_scores_from_another_world_are_not_trusted(session, grids):
+    """A batch whose settings hash differs from the island's has its programs evaluated
+    again; with the same hash the batch's scores are taken as they are."""
+    spec = JobSpec(
+        rooms="rect-01",
+        islands=2,
+        population=20,
+        generations=2,
+        seed=3,
+        migration={"interval": 2, "start_timeout": 20},
+    )
+    real = Evolution(spec.run_settings(), grids).evaluator
+    texts = {
+        "other": "(PROGN2 MF (IFLTE S00 S03 TL TR))",
+        "same": "(PROGN2 MB (IFLTE S00 S03 TR TL))",
+    }
+    true_scores = {n: float(real.fitness([parse(t)])[0][0]) for n, t in texts.items()}
+    found = {}
+    for name, hash_ in (("other", "not-our-world"), ("same", settings_hash(spec, grids))):
+        job = f"trust-{name}"
+        batch = MigrantBatch(
+            job=job,
+            source=1,
+            generation=2,
+            sent_at=time.time(),
+            settings_hash=hash_,
+            programs=[parse(texts[name]).tobytes()],
+            scores=[99.5],
+            steps=[1],
+        )
+        pub = session.declare_publisher(key(job, "migrants", 1))
+        stop = threading.Event()
+
+        def spam(pub=pub, batch=batch, stop=stop):
+            while not stop.is_set():
+                pub.put(batch.encode())
+                time.sleep(0.01)
+
+        t = threading.Thread(target=spam)
+        t.start()
+        runner = IslandRunner(spec, 0, session, job, grids)
+        out = {}
+        island0 = threading.Thread(target=lambda r=runner, o=out: o.update(r.run()))
+        try:
+            island0.start()
+            time.sleep(0.3)  # island 0 is subscribed and waits for island 1 to be present
+            token = session.liveliness().declare_token(key(job, "islands", 1))
+            island0.join(timeout=60)
+            token.undeclare()
+        finally:
+            stop.set()
+            t.join()
+            pub.undeclare()
+        summary = out
+        state = summary["final_state"]
+        idx = [i for i, p in enumerate(state.population) if to_text(p) == texts[name]]
+        assert idx, f"{name}: the immigrant is not in the population"
+        found[name] = float(state.scores[idx[0]])
+    assert found["other"] == true_scores["other"] != 99.5
+    assert found["same"] == 99.5
