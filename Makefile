@@ -16,9 +16,9 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-## run: evolve on the learning rooms with small defaults; prints the best program and its picture
+## run: 5 local islands over Zenoh on the learning rooms; prints the best program and its picture
 run: $(STAMP)
-	$(BIN)/islandgp evolve --rooms learning --behaviour wall --population 300 --generations 40 \
+	$(BIN)/islandgp evolve --islands 5 --rooms learning --behaviour wall --population 100 --generations 40 \
 		--seed 1 --out runs/make-run
 
 ## test: the whole test suite (fast pass, then the evaluator tests with NUMBA_DISABLE_JIT=1)
@@ -33,6 +33,7 @@ verify: $(STAMP)
 ## bench: speed figures, printed (never asserted)
 bench: $(STAMP)
 	$(PY) -m benchmarks.engine
+	$(PY) -m benchmarks.islands
 
 ## lint: ruff
 lint: $(STAMP)

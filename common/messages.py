@@ -196,6 +196,7 @@ class GenerationMessage(Message):
     applied: list[MigrationRecord] = Field(default_factory=list)
     worker: str | None = None
     sent_at: float = 0.0
+    migration_seconds: float = 0.0
 
 
 class IslandStatus(Message):

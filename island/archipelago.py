@@ -74,6 +74,7 @@ class Archipelago:
         self.connect = list(connect or [])
         self.watch_migrants = watch_migrants
         self.batches: dict[tuple[int, int], MigrantBatch] = {}
+        self.batch_arrivals: dict[tuple[int, int], float] = {}
         self.all_checkpoints: dict[tuple[int, int], CheckpointMessage] = {}
 
     # --- start and stop -------------------------------------------------------------------
@@ -90,7 +91,9 @@ class Archipelago:
             self.subs.append(
                 self.session.declare_subscriber(
                     key(self.job, kind, "*"),
-                    lambda sample, kind=kind: self.inbox.put((kind, sample.payload.to_bytes())),
+                    lambda sample, kind=kind: self.inbox.put(
+                        (kind, sample.payload.to_bytes(), time.time())
+                    ),
                 )
             )
         self.out.mkdir(parents=True, exist_ok=True)
@@ -166,7 +169,7 @@ class Archipelago:
             except queue.Empty:
                 return
 
-    def _take(self, kind: str, blob: bytes) -> None:
+    def _take(self, kind: str, blob: bytes, arrived: float) -> None:
         try:
             if kind == "stats":
                 m = GenerationMessage.decode(blob)
@@ -185,6 +188,7 @@ class Archipelago:
             else:
                 b = MigrantBatch.decode(blob)
                 self.batches[(b.source, b.generation)] = b
+                self.batch_arrivals[(b.source, b.generation)] = arrived
         except MessageError:
             pass
 

@@ -131,7 +131,6 @@ class IslandRunner:
         self.sub = s.declare_subscriber(
             key(self.job, "migrants", "*"), zenoh.handlers.RingChannel(self.ring_size)
         )
-        self.token = s.liveliness().declare_token(key(self.job, "islands", self.island))
 
     def _undeclare(self) -> None:
         for name in ("token", "sub", "pub_migrants", "pub_stats", "pub_status", "pub_checkpoint"):
@@ -171,7 +170,12 @@ class IslandRunner:
         )
         self.pub_status.put(msg.encode())
 
-    def _report(self, report: GenerationReport, applied: list[MigrationRecord]) -> None:
+    def _report(
+        self,
+        report: GenerationReport,
+        applied: list[MigrationRecord],
+        migration_seconds: float = 0.0,
+    ) -> None:
         d = report.to_dict()
         msg = GenerationMessage(
             job=self.job,
@@ -184,6 +188,7 @@ class IslandRunner:
             applied=applied,
             worker=self.worker,
             sent_at=self.clock(),
+            migration_seconds=migration_seconds,
             **d,
         )
         self.history.append(msg.model_dump())
@@ -367,6 +372,10 @@ class IslandRunner:
                 report = None
             else:
                 state, report = self.engine.init(self.spec.seed, self.island)
+            # present from here on: initialised (or restored) and about to evolve
+            self.token = self.session.liveliness().declare_token(
+                key(self.job, "islands", self.island)
+            )
             if self.spec.islands > 1:
                 self._wait_for_peers()
             self._status("running", state.generation)
@@ -384,9 +393,10 @@ class IslandRunner:
                     return self._summary("cancelled", state)
                 state, report = self.engine.step(state)
                 applied: list[MigrationRecord] = []
+                t0 = time.perf_counter()
                 if self.spec.islands > 1 and state.generation % interval == 0:
                     state, applied = self._migrate(state)
-                self._report(report, applied)
+                self._report(report, applied, time.perf_counter() - t0)
                 g = state.generation
                 if g % self.spec.checkpoint_every == 0 or g == self.spec.generations:
                     self._checkpoint(state)

@@ -54,7 +54,7 @@ def test_islands_started_by_hand_through_a_router(tmp_path):
     router, exchange migrants and finish; their figures reach any subscriber."""
     (port,) = free_ports(1)
     router = f"tcp/127.0.0.1:{port}"
-    path = job_file(tmp_path)
+    path = job_file(tmp_path, generations=20)
     with open_session(ZenohSettings(mode="router", listen=[router])) as session:
         q, sub = collect(session, "hand-job", "stats")
         try:
@@ -86,13 +86,13 @@ def test_islands_started_by_hand_through_a_router(tmp_path):
         reports = [GenerationMessage.decode(b) for b in drain(q)]
     for p, (out, err) in zip(procs, outs, strict=True):
         assert p.returncode == 0, err
-        assert "finished at generation 6" in out
+        assert "finished at generation 20" in out
     for i in range(2):
         mine = sorted(r.generation for r in reports if r.island == i)
-        assert mine == list(range(7))
+        assert mine == list(range(21))
         assert max(r.migrants_in for r in reports if r.island == i) > 0
         hist = json.loads((tmp_path / "out" / f"island-{i}.history.json").read_text())
-        assert [h["generation"] for h in hist] == list(range(7))
+        assert [h["generation"] for h in hist] == list(range(21))
         assert (tmp_path / "out" / f"island-{i}.checkpoint.bin").stat().st_size > 0
 
 
@@ -133,7 +133,7 @@ def test_restarted_island_resumes_from_its_checkpoint(tmp_path):
             sub_s.undeclare()
             sub_c.undeclare()
     assert sorted(resumed) == [5, 6]
-    skip = {"seconds", "sent_at", "evaluations"}
+    skip = {"seconds", "sent_at", "evaluations", "migration_seconds"}
     for g in (5, 6):
         assert resumed[g].model_dump(exclude=skip) == straight[g].model_dump(exclude=skip)
 
