@@ -232,6 +232,9 @@ class ZenohSettings(FrozenModel):
         None, description="router side: file of user:password lines"
     )
     lease_ms: int = Field(3000, ge=500, description="link lease: how fast a frozen peer is lost")
+    connect_timeout_ms: int = Field(
+        10000, ge=0, description="client: how long to keep trying to reach the router at start"
+    )
 
     @field_validator("connect", "listen")
     @classmethod

@@ -39,7 +39,7 @@ def make_config(settings: ZenohSettings) -> zenoh.Config:
     put("scouting/multicast/enabled", settings.multicast)
     put("scouting/delay", 0)
     put("transport/link/tx/lease", settings.lease_ms)
-    put("connect/timeout_ms", {"router": -1, "peer": -1, "client": 10000})
+    put("connect/timeout_ms", {"router": -1, "peer": -1, "client": settings.connect_timeout_ms})
     put(
         "connect/retry",
         {"period_init_ms": 200, "period_max_ms": 1000, "period_increase_factor": 1.5},
