@@ -18,6 +18,7 @@ import time
 from collections import Counter
 from dataclasses import dataclass, field
 
+import msgpack
 import numpy as np
 import zenoh
 
@@ -85,6 +86,7 @@ class IslandRunner:
         evolution: Evolution | None = None,
         ring_size: int | None = None,
         clock=time.time,
+        on_publish=None,
     ):
         if not 0 <= island < spec.islands:
             raise ValueError(f"island {island} is outside 0..{spec.islands - 1}")
@@ -109,6 +111,7 @@ class IslandRunner:
         self.migrants_out = 0
         self.sync_timeouts = 0
         self.history: list[dict] = []
+        self.on_publish = on_publish  # called with (kind, encoded message) for each publish
 
     # --- zenoh plumbing --------------------------------------------------------------------
 
@@ -131,6 +134,9 @@ class IslandRunner:
         self.sub = s.declare_subscriber(
             key(self.job, "migrants", "*"), zenoh.handlers.RingChannel(self.ring_size)
         )
+        self.control = s.declare_subscriber(
+            f"islandgp/{self.job}/control", zenoh.handlers.RingChannel(8)
+        )
 
     def _undeclare(self) -> None:
         for name in ("token", "sub", "pub_migrants", "pub_stats", "pub_status", "pub_checkpoint"):
@@ -140,6 +146,22 @@ class IslandRunner:
                     obj.undeclare()
                 except Exception:  # the session may already be closed
                     pass
+
+    def _put(self, kind: str, publisher, blob: bytes) -> None:
+        publisher.put(blob)
+        if self.on_publish is not None:
+            self.on_publish(kind, blob)
+
+    def _cancel_requested(self) -> bool:
+        """A `{"cancel": true}` on islandgp/J/control stops the island (user cancel)."""
+        while (sample := self.control.try_recv()) is not None:
+            try:
+                msg = msgpack.unpackb(sample.payload.to_bytes(), raw=False)
+            except Exception:
+                continue
+            if isinstance(msg, dict) and msg.get("cancel") is True:
+                self.stop.set()
+        return self.stop.is_set()
 
     def _status(
         self,
@@ -168,7 +190,7 @@ class IslandRunner:
             at=self.clock(),
             **extra,
         )
-        self.pub_status.put(msg.encode())
+        self._put("status", self.pub_status, msg.encode())
 
     def _report(
         self,
@@ -192,14 +214,14 @@ class IslandRunner:
             **d,
         )
         self.history.append(msg.model_dump())
-        self.pub_stats.put(msg.encode())
+        self._put("stats", self.pub_stats, msg.encode())
 
     def _checkpoint(self, state: IslandState) -> None:
         blob = self.engine.checkpoint(state)
         msg = CheckpointMessage(
             job=self.job, island=self.island, generation=state.generation, state=blob
         )
-        self.pub_checkpoint.put(msg.encode())
+        self._put("checkpoints", self.pub_checkpoint, msg.encode())
 
     # --- incoming batches ------------------------------------------------------------------
 
@@ -388,7 +410,7 @@ class IslandRunner:
                     self._checkpoint(state)
             interval = self.spec.migration.interval
             while state.generation < self.spec.generations:
-                if self.stop.is_set():
+                if self._cancel_requested():
                     self._status("cancelled", state.generation, best=state)
                     return self._summary("cancelled", state)
                 state, report = self.engine.step(state)

@@ -179,6 +179,199 @@ def cmd_island(args) -> int:
     return 0 if summary["state"] == "finished" else 3
 
 
+# --- coordinator, worker and clients ------------------------------------------------------
+
+
+def cmd_coordinator(args) -> int:
+    import uvicorn
+
+    from common.settings import ZenohSettings, parse_settings
+    from coordinator.app import create_app
+    from coordinator.settings import CoordinatorSettings
+
+    if args.connect:
+        z = zenoh_settings(args)
+    else:
+        z = parse_settings(
+            ZenohSettings,
+            {
+                "mode": "router",
+                "listen": args.zenoh_listen or ["tcp/127.0.0.1:7447"],
+                "multicast": bool(args.multicast),
+                "tls_root_ca": args.tls_root_ca,
+                "tls_certificate": args.tls_cert,
+                "tls_private_key": args.tls_key,
+                "tls_mtls": bool(args.tls_mtls),
+                "user": args.user,
+                "password": args.password,
+                "credentials_file": args.credentials_file,
+            },
+        )
+    settings = parse_settings(
+        CoordinatorSettings,
+        {
+            "host": args.host,
+            "port": args.port,
+            "db": args.db,
+            "token": args.token,
+            "open_reads": not args.closed_reads,
+            "zenoh": z.model_dump(),
+        },
+    )
+    print(
+        f"islandgp coordinator on http://{args.host}:{args.port}/ (store {args.db}, "
+        f"Zenoh {z.mode} {', '.join(z.listen or z.connect)})",
+        flush=True,
+    )
+    uvicorn.run(create_app(settings), host=args.host, port=args.port, log_level=args.log_level)
+    return 0
+
+
+def cmd_worker(args) -> int:
+    from island.worker import run_worker
+
+    return run_worker(zenoh_settings(args), args.id, args.max_islands)
+
+
+def _client(args):
+    import httpx
+
+    headers = {"Authorization": f"Bearer {args.token}"} if args.token else {}
+    return httpx.Client(base_url=args.url.rstrip("/"), headers=headers, timeout=30)
+
+
+def _http_error(resp) -> SettingsError:
+    try:
+        detail = resp.json().get("detail")
+    except ValueError:
+        detail = resp.text
+    if isinstance(detail, list):
+        detail = "; ".join(
+            f"{'.'.join(str(x) for x in d.get('loc', []))}: {d.get('msg')}" for d in detail
+        )
+    return SettingsError(f"HTTP {resp.status_code}: {detail}")
+
+
+def _request(args, method: str, path: str, **kw):
+    import httpx
+
+    try:
+        with _client(args) as c:
+            resp = c.request(method, path, **kw)
+    except httpx.HTTPError as exc:
+        raise SettingsError(f"cannot reach {args.url}: {exc}") from None
+    if resp.status_code >= 400:
+        raise _http_error(resp)
+    return resp.json()
+
+
+def cmd_submit(args) -> int:
+    spec = load_job_file(args.spec)
+    job = _request(
+        args, "POST", "/api/v1/jobs", json=spec.model_dump(mode="json", exclude_unset=True)
+    )
+    print(job["id"])
+    return 0
+
+
+def cmd_jobs(args) -> int:
+    params = {"limit": args.limit}
+    if args.status:
+        params["status"] = args.status
+    doc = _request(args, "GET", "/api/v1/jobs", params=params)
+    for j in doc["data"]:
+        best = j.get("best") or {}
+        print(
+            f"{j['id']}  {j['status']:<9} {100 * j['progress']:5.1f}%  "
+            f"{len(j['islands'])} islands  best {best.get('score', float('nan')):6.2f}  "
+            f"{j['name'] or ''}"
+        )
+    print(f"{doc['count']} jobs")
+    return 0
+
+
+def cmd_watch(args) -> int:
+    import httpx
+    from rich.progress import BarColumn, Progress, TextColumn
+
+    job = _request(args, "GET", f"/api/v1/jobs/{args.job}")
+    gens = job["spec"]["generations"]
+    columns = [
+        TextColumn("island {task.fields[island]}"),
+        BarColumn(),
+        TextColumn(
+            "gen {task.completed:>4.0f}/{task.total:.0f}  best "
+            "{task.fields[best]:6.2f}  steps {task.fields[steps]:>6}  "
+            "{task.fields[state]}"
+        ),
+    ]
+    final = job["status"]
+    with Progress(*columns) as progress:
+        tasks = {
+            i["island"]: progress.add_task(
+                "",
+                total=gens,
+                island=i["island"],
+                best=i["best_score"] or 0.0,
+                steps=i["best_steps"] or 0,
+                state=i["status"],
+                completed=max(0, i["generation"]),
+            )
+            for i in job["islands"]
+        }
+        last_id = None
+        while final not in ("finished", "failed", "cancelled"):
+            headers = {"Last-Event-ID": last_id} if last_id else {}
+            try:
+                with (
+                    _client(args) as c,
+                    c.stream(
+                        "GET", f"/api/v1/jobs/{args.job}/events", headers=headers, timeout=None
+                    ) as resp,
+                ):
+                    if resp.status_code >= 400:
+                        resp.read()
+                        raise _http_error(resp)
+                    event, data = None, None
+                    for line in resp.iter_lines():
+                        if line.startswith("id:"):
+                            last_id = line[3:].strip()
+                        elif line.startswith("event:"):
+                            event = line[6:].strip()
+                        elif line.startswith("data:"):
+                            data = json.loads(line[5:].strip())
+                        elif line == "" and event and data is not None:
+                            if event == "generation" and data["island"] in tasks:
+                                progress.update(
+                                    tasks[data["island"]],
+                                    completed=data["generation"],
+                                    best=data["best_score"],
+                                    steps=data["best_steps"],
+                                )
+                            elif event == "island" and data.get("island") in tasks:
+                                progress.update(tasks[data["island"]], state=data["state"])
+                            elif event == "status":
+                                final = data["status"]
+                            event, data = None, None
+            except httpx.HTTPError:
+                import time
+
+                time.sleep(1.0)  # the coordinator may be restarting: resume from last_id
+    job = _request(args, "GET", f"/api/v1/jobs/{args.job}")
+    best = job.get("best") or {}
+    print(
+        f"job {args.job} {job['status']}"
+        + (
+            f": best {best['score']:.2f} ({best['steps']} steps, island {best['island']})"
+            if best
+            else ""
+        )
+    )
+    if best:
+        print(best["program"])
+    return 0 if job["status"] == "finished" else 3
+
+
 # --- evolve ---------------------------------------------------------------------------------
 
 
@@ -514,6 +707,48 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--behaviour", "--behavior", default="wall")
     p.add_argument("--out", default=None, help="show: output PNG (or folder for several rooms)")
     p.set_defaults(func=cmd_rooms)
+    p = sub.add_parser("coordinator", help="the REST coordinator (FastAPI) and its Zenoh router")
+    p.add_argument("--host", default=_env_default("host", "127.0.0.1"))
+    p.add_argument("--port", type=int, default=int(_env_default("port", 8080)))
+    p.add_argument("--db", default=_env_default("db", "islandgp.db"), help="SQLite file")
+    p.add_argument(
+        "--token", default=_env_default("token", None), help="bearer token for submit and cancel"
+    )
+    p.add_argument(
+        "--closed-reads", action="store_true", help="reading endpoints need the token too"
+    )
+    p.add_argument(
+        "--zenoh-listen",
+        action="append",
+        default=None,
+        help="router endpoint (default tcp/127.0.0.1:7447)",
+    )
+    p.add_argument("--log-level", default=_env_default("log_level", "warning"))
+    add_zenoh_args(p)
+    p.set_defaults(func=cmd_coordinator)
+
+    p = sub.add_parser("worker", help="an idle worker that runs islands it is assigned")
+    p.add_argument("--id", default=_env_default("id", None), help="worker id (default: random)")
+    p.add_argument("--max-islands", type=int, default=None, help="exit after this many islands")
+    add_zenoh_args(p)
+    p.set_defaults(func=cmd_worker)
+
+    for name, fn, hlp in (
+        ("submit", cmd_submit, "submit a job spec file"),
+        ("jobs", cmd_jobs, "list jobs"),
+        ("watch", cmd_watch, "follow a job live"),
+    ):
+        p = sub.add_parser(name, help=hlp)
+        if name == "submit":
+            p.add_argument("spec", help="job spec JSON file")
+        if name == "watch":
+            p.add_argument("job", help="job id")
+        if name == "jobs":
+            p.add_argument("--status", default=None)
+            p.add_argument("--limit", type=int, default=50)
+        p.add_argument("--url", default=_env_default("url", "http://127.0.0.1:8080"))
+        p.add_argument("--token", default=_env_default("token", None))
+        p.set_defaults(func=fn)
     return parser
 
 

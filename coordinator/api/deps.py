@@ -1,0 +1,49 @@
+"""Shared dependencies: the coordinator, and the bearer-token checks."""
+
+from __future__ import annotations
+
+import secrets
+from typing import Annotated
+
+from fastapi import Depends, HTTPException, Request, status
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+
+from coordinator.service import Coordinator
+
+bearer = HTTPBearer(auto_error=False)
+
+
+def get_coordinator(request: Request) -> Coordinator:
+    return request.app.state.coordinator
+
+
+CoordinatorDep = Annotated[Coordinator, Depends(get_coordinator)]
+
+
+def _check(coordinator: Coordinator, creds: HTTPAuthorizationCredentials | None) -> None:
+    token = coordinator.settings.token
+    if token is None:
+        return
+    if creds is None:
+        raise HTTPException(
+            status.HTTP_401_UNAUTHORIZED,
+            "missing bearer token",
+            headers={"WWW-Authenticate": "Bearer"},
+        )
+    if not secrets.compare_digest(creds.credentials.encode(), token.encode()):
+        raise HTTPException(status.HTTP_403_FORBIDDEN, "wrong token")
+
+
+def require_writer(
+    coordinator: CoordinatorDep,
+    creds: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)],
+):
+    _check(coordinator, creds)
+
+
+def require_reader(
+    coordinator: CoordinatorDep,
+    creds: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)],
+):
+    if not coordinator.settings.open_reads:
+        _check(coordinator, creds)

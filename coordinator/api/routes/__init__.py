@@ -1,0 +1,1 @@
+"""Routers: jobs, workers, health and metrics."""

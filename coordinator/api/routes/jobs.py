@@ -1,0 +1,241 @@
+"""/api/v1/jobs: submit, list, inspect, cancel, results and the live event stream."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, Depends, Header, HTTPException, Query, Response, status
+from fastapi.sse import EventSourceResponse, ServerSentEvent
+
+from common.errors import IslandGPError
+from common.settings import JobSpec
+from coordinator.api.deps import CoordinatorDep, require_reader, require_writer
+from coordinator.results import best_path, best_render, best_so_far, job_best
+from coordinator.schemas import JobCreate, JobPublic, JobsPublic, Message
+from coordinator.service import new_job_id
+from island.process import load_grids
+
+router = APIRouter(prefix="/api/v1/jobs", tags=["jobs"])
+TERMINAL = ("finished", "failed", "cancelled")
+JobStatus = Literal["queued", "running", "finished", "failed", "cancelled"]
+NOT_FOUND = {404: {"model": Message, "description": "no such job"}}
+
+
+def _job_or_404(coordinator, job_id: str):
+    job = coordinator.store.job(job_id)
+    if job is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no job {job_id!r}")
+    return job
+
+
+def _public(coordinator, job) -> JobPublic:
+    best = json.loads(job["best"]) if job["best"] else best_so_far(coordinator.store, job["id"])
+    return JobPublic.from_rows(job, coordinator.store.islands(job["id"]), best)
+
+
+@router.post(
+    "",
+    status_code=status.HTTP_201_CREATED,
+    response_model=JobPublic,
+    dependencies=[Depends(require_writer)],
+    responses={
+        401: {"model": Message},
+        403: {"model": Message},
+        422: {"description": "invalid spec or over an operator limit"},
+        429: {"model": Message, "description": "too many queued jobs"},
+    },
+)
+def submit_job(spec: JobCreate, coordinator: CoordinatorDep) -> JobPublic:
+    """Submit a job. It is stored before this answers 201, and starts when enough idle
+    workers are connected for all of its islands."""
+    limits = coordinator.settings.limits
+    for field, value, limit in (
+        ("islands", spec.islands, limits.max_islands),
+        ("population", spec.population, limits.max_population),
+        ("generations", spec.generations, limits.max_generations),
+    ):
+        if value > limit:
+            raise HTTPException(
+                status.HTTP_422_UNPROCESSABLE_CONTENT,
+                [
+                    {
+                        "loc": ["body", field],
+                        "type": "operator_limit",
+                        "msg": f"{field} {value} is over this coordinator's limit of {limit}",
+                    }
+                ],
+            )
+    try:
+        load_grids(JobSpec(**spec.model_dump()), allow_paths=False)
+    except IslandGPError as exc:
+        raise HTTPException(
+            status.HTTP_422_UNPROCESSABLE_CONTENT,
+            [{"loc": ["body", "rooms"], "type": "rooms", "msg": str(exc)}],
+        ) from None
+    if coordinator.store.count_jobs("queued") >= limits.max_queued_jobs:
+        raise HTTPException(
+            status.HTTP_429_TOO_MANY_REQUESTS,
+            f"{limits.max_queued_jobs} jobs are already queued; try later",
+        )
+    job_id = new_job_id()
+    data = JobSpec(**spec.model_dump()).model_dump(mode="json")
+    coordinator.store.add_job(job_id, spec.name, data, spec.islands)
+    coordinator.wake.set()
+    return _public(coordinator, coordinator.store.job(job_id))
+
+
+@router.get("", response_model=JobsPublic, dependencies=[Depends(require_reader)])
+def list_jobs(
+    coordinator: CoordinatorDep,
+    status_: Annotated[JobStatus | None, Query(alias="status")] = None,
+    limit: Annotated[int, Query(ge=1, le=500)] = 50,
+    offset: Annotated[int, Query(ge=0)] = 0,
+) -> JobsPublic:
+    """Jobs, newest first, optionally of one status."""
+    rows, total = coordinator.store.jobs(status_, limit, offset)
+    return JobsPublic(data=[_public(coordinator, r) for r in rows], count=total)
+
+
+@router.get(
+    "/{job_id}",
+    response_model=JobPublic,
+    dependencies=[Depends(require_reader)],
+    responses=NOT_FOUND,
+)
+def get_job(job_id: str, coordinator: CoordinatorDep) -> JobPublic:
+    """A job: status, each island's generation, best score, steps and worker, the best."""
+    return _public(coordinator, _job_or_404(coordinator, job_id))
+
+
+@router.post(
+    "/{job_id}/cancel",
+    response_model=JobPublic,
+    dependencies=[Depends(require_writer)],
+    responses={**NOT_FOUND, 409: {"model": Message}},
+)
+def cancel_job(job_id: str, coordinator: CoordinatorDep) -> JobPublic:
+    """Cancel a queued or running job; its islands stop after their current generation."""
+    job = _job_or_404(coordinator, job_id)
+    if job["status"] in TERMINAL:
+        raise HTTPException(status.HTTP_409_CONFLICT, f"job {job_id} is already {job['status']}")
+    coordinator.cancel(job_id)
+    return _public(coordinator, coordinator.store.job(job_id))
+
+
+@router.get("/{job_id}/generations", dependencies=[Depends(require_reader)], responses=NOT_FOUND)
+def get_generations(
+    job_id: str,
+    coordinator: CoordinatorDep,
+    island: Annotated[int | None, Query(ge=0)] = None,
+    since: Annotated[int | None, Query(ge=0)] = None,
+    limit: Annotated[int, Query(ge=1, le=100_000)] = 10_000,
+    offset: Annotated[int, Query(ge=0)] = 0,
+) -> list[dict]:
+    """Generation reports, by island then generation (`since`: from that generation on)."""
+    _job_or_404(coordinator, job_id)
+    return coordinator.store.generations(job_id, island, since, limit, offset)
+
+
+@router.get("/{job_id}/migrations", dependencies=[Depends(require_reader)], responses=NOT_FOUND)
+def get_migrations(
+    job_id: str,
+    coordinator: CoordinatorDep,
+    limit: Annotated[int, Query(ge=1, le=100_000)] = 10_000,
+    offset: Annotated[int, Query(ge=0)] = 0,
+) -> list[dict]:
+    """The migration log: one row per batch applied."""
+    _job_or_404(coordinator, job_id)
+    return coordinator.store.migrations(job_id, limit, offset)
+
+
+def _best(coordinator, job_id: str) -> tuple[JobSpec, dict]:
+    job = _job_or_404(coordinator, job_id)
+    spec = JobSpec.model_validate_json(job["spec"])
+    if job["best"]:
+        return spec, json.loads(job["best"])
+    best = job_best(coordinator.store, job_id, spec)
+    if best is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"job {job_id} has no results yet")
+    return spec, best
+
+
+@router.get("/{job_id}/best", dependencies=[Depends(require_reader)], responses=NOT_FOUND)
+def get_best(job_id: str, coordinator: CoordinatorDep) -> dict:
+    """The best program (so far, while running): text, score, steps, per-room results,
+    island."""
+    return _best(coordinator, job_id)[1]
+
+
+@router.get("/{job_id}/best/path", dependencies=[Depends(require_reader)], responses=NOT_FOUND)
+def get_best_path(
+    job_id: str,
+    coordinator: CoordinatorDep,
+    room: Annotated[str | None, Query(max_length=100)] = None,
+) -> dict:
+    """The best program's trajectory in a room (default: the job's first room), with the
+    room's walls, grid, target cells and visited cells, for drawing."""
+    spec, best = _best(coordinator, job_id)
+    try:
+        return best_path(spec, best["program"], room)
+    except KeyError as exc:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, str(exc.args[0])) from None
+
+
+@router.get(
+    "/{job_id}/best/render",
+    dependencies=[Depends(require_reader)],
+    responses={**NOT_FOUND, 200: {"content": {"image/png": {}, "image/svg+xml": {}}}},
+    response_class=Response,
+)
+def get_best_render(
+    job_id: str,
+    coordinator: CoordinatorDep,
+    room: Annotated[str | None, Query(max_length=100)] = None,
+    format: Literal["png", "svg"] = "png",
+) -> Response:
+    """A picture of the best program's path in a room (PNG or SVG)."""
+    spec, best = _best(coordinator, job_id)
+    try:
+        blob = best_render(spec, best["program"], room, format)
+    except KeyError as exc:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, str(exc.args[0])) from None
+    return Response(blob, media_type="image/png" if format == "png" else "image/svg+xml")
+
+
+@router.get(
+    "/{job_id}/events",
+    response_class=EventSourceResponse,
+    dependencies=[Depends(require_reader)],
+    responses=NOT_FOUND,
+)
+async def job_events(
+    job_id: str,
+    coordinator: CoordinatorDep,
+    last_event_id: Annotated[str | None, Header()] = None,
+    after: Annotated[int | None, Query(ge=0)] = None,
+):
+    """Server-Sent Events: every generation report (`generation`), migration
+    (`migration`), island change (`island`, `assignment`) and job status change
+    (`status`), as they arrive. Resumable: send `Last-Event-ID` (or `?after=`). The
+    stream ends after the job ends."""
+    _job_or_404(coordinator, job_id)
+    try:
+        cursor = int(last_event_id) if last_event_id else (after or 0)
+    except ValueError:
+        cursor = 0
+    store = coordinator.store
+    idle_after_end = 0
+    while True:
+        rows = await asyncio.to_thread(store.events, job_id, cursor)
+        for r in rows:
+            cursor = r["id"]
+            yield ServerSentEvent(raw_data=r["data"], event=r["kind"], id=str(r["id"]))
+        if not rows:
+            job = await asyncio.to_thread(store.job, job_id)
+            if job is not None and job["status"] in TERMINAL:
+                idle_after_end += 1
+                if idle_after_end > 2:
+                    return
+            await asyncio.sleep(0.25)

@@ -1,0 +1,62 @@
+"""/api/v1/workers, /health and /metrics."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Depends, Response
+from prometheus_client import CollectorRegistry, Gauge, generate_latest
+from prometheus_client.exposition import CONTENT_TYPE_LATEST
+
+from coordinator.api.deps import CoordinatorDep, require_reader
+from coordinator.schemas import Health, WorkerPublic, WorkersPublic
+
+router = APIRouter(tags=["system"])
+
+
+@router.get("/api/v1/workers", response_model=WorkersPublic, dependencies=[Depends(require_reader)])
+def list_workers(coordinator: CoordinatorDep) -> WorkersPublic:
+    """Workers seen: liveliness (alive), state (idle, busy, gone), current assignment."""
+    rows = coordinator.store.workers()
+    data = [
+        WorkerPublic(
+            id=r["id"],
+            alive=bool(r["alive"]),
+            state=r["state"],
+            job=r["job"],
+            island=r["island"],
+            first_seen=r["first_seen"],
+            last_seen=r["last_seen"],
+        )
+        for r in rows
+    ]
+    return WorkersPublic(data=data, count=len(data))
+
+
+@router.get("/health", response_model=Health, responses={503: {"model": Health}})
+def health(coordinator: CoordinatorDep, response: Response) -> Health:
+    """The store answers and the Zenoh session is open."""
+    h = coordinator.healthy()
+    ok = h["store"] and h["zenoh"]
+    if not ok:
+        response.status_code = 503
+    return Health(status="ok" if ok else "unhealthy", **h)
+
+
+@router.get("/metrics", response_class=Response, responses={200: {"content": {"text/plain": {}}}})
+def metrics(coordinator: CoordinatorDep) -> Response:
+    """Prometheus text: jobs by status, generation reports ingested, migrants, workers."""
+    counts = coordinator.store.counts()
+    reg = CollectorRegistry()
+    jobs = Gauge("islandgp_jobs", "jobs by status", ["status"], registry=reg)
+    for st in ("queued", "running", "finished", "failed", "cancelled"):
+        jobs.labels(st).set(counts["jobs"].get(st, 0))
+    Gauge("islandgp_generation_reports", "generation reports stored", registry=reg).set(
+        counts["generations"]
+    )
+    Gauge("islandgp_reports_ingested", "generation reports ingested since start", registry=reg).set(
+        coordinator.ingested
+    )
+    Gauge("islandgp_migrants", "migrants applied (all jobs)", registry=reg).set(counts["migrants"])
+    workers = Gauge("islandgp_workers", "connected workers by state", ["state"], registry=reg)
+    for st in ("idle", "busy"):
+        workers.labels(st).set(counts["workers"].get(st, 0))
+    return Response(generate_latest(reg), media_type=CONTENT_TYPE_LATEST)

@@ -1,0 +1,50 @@
+"""The FastAPI application: lifespan opens the store and Zenoh, routers, the dashboard."""
+
+from __future__ import annotations
+
+from contextlib import asynccontextmanager
+from pathlib import Path
+
+from fastapi import FastAPI
+from fastapi.responses import FileResponse
+from fastapi.staticfiles import StaticFiles
+
+from coordinator.api.routes import jobs, system
+from coordinator.service import Coordinator
+from coordinator.settings import CoordinatorSettings
+from coordinator.store import Store
+from islandgp import __version__
+
+DASHBOARD = Path(__file__).resolve().parent.parent / "dashboards"
+
+
+def create_app(settings: CoordinatorSettings) -> FastAPI:
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        store = Store(settings.db)
+        coordinator = Coordinator(settings, store)
+        coordinator.start()
+        app.state.coordinator = coordinator
+        try:
+            yield
+        finally:
+            coordinator.close()  # closing Zenoh here is what lets uvicorn exit on SIGINT
+            store.close()
+
+    app = FastAPI(
+        title="islandgp coordinator",
+        version=__version__,
+        lifespan=lifespan,
+        max_body_size=settings.limits.max_body_bytes,
+        description="Submit island-model GP jobs, follow them live, get results.",
+    )
+    app.include_router(jobs.router)
+    app.include_router(system.router)
+    if (DASHBOARD / "index.html").is_file():
+        app.mount("/static", StaticFiles(directory=DASHBOARD / "static"), name="static")
+
+        @app.get("/", include_in_schema=False)
+        def dashboard():
+            return FileResponse(DASHBOARD / "index.html")
+
+    return app

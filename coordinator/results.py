@@ -1,0 +1,105 @@
+"""Results of a job: the best program over its islands, per-room figures, paths, pictures."""
+
+from __future__ import annotations
+
+import functools
+import io
+
+from common.evaluator import Evaluator
+from common.program import parse
+from common.settings import JobSpec
+from coordinator.store import Store
+from island.process import load_grids
+from islandgp.run_folder import program_results
+
+
+@functools.lru_cache(maxsize=32)
+def _evaluator(spec_json: str) -> Evaluator:
+    spec = JobSpec.model_validate_json(spec_json)
+    return Evaluator(load_grids(spec, allow_paths=False), spec.behaviour, spec.world)
+
+
+def evaluator_for(spec: JobSpec) -> Evaluator:
+    return _evaluator(spec.model_dump_json())
+
+
+def best_so_far(store: Store, job_id: str) -> dict | None:
+    """The best program over the islands' latest reports (ties: fewer steps, lower island)."""
+    rows = [r for r in store.islands(job_id) if r["best_program"]]
+    if not rows:
+        return None
+    r = min(rows, key=lambda r: (-r["best_score"], r["best_steps"], r["island"]))
+    return {
+        "program": r["best_program"],
+        "score": r["best_score"],
+        "steps": r["best_steps"],
+        "island": r["island"],
+        "generation": r["generation"],
+    }
+
+
+def job_best(store: Store, job_id: str, spec: JobSpec) -> dict | None:
+    best = best_so_far(store, job_id)
+    if best is None:
+        return None
+    (doc,) = program_results(evaluator_for(spec), [parse(best["program"])])
+    return {
+        **best,
+        "rooms": doc["rooms"],
+        "visited": doc["visited"],
+        "targets": doc["targets"],
+        "node_evaluations": doc["node_evaluations"],
+        "behaviour": spec.behaviour,
+        "world": spec.world.model_dump(mode="json"),
+    }
+
+
+def room_index(spec: JobSpec, room: str | None) -> int:
+    names = [g.room.name for g in evaluator_for(spec).grids]
+    if room is None:
+        return 0
+    if room not in names:
+        raise KeyError(f"room {room!r} is not in this job (rooms: {', '.join(names)})")
+    return names.index(room)
+
+
+def best_path(spec: JobSpec, program: str, room: str | None) -> dict:
+    ev = evaluator_for(spec)
+    q = room_index(spec, room)
+    tr = ev.trace(parse(program), q)
+    grid = ev.grids[q]
+    cells = [[int(c % grid.ncols), int(c // grid.ncols)] for c in range(grid.cells)]
+    return {
+        "room": grid.room.name,
+        "program": program,
+        "steps": tr.steps,
+        "visited": tr.visited,
+        "targets": tr.targets,
+        "path": [
+            [float(x), float(y), int(h)] for x, y, h in zip(tr.x, tr.y, tr.heading, strict=True)
+        ],
+        "walls": grid.room.walls.tolist(),
+        "grid": {
+            "xmin": grid.xmin,
+            "ymin": grid.ymin,
+            "cell": grid.world.cell_size,
+            "ncols": grid.ncols,
+            "nrows": grid.nrows,
+        },
+        "target_cells": [cells[c] for c in range(grid.cells) if tr.targets_mask[c]],
+        "visited_cells": [cells[c] for c in range(grid.cells) if tr.visited_mask[c]],
+    }
+
+
+def best_render(spec: JobSpec, program: str, room: str | None, fmt: str) -> bytes:
+    import tempfile
+    from pathlib import Path
+
+    from common.render import render_trace
+
+    ev = evaluator_for(spec)
+    q = room_index(spec, room)
+    tr = ev.trace(parse(program), q)
+    with tempfile.TemporaryDirectory() as tmp:
+        out = render_trace(tr, ev.grids[q], Path(tmp) / f"path.{fmt}")
+        return io.BytesIO(out.read_bytes()).getvalue()

@@ -1,0 +1,57 @@
+"""Coordinator settings: validated once at start; unsafe combinations are refused."""
+
+from __future__ import annotations
+
+import ipaddress
+
+from pydantic import Field, model_validator
+
+from common.settings import FrozenModel, ZenohSettings
+
+WEAK_TOKENS = {"changeme", "token", "secret", "password", "islandgp"}
+
+
+class Limits(FrozenModel):
+    """Operator limits on what one job may ask for."""
+
+    max_islands: int = Field(64, ge=1)
+    max_population: int = Field(20_000, ge=2)
+    max_generations: int = Field(100_000, ge=1)
+    max_queued_jobs: int = Field(100, ge=1)
+    max_body_bytes: int = Field(1_000_000, ge=1024)
+
+
+class CoordinatorSettings(FrozenModel):
+    host: str = "127.0.0.1"
+    port: int = Field(8080, ge=0, le=65535)
+    db: str = "islandgp.db"
+    token: str | None = Field(None, description="bearer token for writing endpoints")
+    open_reads: bool = Field(True, description="reading endpoints need no token")
+    zenoh: ZenohSettings = Field(
+        default_factory=lambda: ZenohSettings(mode="router", listen=["tcp/127.0.0.1:7447"])
+    )
+    limits: Limits = Field(default_factory=Limits)
+    schedule_interval: float = Field(0.3, gt=0)
+    assign_timeout: float = Field(5.0, gt=0)
+    lost_grace: float = Field(
+        3.0, ge=0, description="seconds after start before a missing worker's island counts as lost"
+    )
+
+    @model_validator(mode="after")
+    def _safe(self) -> CoordinatorSettings:
+        if self.token is not None and (len(self.token) < 8 or self.token.lower() in WEAK_TOKENS):
+            raise ValueError("token is too weak: use at least 8 characters, not a common word")
+        if self.token is None and not _is_loopback(self.host):
+            raise ValueError(f"refusing to listen on {self.host} without a token (--token)")
+        if not self.open_reads and self.token is None:
+            raise ValueError("closed reads need a token")
+        return self
+
+
+def _is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False

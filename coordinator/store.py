@@ -1,0 +1,424 @@
+"""The coordinator's store: one SQLite file in WAL mode.
+
+Holds jobs, island states and assignments, every generation report of every island,
+the migration log, the latest checkpoint of each island, best programs, workers, and
+an append-only event log that the SSE stream replays (its row id is the event id).
+A job is committed before its 201 is sent, so an accepted job survives a crash. The
+schema carries a version; migrations in `MIGRATIONS` are applied at start.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import threading
+import time
+from collections.abc import Iterable
+from pathlib import Path
+
+SCHEMA_VERSION = 1
+
+MIGRATIONS: dict[int, str] = {
+    1: """
+    CREATE TABLE jobs (
+        id TEXT PRIMARY KEY, name TEXT, spec TEXT NOT NULL, status TEXT NOT NULL,
+        created_at REAL NOT NULL, started_at REAL, finished_at REAL, error TEXT,
+        best TEXT, seq INTEGER NOT NULL
+    );
+    CREATE INDEX jobs_status ON jobs(status, seq);
+    CREATE TABLE islands (
+        job TEXT NOT NULL, island INTEGER NOT NULL, status TEXT NOT NULL,
+        worker TEXT, generation INTEGER NOT NULL DEFAULT -1, best_score REAL,
+        best_steps INTEGER, best_program TEXT, error TEXT, updated_at REAL,
+        PRIMARY KEY (job, island)
+    );
+    CREATE TABLE generations (
+        job TEXT NOT NULL, island INTEGER NOT NULL, generation INTEGER NOT NULL,
+        data TEXT NOT NULL, PRIMARY KEY (job, island, generation)
+    );
+    CREATE TABLE migrations (
+        job TEXT NOT NULL, destination INTEGER NOT NULL, source INTEGER NOT NULL,
+        generation INTEGER NOT NULL, applied_generation INTEGER NOT NULL,
+        count INTEGER NOT NULL, sent_at REAL, applied_at REAL,
+        PRIMARY KEY (job, destination, source, generation)
+    );
+    CREATE TABLE checkpoints (
+        job TEXT NOT NULL, island INTEGER NOT NULL, generation INTEGER NOT NULL,
+        state BLOB NOT NULL, PRIMARY KEY (job, island)
+    );
+    CREATE TABLE workers (
+        id TEXT PRIMARY KEY, alive INTEGER NOT NULL, state TEXT NOT NULL,
+        job TEXT, island INTEGER, first_seen REAL, last_seen REAL
+    );
+    CREATE TABLE assignments (
+        id INTEGER PRIMARY KEY AUTOINCREMENT, job TEXT NOT NULL, island INTEGER NOT NULL,
+        worker TEXT NOT NULL, assigned_at REAL NOT NULL, ended_at REAL, reason TEXT,
+        from_generation INTEGER
+    );
+    CREATE TABLE events (
+        id INTEGER PRIMARY KEY AUTOINCREMENT, job TEXT NOT NULL, kind TEXT NOT NULL,
+        data TEXT NOT NULL, at REAL NOT NULL
+    );
+    CREATE INDEX events_job ON events(job, id);
+    """,
+}
+
+
+class Store:
+    """Thread-safe access: one writer connection behind a lock, a reader per call."""
+
+    def __init__(self, path: str | Path):
+        self.path = str(path)
+        if self.path != ":memory:":
+            Path(self.path).parent.mkdir(parents=True, exist_ok=True)
+        self._lock = threading.RLock()
+        self._db = self._connect()
+        self._db.execute("PRAGMA journal_mode=WAL")
+        self._db.execute("PRAGMA synchronous=NORMAL")
+        self._migrate()
+
+    def _connect(self) -> sqlite3.Connection:
+        db = sqlite3.connect(self.path, check_same_thread=False, timeout=30, isolation_level=None)
+        db.row_factory = sqlite3.Row
+        db.execute("PRAGMA busy_timeout=30000")
+        return db
+
+    def _migrate(self) -> None:
+        with self._lock:
+            self._db.execute("CREATE TABLE IF NOT EXISTS schema_version (version INTEGER)")
+            row = self._db.execute("SELECT version FROM schema_version").fetchone()
+            current = row[0] if row else 0
+            if current > SCHEMA_VERSION:
+                raise RuntimeError(
+                    f"{self.path}: schema version {current} is newer than "
+                    f"this islandgp ({SCHEMA_VERSION})"
+                )
+            for version in range(current + 1, SCHEMA_VERSION + 1):
+                self._db.execute("BEGIN IMMEDIATE")
+                for statement in MIGRATIONS[version].split(";"):
+                    if statement.strip():
+                        self._db.execute(statement)
+                self._db.execute("DELETE FROM schema_version")
+                self._db.execute("INSERT INTO schema_version VALUES (?)", (version,))
+                self._db.execute("COMMIT")
+
+    @property
+    def version(self) -> int:
+        return self.read("SELECT version FROM schema_version")[0]["version"]
+
+    def close(self) -> None:
+        with self._lock:
+            self._db.close()
+
+    # --- primitives --------------------------------------------------------------------------
+
+    def read(self, sql: str, args: Iterable = ()) -> list[sqlite3.Row]:
+        db = self._connect()
+        try:
+            return db.execute(sql, tuple(args)).fetchall()
+        finally:
+            db.close()
+
+    def write(self, fn):
+        """Run fn(db) in one immediate transaction; returns its result."""
+        with self._lock:
+            self._db.execute("BEGIN IMMEDIATE")
+            try:
+                out = fn(self._db)
+            except BaseException:
+                self._db.execute("ROLLBACK")
+                raise
+            self._db.execute("COMMIT")
+            return out
+
+    @staticmethod
+    def event(db: sqlite3.Connection, job: str, kind: str, data: dict) -> int:
+        cur = db.execute(
+            "INSERT INTO events (job, kind, data, at) VALUES (?, ?, ?, ?)",
+            (job, kind, json.dumps(data), time.time()),
+        )
+        return int(cur.lastrowid)
+
+    # --- jobs --------------------------------------------------------------------------------
+
+    def add_job(self, job_id: str, name: str | None, spec: dict, islands: int) -> None:
+        def fn(db):
+            seq = db.execute("SELECT COALESCE(MAX(seq), 0) + 1 FROM jobs").fetchone()[0]
+            db.execute(
+                "INSERT INTO jobs (id, name, spec, status, created_at, seq) "
+                "VALUES (?, ?, ?, 'queued', ?, ?)",
+                (job_id, name, json.dumps(spec), time.time(), seq),
+            )
+            db.executemany(
+                "INSERT INTO islands (job, island, status) VALUES (?, ?, 'queued')",
+                [(job_id, i) for i in range(islands)],
+            )
+            self.event(db, job_id, "status", {"job": job_id, "status": "queued"})
+
+        self.write(fn)
+
+    def job(self, job_id: str) -> sqlite3.Row | None:
+        rows = self.read("SELECT * FROM jobs WHERE id = ?", (job_id,))
+        return rows[0] if rows else None
+
+    def jobs(self, status: str | None, limit: int, offset: int) -> tuple[list[sqlite3.Row], int]:
+        where, args = ("WHERE status = ?", [status]) if status else ("", [])
+        total = self.read(f"SELECT COUNT(*) AS n FROM jobs {where}", args)[0]["n"]
+        rows = self.read(
+            f"SELECT * FROM jobs {where} ORDER BY seq DESC LIMIT ? OFFSET ?", [*args, limit, offset]
+        )
+        return rows, total
+
+    def count_jobs(self, status: str) -> int:
+        return self.read("SELECT COUNT(*) AS n FROM jobs WHERE status = ?", (status,))[0]["n"]
+
+    def set_job_status(
+        self, job_id: str, status: str, error: str | None = None, best: dict | None = None
+    ) -> None:
+        now = time.time()
+
+        def fn(db):
+            cols = {"status": status}
+            if status == "running":
+                cols["started_at"] = now
+            if status in ("finished", "failed", "cancelled"):
+                cols["finished_at"] = now
+            if error is not None:
+                cols["error"] = error
+            if best is not None:
+                cols["best"] = json.dumps(best)
+            sets = ", ".join(f"{k} = ?" for k in cols)
+            db.execute(f"UPDATE jobs SET {sets} WHERE id = ?", [*cols.values(), job_id])
+            payload = {"job": job_id, "status": status}
+            if error:
+                payload["error"] = error
+            self.event(db, job_id, "status", payload)
+
+        self.write(fn)
+
+    def islands(self, job_id: str) -> list[sqlite3.Row]:
+        return self.read("SELECT * FROM islands WHERE job = ? ORDER BY island", (job_id,))
+
+    def set_island(self, job_id: str, island: int, **cols) -> None:
+        cols["updated_at"] = time.time()
+        sets = ", ".join(f"{k} = ?" for k in cols)
+        self.write(
+            lambda db: db.execute(
+                f"UPDATE islands SET {sets} WHERE job = ? AND island = ?",
+                [*cols.values(), job_id, island],
+            )
+        )
+
+    # --- ingest ------------------------------------------------------------------------------
+
+    def ingest(self, reports: list[dict], statuses: list[dict], checkpoints: list[dict]) -> int:
+        """Store a batch of generation reports, statuses and checkpoints in one transaction.
+
+        A replayed generation replaces the stored one (primary key), never duplicates.
+        Returns the number of reports stored."""
+
+        def fn(db):
+            for r in reports:
+                job, isl, gen = r["job"], r["island"], r["generation"]
+                db.execute(
+                    "INSERT OR REPLACE INTO generations VALUES (?, ?, ?, ?)",
+                    (job, isl, gen, json.dumps(r)),
+                )
+                db.execute(
+                    "UPDATE islands SET generation = MAX(generation, ?), best_score = ?, "
+                    "best_steps = ?, best_program = ?, updated_at = ? "
+                    "WHERE job = ? AND island = ? AND generation <= ?",
+                    (
+                        gen,
+                        r["best_score"],
+                        r["best_steps"],
+                        r["best_program"],
+                        time.time(),
+                        job,
+                        isl,
+                        gen,
+                    ),
+                )
+                for m in r.get("applied", []):
+                    db.execute(
+                        "INSERT OR REPLACE INTO migrations VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                        (
+                            job,
+                            m["destination"],
+                            m["source"],
+                            m["generation"],
+                            m["applied_generation"],
+                            m["count"],
+                            m["sent_at"],
+                            m["applied_at"],
+                        ),
+                    )
+                    self.event(db, job, "migration", m)
+                self.event(db, job, "generation", {k: v for k, v in r.items() if k != "applied"})
+            for s in statuses:
+                cur = db.execute(
+                    "SELECT status, worker FROM islands WHERE job = ? AND island = ?",
+                    (s["job"], s["island"]),
+                ).fetchone()
+                if cur is None or cur["status"] == "cancelled":
+                    continue
+                if cur["worker"] and s.get("worker") and s["worker"] != cur["worker"]:
+                    continue  # a late word from a worker the island was taken from
+                db.execute(
+                    "UPDATE islands SET status = ?, error = ?, updated_at = ? "
+                    "WHERE job = ? AND island = ?",
+                    (s["state"], s.get("error"), time.time(), s["job"], s["island"]),
+                )
+                if s["state"] == "finished" and s.get("best_program"):
+                    db.execute(
+                        "UPDATE islands SET best_program = ?, best_score = ?, "
+                        "best_steps = ? WHERE job = ? AND island = ?",
+                        (
+                            s["best_program"],
+                            s["best_score"],
+                            s["best_steps"],
+                            s["job"],
+                            s["island"],
+                        ),
+                    )
+                self.event(db, s["job"], "island", s)
+            for c in checkpoints:
+                db.execute(
+                    "INSERT INTO checkpoints VALUES (?, ?, ?, ?) "
+                    "ON CONFLICT (job, island) DO UPDATE SET "
+                    "generation = excluded.generation, state = excluded.state "
+                    "WHERE excluded.generation >= generation",
+                    (c["job"], c["island"], c["generation"], c["state"]),
+                )
+            return len(reports)
+
+        return self.write(fn)
+
+    def generations(
+        self, job_id: str, island: int | None, since: int | None, limit: int, offset: int
+    ) -> list[dict]:
+        sql = "SELECT data FROM generations WHERE job = ?"
+        args: list = [job_id]
+        if island is not None:
+            sql += " AND island = ?"
+            args.append(island)
+        if since is not None:
+            sql += " AND generation >= ?"
+            args.append(since)
+        sql += " ORDER BY island, generation LIMIT ? OFFSET ?"
+        return [json.loads(r["data"]) for r in self.read(sql, [*args, limit, offset])]
+
+    def generation_numbers(self, job_id: str, island: int) -> list[int]:
+        rows = self.read(
+            "SELECT generation FROM generations WHERE job = ? AND island = ? ORDER BY generation",
+            (job_id, island),
+        )
+        return [r["generation"] for r in rows]
+
+    def migrations(self, job_id: str, limit: int, offset: int) -> list[dict]:
+        rows = self.read(
+            "SELECT * FROM migrations WHERE job = ? ORDER BY applied_generation, "
+            "destination, source, generation LIMIT ? OFFSET ?",
+            (job_id, limit, offset),
+        )
+        return [{k: r[k] for k in r.keys() if k != "job"} for r in rows]
+
+    def checkpoint(self, job_id: str, island: int) -> tuple[int, bytes] | None:
+        rows = self.read(
+            "SELECT generation, state FROM checkpoints WHERE job = ? AND island = ?",
+            (job_id, island),
+        )
+        return (rows[0]["generation"], bytes(rows[0]["state"])) if rows else None
+
+    def events(self, job_id: str, after: int, limit: int = 500) -> list[sqlite3.Row]:
+        return self.read(
+            "SELECT id, kind, data FROM events WHERE job = ? AND id > ? ORDER BY id LIMIT ?",
+            (job_id, after, limit),
+        )
+
+    # --- workers and assignments ---------------------------------------------------------
+
+    def worker_seen(self, worker: str, alive: bool) -> None:
+        now = time.time()
+
+        def fn(db):
+            db.execute(
+                "INSERT INTO workers (id, alive, state, first_seen, last_seen) "
+                "VALUES (?, ?, 'idle', ?, ?) ON CONFLICT (id) DO UPDATE SET "
+                "alive = excluded.alive, last_seen = excluded.last_seen",
+                (worker, int(alive), now, now),
+            )
+            if not alive:
+                db.execute("UPDATE workers SET state = 'gone' WHERE id = ?", (worker,))
+
+        self.write(fn)
+
+    def set_worker(self, worker: str, state: str, job: str | None, island: int | None) -> None:
+        self.write(
+            lambda db: db.execute(
+                "UPDATE workers SET state = ?, job = ?, island = ?, last_seen = ? WHERE id = ?",
+                (state, job, island, time.time(), worker),
+            )
+        )
+
+    def workers(self) -> list[sqlite3.Row]:
+        return self.read("SELECT * FROM workers ORDER BY first_seen")
+
+    def assign(self, job_id: str, island: int, worker: str, from_generation: int) -> None:
+        def fn(db):
+            db.execute(
+                "INSERT INTO assignments (job, island, worker, assigned_at, "
+                "from_generation) VALUES (?, ?, ?, ?, ?)",
+                (job_id, island, worker, time.time(), from_generation),
+            )
+            db.execute(
+                "UPDATE islands SET status = 'assigned', worker = ?, updated_at = ? "
+                "WHERE job = ? AND island = ?",
+                (worker, time.time(), job_id, island),
+            )
+            db.execute(
+                "UPDATE workers SET state = 'busy', job = ?, island = ? WHERE id = ?",
+                (job_id, island, worker),
+            )
+            self.event(
+                db,
+                job_id,
+                "assignment",
+                {
+                    "job": job_id,
+                    "island": island,
+                    "worker": worker,
+                    "from_generation": from_generation,
+                },
+            )
+
+        self.write(fn)
+
+    def end_assignment(self, job_id: str, island: int, worker: str, reason: str) -> None:
+        self.write(
+            lambda db: db.execute(
+                "UPDATE assignments SET ended_at = ?, reason = ? WHERE job = ? AND island = ? "
+                "AND worker = ? AND ended_at IS NULL",
+                (time.time(), reason, job_id, island, worker),
+            )
+        )
+
+    def assignments(self, job_id: str) -> list[sqlite3.Row]:
+        return self.read("SELECT * FROM assignments WHERE job = ? ORDER BY id", (job_id,))
+
+    # --- figures for /metrics ------------------------------------------------------------
+
+    def counts(self) -> dict:
+        jobs = {
+            r["status"]: r["n"]
+            for r in self.read("SELECT status, COUNT(*) AS n FROM jobs GROUP BY status")
+        }
+        gens = self.read("SELECT COUNT(*) AS n FROM generations")[0]["n"]
+        migrants = self.read("SELECT COALESCE(SUM(count), 0) AS n FROM migrations")[0]["n"]
+        workers = {
+            r["state"]: r["n"]
+            for r in self.read(
+                "SELECT state, COUNT(*) AS n FROM workers WHERE alive = 1 GROUP BY state"
+            )
+        }
+        return {"jobs": jobs, "generations": gens, "migrants": migrants, "workers": workers}
