@@ -216,6 +216,10 @@ def cmd_coordinator(args) -> int:
             "token": args.token,
             "open_reads": not args.closed_reads,
             "zenoh": z.model_dump(),
+            "limits": {"max_islands": args.max_islands, "max_population": args.max_population,
+                       "max_generations": args.max_generations,
+                       "max_queued_jobs": args.max_queued_jobs,
+                       "max_body_bytes": args.max_body_bytes},
         },
     )
     print(
@@ -724,6 +728,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="router endpoint (default tcp/127.0.0.1:7447)",
     )
     p.add_argument("--log-level", default=_env_default("log_level", "warning"))
+    for flag, default in (("max-islands", 64), ("max-population", 20000),
+                          ("max-generations", 100000), ("max-queued-jobs", 100),
+                          ("max-body-bytes", 1000000)):
+        p.add_argument(f"--{flag}", type=int, default=int(_env_default(flag, default)),
+                       help="operator limit (default: %(default)s)")
     add_zenoh_args(p)
     p.set_defaults(func=cmd_coordinator)
 

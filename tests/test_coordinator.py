@@ -1,0 +1,323 @@
+"""The coordinator for real: a uvicorn process, its SQLite file, Zenoh, worker processes."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import time
+
+import httpx
+import pytest
+from cluster import TOKEN, Cluster, small_job
+
+EXAMPLE = {
+    "name": "demo",
+    "behaviour": "wall",
+    "rooms": "learning",
+    "islands": 3,
+    "population": 40,
+    "generations": 8,
+    "seed": 1,
+    "migration": {"interval": 5, "fraction": 0.1, "topology": "fully_connected", "mode": "async"},
+    "gp": {"functions": "MEM2", "init_depth": [2, 4], "max_depth": 17, "tournament": 7},
+    "world": {"budget": 600},
+}
+
+
+@pytest.fixture(scope="module")
+def api(tmp_path_factory):
+    """A coordinator with no workers: jobs stay queued (for API contract checks)."""
+    c = Cluster(tmp_path_factory.mktemp("api"), extra=["--max-queued-jobs", "5"])
+    c.start_coordinator()
+    yield c
+    c.close()
+
+
+def sse_events(cluster: Cluster, job: str, last_id: str | None = None, limit: int = 10_000):
+    headers = {"Last-Event-ID": last_id} if last_id else {}
+    out = []
+    with httpx.stream(
+        "GET", f"{cluster.url}/api/v1/jobs/{job}/events", headers=headers, timeout=120
+    ) as r:
+        assert r.status_code == 200
+        assert r.headers["content-type"].startswith("text/event-stream")
+        ev = {}
+        for line in r.iter_lines():
+            if not line:
+                if ev:
+                    out.append(ev)
+                    ev = {}
+                    if len(out) >= limit:
+                        break
+                continue
+            field, _, value = line.partition(":")
+            ev[field] = value.strip()
+    return out
+
+
+def test_health_metrics_and_openapi(api):
+    """/health reports store and Zenoh; /metrics is Prometheus text; the OpenAPI document
+    lists every endpoint with the job example."""
+    h = api.get("/health").json()
+    assert h == {"status": "ok", "store": True, "zenoh": True}
+    m = api.get("/metrics").text
+    assert 'islandgp_jobs{status="queued"}' in m and "islandgp_workers" in m
+    doc = api.get("/openapi.json").json()
+    for path in (
+        "/api/v1/jobs",
+        "/api/v1/jobs/{job_id}",
+        "/api/v1/jobs/{job_id}/cancel",
+        "/api/v1/jobs/{job_id}/generations",
+        "/api/v1/jobs/{job_id}/migrations",
+        "/api/v1/jobs/{job_id}/best",
+        "/api/v1/jobs/{job_id}/best/path",
+        "/api/v1/jobs/{job_id}/best/render",
+        "/api/v1/jobs/{job_id}/events",
+        "/api/v1/workers",
+        "/health",
+        "/metrics",
+    ):
+        assert path in doc["paths"], path
+    assert "examples" in json.dumps(doc["components"]["schemas"]["JobCreate"])
+
+
+def test_example_spec_is_accepted_and_defaults_filled(api):
+    """The example JobSpec is accepted as written; omitted fields take the defaults."""
+    r = api.post("/api/v1/jobs", EXAMPLE)
+    assert r.status_code == 201, r.text
+    job = r.json()
+    assert job["status"] == "queued" and len(job["islands"]) == 3
+    assert job["spec"]["gp"]["crossover_rate"] == 0.9
+    assert job["spec"]["world"]["radius"] == 0.2 and job["spec"]["checkpoint_every"] == 5
+    got = api.get(f"/api/v1/jobs/{job['id']}").json()
+    assert got["id"] == job["id"] and got["name"] == "demo"
+    listed = api.get("/api/v1/jobs", params={"status": "queued"}).json()
+    assert job["id"] in [j["id"] for j in listed["data"]]
+    assert api.get("/api/v1/jobs", params={"status": "finished"}).json()["data"] == []
+    page = api.get("/api/v1/jobs", params={"limit": 1}).json()
+    assert len(page["data"]) == 1 and page["count"] >= 1
+
+
+def test_writes_need_the_token(api):
+    """Submit and cancel need the bearer token: missing gives 401, wrong gives 403."""
+    assert api.post("/api/v1/jobs", small_job(), auth=False).status_code == 401
+    r = api.post(
+        "/api/v1/jobs", small_job(), auth=False, headers={"Authorization": "Bearer nope-nope-nope"}
+    )
+    assert r.status_code == 403
+    assert api.post("/api/v1/jobs/xyz/cancel", auth=False).status_code == 401
+    assert api.get("/api/v1/jobs").status_code == 200  # reads are open by default
+
+
+@pytest.mark.parametrize(
+    "body, status, where",
+    [
+        ({**small_job(), "colour": "red"}, 422, "colour"),
+        ({**small_job(), "islands": 0}, 422, "islands"),
+        ({**small_job(), "islands": 100}, 422, "limit of 64"),
+        ({**small_job(), "population": -3}, 422, "population"),
+        ({**small_job(), "gp": {"functions": "MEM7"}}, 422, "functions"),
+        ({**small_job(), "rooms": ["../../etc/passwd"]}, 422, "rooms"),
+        ({**small_job(), "rooms": ["/tmp/room.json"]}, 422, "paths are not accepted"),
+        ({**small_job(), "rooms": "no-such-set"}, 422, "unknown room"),
+        ({**small_job(), "behaviour": "dance"}, 422, "behaviour"),
+    ],
+)
+def test_bad_specs_name_the_field(api, body, status, where):
+    """Invalid specs get 422 with the field and the reason."""
+    r = api.post("/api/v1/jobs", body)
+    assert r.status_code == status, r.text
+    assert where in r.text
+
+
+def test_malformed_and_huge_bodies(api):
+    """Malformed JSON is a 422; a body over the limit is refused (413)."""
+    r = httpx.post(
+        f"{api.url}/api/v1/jobs",
+        content=b"{not json",
+        timeout=10,
+        headers={**api.headers(), "Content-Type": "application/json"},
+    )
+    assert r.status_code == 422
+    big = {**small_job(), "name": "x" * 2_000_000}
+    assert api.post("/api/v1/jobs", big).status_code == 413
+
+
+def test_unknown_job_is_404_and_queue_limit_is_429(api):
+    """An unknown job is 404 everywhere; past max queued jobs a submit gets 429."""
+    for path in ("", "/generations", "/migrations", "/best", "/best/path", "/best/render"):
+        assert api.get(f"/api/v1/jobs/nope{path}").status_code == 404, path
+    codes = [api.post("/api/v1/jobs", small_job()).status_code for _ in range(6)]
+    assert 429 in codes
+    r = api.post("/api/v1/jobs", small_job())
+    assert r.status_code == 429 and "queued" in r.json()["detail"]
+
+
+def test_cancel_a_queued_job(api):
+    """A queued job can be cancelled once; cancelling again is a conflict."""
+    rows = api.get("/api/v1/jobs", params={"status": "queued"}).json()["data"]
+    job = rows[0]["id"]
+    r = api.post(f"/api/v1/jobs/{job}/cancel")
+    assert r.status_code == 200 and r.json()["status"] == "cancelled"
+    assert api.post(f"/api/v1/jobs/{job}/cancel").status_code == 409
+
+
+def test_whole_job_through_real_processes(tmp_path):
+    """A job runs on real workers: every island stores every generation, the migration
+    log fills, the best has per-room results, a path and a picture, SSE streams it all."""
+    c = Cluster(tmp_path)
+    try:
+        c.start_coordinator()
+        c.start_workers(3)
+        c.wait_workers(3)
+        job = c.submit(small_job(islands=3, generations=8))
+        events = sse_events(c, job)
+        done = c.wait_job(job)
+        assert done["status"] == "finished", done
+        gens = c.get(f"/api/v1/jobs/{job}/generations").json()
+        for i in range(3):
+            assert sorted(g["generation"] for g in gens if g["island"] == i) == list(range(9))
+        one = c.get(f"/api/v1/jobs/{job}/generations", params={"island": 1, "since": 5}).json()
+        assert [g["generation"] for g in one] == [5, 6, 7, 8]
+        migs = c.get(f"/api/v1/jobs/{job}/migrations").json()
+        assert migs and all(m["source"] != m["destination"] for m in migs)
+        best = c.get(f"/api/v1/jobs/{job}/best").json()
+        assert {r["room"] for r in best["rooms"]} == {"rect-01", "doors-04"}
+        assert best["score"] == max(i["best_score"] for i in done["islands"])
+        path = c.get(f"/api/v1/jobs/{job}/best/path", params={"room": "doors-04"}).json()
+        assert path["room"] == "doors-04" and len(path["path"]) == path["steps"] + 1
+        assert c.get(f"/api/v1/jobs/{job}/best/path", params={"room": "x"}).status_code == 404
+        png = c.get(f"/api/v1/jobs/{job}/best/render")
+        assert png.headers["content-type"] == "image/png" and png.content[:4] == b"\x89PNG"
+        svg = c.get(f"/api/v1/jobs/{job}/best/render", params={"format": "svg"})
+        assert b"<svg" in svg.content[:2000]
+        kinds = {e.get("event") for e in events}
+        assert {"generation", "migration", "status", "assignment"} <= kinds
+        assert sum(1 for e in events if e.get("event") == "generation") == 27
+        ids = [int(e["id"]) for e in events]
+        assert ids == sorted(ids)
+        # resume with Last-Event-ID: exactly the events after it
+        again = sse_events(c, job, last_id=str(ids[9]))
+        assert [int(e["id"]) for e in again] == ids[10:]
+        workers = c.get("/api/v1/workers").json()
+        assert workers["count"] == 3 and all(w["alive"] for w in workers["data"])
+        metrics = c.get("/metrics").text
+        assert 'islandgp_jobs{status="finished"} 1.0' in metrics
+        assert "islandgp_generation_reports 27.0" in metrics
+    finally:
+        c.close()
+
+
+def test_jobs_queue_until_workers_are_free(tmp_path):
+    """With too few idle workers a job waits queued; it starts when enough connect."""
+    c = Cluster(tmp_path)
+    try:
+        c.start_coordinator()
+        c.start_workers(1)
+        c.wait_workers(1)
+        job = c.submit(small_job(islands=2))
+        time.sleep(2)
+        assert c.get(f"/api/v1/jobs/{job}").json()["status"] == "queued"
+        c.start_workers(1)
+        assert c.wait_job(job)["status"] == "finished"
+    finally:
+        c.close()
+
+
+def test_killed_worker_island_is_reassigned_with_no_gaps(tmp_path):
+    """SIGKILL of a busy worker: its island resumes on a spare worker from its last
+    checkpoint, and the job ends with every generation of every island, once."""
+    c = Cluster(tmp_path)
+    try:
+        c.start_coordinator()
+        c.start_workers(3)
+        c.wait_workers(3)
+        job = c.submit(small_job(islands=2, generations=40, population=60, checkpoint_every=5))
+        deadline = time.monotonic() + 120
+        victim = None
+        while time.monotonic() < deadline:
+            j = c.get(f"/api/v1/jobs/{job}").json()
+            isl = [i for i in j["islands"] if i["generation"] >= 12 and i["status"] == "running"]
+            if isl:
+                victim = isl[0]
+                break
+            time.sleep(0.05)
+        assert victim is not None
+        pids = {w["id"]: w for w in c.get("/api/v1/workers").json()["data"]}
+        assert victim["worker"] in pids
+        pid = int(victim["worker"].split("-")[-2])
+        os.kill(pid, signal.SIGKILL)
+        done = c.wait_job(job)
+        assert done["status"] == "finished", done
+        gens = c.get(f"/api/v1/jobs/{job}/generations").json()
+        for i in range(2):
+            mine = [g["generation"] for g in gens if g["island"] == i]
+            assert sorted(mine) == list(range(41)), (i, mine)
+        moved = [i for i in done["islands"] if i["island"] == victim["island"]][0]
+        assert moved["worker"] != victim["worker"]
+    finally:
+        c.close()
+
+
+def test_coordinator_sigkill_and_restart_loses_nothing(tmp_path):
+    """SIGKILL of the coordinator mid-job, then a restart on the same file: the job is
+    still there and finishes with every generation report of every island."""
+    c = Cluster(tmp_path)
+    try:
+        c.start_coordinator()
+        c.start_workers(2)
+        c.wait_workers(2)
+        job = c.submit(small_job(islands=2, generations=60, population=60))
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            j = c.get(f"/api/v1/jobs/{job}").json()
+            if j["status"] == "running" and min(i["generation"] for i in j["islands"]) >= 5:
+                break
+            time.sleep(0.05)
+        c.kill_coordinator()
+        time.sleep(2.0)  # islands keep evolving; their reports go nowhere meanwhile
+        c.start_coordinator()
+        done = c.wait_job(job)
+        assert done["status"] == "finished", done
+        gens = c.get(f"/api/v1/jobs/{job}/generations").json()
+        for i in range(2):
+            assert sorted(g["generation"] for g in gens if g["island"] == i) == list(range(61))
+    finally:
+        c.close()
+
+
+def test_cancel_a_running_job(tmp_path):
+    """Cancelling a running job stops its islands and frees the workers."""
+    c = Cluster(tmp_path)
+    try:
+        c.start_coordinator()
+        c.start_workers(2)
+        c.wait_workers(2)
+        job = c.submit(small_job(generations=5000, population=60))
+        c.wait_job(job, states=("running",))
+        time.sleep(1.0)
+        r = c.post(f"/api/v1/jobs/{job}/cancel")
+        assert r.status_code == 200 and r.json()["status"] == "cancelled"
+        c.wait_workers(2, timeout=60)
+        j = c.get(f"/api/v1/jobs/{job}").json()
+        assert j["status"] == "cancelled"
+        assert all(i["generation"] < 5000 for i in j["islands"])
+    finally:
+        c.close()
+
+
+def test_token_is_required_off_loopback(tmp_path):
+    """The coordinator refuses to start on a non-loopback address without a token."""
+    import subprocess
+
+    from cluster import ISLANDGP
+
+    proc = subprocess.run(
+        [ISLANDGP, "coordinator", "--host", "0.0.0.0", "--db", str(tmp_path / "x.db")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 2 and "without a token" in proc.stderr
+    assert TOKEN
