@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 PY     := $(BIN)/python
 export PYTHONUNBUFFERED := 1
 
-.PHONY: install run test verify bench lint format rooms clean
+.PHONY: install run test verify bench lint format rooms clean browser
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -16,13 +16,19 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-## run: 5 local islands over Zenoh on the learning rooms; prints the best program and its picture
+## run: coordinator + 5 local workers + the default job, live; prints the best program and its picture
 run: $(STAMP)
-	$(BIN)/islandgp evolve --islands 5 --rooms learning --behaviour wall --population 100 --generations 40 \
-		--seed 1 --out runs/make-run
+	$(BIN)/islandgp run --workers 5 --out runs/make-run
+
+## browser: Debian's chromium for the dashboard test (installed when root and apt-get exist)
+browser:
+	@command -v chromium >/dev/null && command -v chromedriver >/dev/null || \
+	  { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver >/dev/null; } || \
+	  echo "no chromium: the dashboard browser test will be skipped"
 
 ## test: the whole test suite (fast pass, then the evaluator tests with NUMBA_DISABLE_JIT=1)
-test: $(STAMP)
+test: $(STAMP) browser
 	$(BIN)/pytest -q -m "not slow and not docker"
 	NUMBA_DISABLE_JIT=1 $(BIN)/pytest -q -m "nojit" -p no:cacheprovider
 

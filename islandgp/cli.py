@@ -216,10 +216,13 @@ def cmd_coordinator(args) -> int:
             "token": args.token,
             "open_reads": not args.closed_reads,
             "zenoh": z.model_dump(),
-            "limits": {"max_islands": args.max_islands, "max_population": args.max_population,
-                       "max_generations": args.max_generations,
-                       "max_queued_jobs": args.max_queued_jobs,
-                       "max_body_bytes": args.max_body_bytes},
+            "limits": {
+                "max_islands": args.max_islands,
+                "max_population": args.max_population,
+                "max_generations": args.max_generations,
+                "max_queued_jobs": args.max_queued_jobs,
+                "max_body_bytes": args.max_body_bytes,
+            },
         },
     )
     print(
@@ -374,6 +377,21 @@ def cmd_watch(args) -> int:
     if best:
         print(best["program"])
     return 0 if job["status"] == "finished" else 3
+
+
+def cmd_run(args) -> int:
+    import argparse as _ap
+
+    from islandgp.local_service import DEFAULT_JOB, run_service
+
+    job = dict(DEFAULT_JOB)
+    if args.job_file:
+        job = load_job_file(args.job_file).model_dump(mode="json")
+
+    def watch(job_id, url, token):
+        return cmd_watch(_ap.Namespace(job=job_id, url=url, token=token))
+
+    return run_service(Path(args.out), args.workers, job, watch)
 
 
 # --- evolve ---------------------------------------------------------------------------------
@@ -728,13 +746,27 @@ def build_parser() -> argparse.ArgumentParser:
         help="router endpoint (default tcp/127.0.0.1:7447)",
     )
     p.add_argument("--log-level", default=_env_default("log_level", "warning"))
-    for flag, default in (("max-islands", 64), ("max-population", 20000),
-                          ("max-generations", 100000), ("max-queued-jobs", 100),
-                          ("max-body-bytes", 1000000)):
-        p.add_argument(f"--{flag}", type=int, default=int(_env_default(flag, default)),
-                       help="operator limit (default: %(default)s)")
+    for flag, default in (
+        ("max-islands", 64),
+        ("max-population", 20000),
+        ("max-generations", 100000),
+        ("max-queued-jobs", 100),
+        ("max-body-bytes", 1000000),
+    ):
+        p.add_argument(
+            f"--{flag}",
+            type=int,
+            default=int(_env_default(flag, default)),
+            help="operator limit (default: %(default)s)",
+        )
     add_zenoh_args(p)
     p.set_defaults(func=cmd_coordinator)
+
+    p = sub.add_parser("run", help="coordinator + local workers + one job, with live progress")
+    p.add_argument("--workers", type=int, default=5)
+    p.add_argument("--job-file", default=None, help="job spec (default: 5 x 100, 40 generations)")
+    p.add_argument("--out", default="runs/make-run")
+    p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("worker", help="an idle worker that runs islands it is assigned")
     p.add_argument("--id", default=_env_default("id", None), help="worker id (default: random)")
