@@ -40,6 +40,7 @@ verify: $(STAMP)
 bench: $(STAMP)
 	$(PY) -m benchmarks.engine
 	$(PY) -m benchmarks.islands
+	$(PY) -m benchmarks.coordinator
 
 ## lint: ruff
 lint: $(STAMP)

@@ -95,9 +95,15 @@ class GPSettings(FrozenModel):
 class RunSettings(FrozenModel):
     """One population's run: what to evolve, on which rooms, for how long."""
 
-    behaviour: str = Field("wall", description="a registered behaviour: wall or coverage")
+    behaviour: str = Field(
+        "wall",
+        description="a registered behaviour: wall or coverage",
+        json_schema_extra={"enum": ["wall", "coverage"]},
+    )
     rooms: str | list[str] = Field(
-        "learning", description="a room set name, or a list of room names or room file paths"
+        "learning",
+        description="a room set name, or a list of room names or room file paths",
+        json_schema_extra={"minLength": 1, "minItems": 1},
     )
     population: int = Field(1000, ge=2, le=1_000_000)
     generations: int = Field(500, ge=0, le=1_000_000)

@@ -41,9 +41,15 @@ def require_writer(
     _check(coordinator, creds)
 
 
-def require_reader(
-    coordinator: CoordinatorDep,
-    creds: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)],
-):
-    if not coordinator.settings.open_reads:
-        _check(coordinator, creds)
+def require_reader(coordinator: CoordinatorDep, request: Request):
+    """Reads are open by default (so the OpenAPI document declares no security for them);
+    with closed reads the same bearer token is checked."""
+    if coordinator.settings.open_reads:
+        return
+    scheme, _, value = request.headers.get("authorization", "").partition(" ")
+    creds = (
+        HTTPAuthorizationCredentials(scheme=scheme, credentials=value)
+        if scheme.lower() == "bearer" and value
+        else None
+    )
+    _check(coordinator, creds)

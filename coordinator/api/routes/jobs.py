@@ -91,7 +91,7 @@ def list_jobs(
     coordinator: CoordinatorDep,
     status_: Annotated[JobStatus | None, Query(alias="status")] = None,
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Annotated[int, Query(ge=0, le=1_000_000_000)] = 0,
 ) -> JobsPublic:
     """Jobs, newest first, optionally of one status."""
     rows, total = coordinator.store.jobs(status_, limit, offset)
@@ -128,10 +128,10 @@ def cancel_job(job_id: str, coordinator: CoordinatorDep) -> JobPublic:
 def get_generations(
     job_id: str,
     coordinator: CoordinatorDep,
-    island: Annotated[int | None, Query(ge=0)] = None,
-    since: Annotated[int | None, Query(ge=0)] = None,
+    island: Annotated[int | None, Query(ge=0, le=1_000_000_000)] = None,
+    since: Annotated[int | None, Query(ge=0, le=1_000_000_000)] = None,
     limit: Annotated[int, Query(ge=1, le=100_000)] = 10_000,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Annotated[int, Query(ge=0, le=1_000_000_000)] = 0,
 ) -> list[dict]:
     """Generation reports, by island then generation (`since`: from that generation on)."""
     _job_or_404(coordinator, job_id)
@@ -143,7 +143,7 @@ def get_migrations(
     job_id: str,
     coordinator: CoordinatorDep,
     limit: Annotated[int, Query(ge=1, le=100_000)] = 10_000,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Annotated[int, Query(ge=0, le=1_000_000_000)] = 0,
 ) -> list[dict]:
     """The migration log: one row per batch applied."""
     _job_or_404(coordinator, job_id)
@@ -214,7 +214,7 @@ async def job_events(
     job_id: str,
     coordinator: CoordinatorDep,
     last_event_id: Annotated[str | None, Header()] = None,
-    after: Annotated[int | None, Query(ge=0)] = None,
+    after: Annotated[int | None, Query(ge=0, le=1_000_000_000)] = None,
 ):
     """Server-Sent Events: every generation report (`generation`), migration
     (`migration`), island change (`island`, `assignment`) and job status change

@@ -1,0 +1,194 @@
+"""Coordinator benchmark: report ingest rate, REST latency under load, memory at 1M reports.
+
+Prints, measured in this run:
+- generation reports ingested per second, through the coordinator's ingest path (decode
+  and store in batched transactions), and end to end over Zenoh into a running
+  coordinator process;
+- REST latency (median and 99th percentile) with 50 concurrent clients on loopback
+  while a job runs;
+- the coordinator process's resident memory with 1,000,000 stored reports.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import httpx
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+
+from cluster import Cluster, small_job  # noqa: E402
+
+from common.messages import GenerationMessage  # noqa: E402
+from coordinator.store import Store  # noqa: E402
+
+TARGET_INGEST = 5000
+TARGET_P99_MS = 50
+
+
+def report(job: str, island: int, gen: int) -> GenerationMessage:
+    return GenerationMessage(
+        job=job,
+        island=island,
+        generation=gen,
+        best_score=50.0,
+        mean_score=20.0,
+        median_score=18.0,
+        best_steps=3000,
+        mean_size=40.0,
+        max_size=120,
+        distinct=390,
+        evaluations=380,
+        seconds=0.5,
+        best_program="(PROGN2 MF (IFLTE S00 S03 TL TR))",
+    )
+
+
+def rss_mb(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+def ingest_in_process(tmp: Path, n: int) -> float:
+    from coordinator.service import Coordinator
+    from coordinator.settings import CoordinatorSettings
+
+    store = Store(tmp / "ingest.db")
+    store.add_job("jb", "bench", {}, 10)
+    coord = Coordinator(CoordinatorSettings(db=str(tmp / "ingest.db")), store)
+    blobs = [("stats", report("jb", i % 10, i // 10).encode()) for i in range(n)]
+    t0 = time.perf_counter()
+    for k in range(0, n, 2000):  # the ingest thread's batch size
+        coord.ingest(blobs[k : k + 2000])
+    return n / (time.perf_counter() - t0)
+
+
+def ingest_over_zenoh(c: Cluster, job: str, n: int) -> float:
+    from common.settings import ZenohSettings
+    from island.zenoh_session import open_session
+
+    with open_session(ZenohSettings(mode="client", connect=[c.router])) as s:
+        pubs = [s.declare_publisher(f"islandgp/{job}/stats/{i}") for i in range(4)]
+        blobs = [report(job, i % 4, 100_000 + i // 4).encode() for i in range(n)]
+        before = c.get(f"/api/v1/jobs/{job}/generations", params={"limit": 1}).status_code
+        assert before == 200
+        t0 = time.perf_counter()
+        for i, b in enumerate(blobs):
+            pubs[i % 4].put(b)
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline:
+            text = c.get("/metrics").text
+            line = [ln for ln in text.splitlines() if ln.startswith("islandgp_reports_ingested")]
+            if line and float(line[0].split()[-1]) >= n:
+                break
+            time.sleep(0.05)
+        dt = time.perf_counter() - t0
+        for p in pubs:
+            p.undeclare()
+    return n / dt
+
+
+async def load(url: str, job: str, clients: int, seconds: float) -> list[float]:
+    lat: list[float] = []
+    paths = [
+        f"/api/v1/jobs/{job}",
+        "/api/v1/jobs?limit=10",
+        "/api/v1/workers",
+        f"/api/v1/jobs/{job}/generations?island=0&since=0&limit=50",
+    ]
+    stop = time.monotonic() + seconds
+
+    async def client(k: int):
+        async with httpx.AsyncClient(base_url=url, timeout=30) as c:
+            i = k
+            while time.monotonic() < stop:
+                t0 = time.perf_counter()
+                r = await c.get(paths[i % len(paths)])
+                lat.append(time.perf_counter() - t0)
+                assert r.status_code == 200
+                i += 1
+
+    await asyncio.gather(*(client(k) for k in range(clients)))
+    return lat
+
+
+def main() -> int:
+    from rich.console import Console
+
+    console = Console(width=160)
+    console.print("[bold]islandgp coordinator benchmark[/bold] (loopback)")
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        with console.status("ingest path, 50,000 reports in batches..."):
+            rate = ingest_in_process(tmp, 50_000)
+        console.print(
+            f"ingest (decode + SQLite, batched):   {rate:9.0f} reports/s   target >= "
+            f"{TARGET_INGEST}: {'meets target' if rate >= TARGET_INGEST else 'MISSES'}"
+        )
+        c = Cluster(tmp / "cluster")
+        (tmp / "cluster").mkdir()
+        try:
+            c.start_coordinator()
+            c.start_workers(2)
+            c.wait_workers(2)
+            job = c.submit(
+                small_job(islands=2, generations=100_000, population=100, rooms="learning")
+            )
+            c.wait_job(job, states=("running",))
+            with console.status("50 concurrent clients for 10 s while a job runs..."):
+                lat = asyncio.run(load(c.url, job, 50, 10.0))
+            p50, p99 = 1000 * np.percentile(lat, 50), 1000 * np.percentile(lat, 99)
+            console.print(
+                f"REST latency, 50 clients:            median {p50:6.1f} ms, p99 "
+                f"{p99:6.1f} ms over {len(lat)} requests ({len(lat) / 10:.0f}/s)   "
+                f"target p99 < {TARGET_P99_MS} ms: "
+                f"{'meets target' if p99 < TARGET_P99_MS else 'MISSES target'}"
+            )
+            with console.status("end to end over Zenoh, 20,000 reports..."):
+                zrate = ingest_over_zenoh(c, job, 20_000)
+            console.print(f"ingest over Zenoh, end to end:       {zrate:9.0f} reports/s")
+            c.post(f"/api/v1/jobs/{job}/cancel")
+        finally:
+            c.close()
+        with console.status("filling a store with 1,000,000 reports..."):
+            store = Store(tmp / "big.db")
+            store.add_job("jbig", "big", {"generations": 99_999}, 10)
+            for start in range(0, 1_000_000, 20_000):
+                rows = [
+                    report("jbig", i % 10, i // 10).model_dump()
+                    for i in range(start, start + 20_000)
+                ]
+                store.ingest(rows, [], [])
+            store.close()
+        big = Cluster(tmp / "big")
+        (tmp / "big").mkdir()
+        big.db = tmp / "big.db"
+        try:
+            big.start_coordinator()
+            for path in (
+                "/api/v1/jobs",
+                "/api/v1/jobs/jbig",
+                "/metrics",
+                "/api/v1/jobs/jbig/generations?island=3&since=99000",
+            ):
+                assert big.get(path).status_code == 200
+            mem = rss_mb(big.coordinator.pid)
+            size = (tmp / "big.db").stat().st_size / 2**20
+            console.print(
+                f"coordinator memory, 1,000,000 stored reports: {mem:7.1f} MB RSS "
+                f"(database file {size:.0f} MB)"
+            )
+        finally:
+            big.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
