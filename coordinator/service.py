@@ -90,7 +90,7 @@ class Coordinator:
                 history=True,
             )
         )
-        for target in (self._ingest_loop, self._schedule_loop):
+        for target in (self._ingest_loop, self._schedule_loop, self._audit_loop):
             t = threading.Thread(target=target, daemon=True, name=target.__name__)
             t.start()
             self.threads.append(t)
@@ -189,6 +189,8 @@ class Coordinator:
         if alive:
             self.alive[wid] = time.time()
             self.worker_state.setdefault(wid, "idle")
+            # a worker that comes back (after its or our outage) may hold reports we missed
+            threading.Thread(target=self._backfill_running, args=(1.0,), daemon=True).start()
         else:
             self.alive.pop(wid, None)
             self.worker_state.pop(wid, None)
@@ -271,14 +273,31 @@ class Coordinator:
             self.ingest(items)
         return len(items)
 
-    def _backfill_running(self) -> None:
-        time.sleep(0.5)
+    def _backfill_running(self, delay: float = 0.5) -> None:
+        """Backfill every running job and check whether it is complete (after a restart,
+        when a worker comes back, and every few seconds)."""
+        time.sleep(delay)
         for job in self.store.read("SELECT id FROM jobs WHERE status = 'running'"):
             try:
                 self.backfill(job["id"])
                 self._after_status(job["id"])
             except Exception as exc:
                 print(f"coordinator: backfill of {job['id']} failed: {exc}", flush=True)
+
+    def _audit_loop(self) -> None:
+        """Every few seconds, backfill running jobs whose islands went quiet: reports
+        published while this coordinator (or its router) was down are fetched from the
+        workers, and a job whose last status was lost still completes."""
+        while not self.stop.wait(self.settings.audit_interval):
+            quiet = time.time() - self.settings.audit_interval
+            for job in self.store.read("SELECT id FROM jobs WHERE status = 'running'"):
+                islands = self.store.islands(job["id"])
+                if any((i["updated_at"] or 0) < quiet for i in islands):
+                    try:
+                        self.backfill(job["id"])
+                        self._after_status(job["id"])
+                    except Exception as exc:
+                        print(f"coordinator: audit of {job['id']} failed: {exc}", flush=True)
 
     # --- scheduling -----------------------------------------------------------------------
 

@@ -33,6 +33,9 @@ class CoordinatorSettings(FrozenModel):
     limits: Limits = Field(default_factory=Limits)
     schedule_interval: float = Field(0.3, gt=0)
     assign_timeout: float = Field(5.0, gt=0)
+    audit_interval: float = Field(
+        5.0, gt=0, description="seconds between checks of quiet running jobs (backfill)"
+    )
     lost_grace: float = Field(
         3.0, ge=0, description="seconds after start before a missing worker's island counts as lost"
     )
