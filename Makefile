@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 PY     := $(BIN)/python
 export PYTHONUNBUFFERED := 1
 
-.PHONY: install run test verify bench lint format rooms clean browser
+.PHONY: install run test verify bench lint format rooms clean browser wheels base-image image up down logs e2e
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -54,6 +54,40 @@ format: $(STAMP)
 ## rooms: regenerate the bundled room files (identical output for the same generator)
 rooms: $(STAMP)
 	$(PY) -m rooms.generate
+
+## wheels: every wheel the image needs, downloaded on the host (the build then needs no network)
+wheels: docker/wheels/.stamp
+docker/wheels/.stamp: pyproject.toml | $(STAMP)
+	$(PY) -c "import tomllib; print('\n'.join(tomllib.load(open('pyproject.toml', 'rb'))['project']['dependencies']))" > docker/wheels/requirements.txt
+	$(PY) -m pip wheel --quiet --wheel-dir docker/wheels -r docker/wheels/requirements.txt setuptools wheel
+	@touch $@
+
+## base-image: a local Debian + Python base image (for machines without a registry; cached)
+base-image:
+	docker/build-base-image.sh islandgp-base:bookworm
+
+## image: the islandgp image from the local base image and the host's wheels
+image: wheels base-image
+	docker build --quiet --network none --build-arg BASE_IMAGE=islandgp-base:bookworm -t islandgp:latest .
+
+ISLANDS ?= 5
+# the token: $ISLANDGP_TOKEN, or one generated once into .islandgp-token
+TOKEN = $${ISLANDGP_TOKEN:-$$(test -f .islandgp-token || $(PYTHON) -c "import secrets; print(secrets.token_urlsafe(18))" > .islandgp-token; cat .islandgp-token)}
+
+## up: the compose stack with ISLANDS workers (make up ISLANDS=5); prints the token
+up: image
+	ISLANDGP_TOKEN=$(TOKEN) docker-compose up -d --scale island=$(ISLANDS)
+	@echo "dashboard: http://127.0.0.1:$${ISLANDGP_PORT:-8080}/  token: $(TOKEN)"
+
+down:
+	ISLANDGP_TOKEN=unused-for-down docker-compose down
+
+logs:
+	ISLANDGP_TOKEN=unused-for-logs docker-compose logs --tail=100 -f
+
+## e2e: the Docker end-to-end test (builds the images, runs the real compose file)
+e2e: $(STAMP)
+	CI=$${CI:-} $(BIN)/pytest -q -m docker -p no:cacheprovider
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .ruff_cache

@@ -20,6 +20,12 @@ def _env_default(name: str, default):
     return os.environ.get("ISLANDGP_" + name.upper().replace("-", "_"), default)
 
 
+def _env_flag(name: str) -> bool:
+    """A boolean flag's environment default: ISLANDGP_<FLAG>=1/true/yes turns it on."""
+    raw = os.environ.get("ISLANDGP_" + name.upper().replace("-", "_"), "")
+    return raw.strip().lower() in ("1", "true", "yes", "on")
+
+
 def _add_world(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--budget",
@@ -92,11 +98,18 @@ def add_zenoh_args(p: argparse.ArgumentParser, default_mode: str | None = None) 
         default=_env_default("mode", default_mode),
         help="Zenoh mode (default: client with --connect only, else peer)",
     )
-    p.add_argument("--multicast", action="store_true", help="enable multicast scouting")
+    p.add_argument(
+        "--multicast",
+        action="store_true",
+        default=_env_flag("multicast"),
+        help="enable multicast scouting",
+    )
     p.add_argument("--tls-root-ca", default=_env_default("tls_root_ca", None))
     p.add_argument("--tls-cert", default=_env_default("tls_cert", None))
     p.add_argument("--tls-key", default=_env_default("tls_key", None))
-    p.add_argument("--tls-mtls", action="store_true", help="mutual TLS")
+    p.add_argument(
+        "--tls-mtls", action="store_true", default=_env_flag("tls-mtls"), help="mutual TLS"
+    )
     p.add_argument("--user", default=_env_default("user", None), help="Zenoh user/password auth")
     p.add_argument("--password", default=_env_default("password", None))
     p.add_argument(
@@ -394,6 +407,28 @@ def cmd_run(args) -> int:
     return run_service(Path(args.out), args.workers, job, watch)
 
 
+def cmd_router(args) -> int:
+    """A bare Zenoh router (a session in router mode), for compose files and clusters
+    where the official zenohd image cannot be pulled."""
+    import signal
+    import threading
+
+    z = zenoh_settings(args)
+    if z.mode != "router":
+        from common.settings import ZenohSettings
+
+        z = ZenohSettings(**{**z.model_dump(), "mode": "router"})
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *a: stop.set())
+    signal.signal(signal.SIGINT, lambda *a: stop.set())
+    from island.zenoh_session import open_session
+
+    with open_session(z):
+        print(f"islandgp router listening on {', '.join(z.listen)}", flush=True)
+        stop.wait()
+    return 0
+
+
 # --- evolve ---------------------------------------------------------------------------------
 
 
@@ -677,7 +712,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=int(_env_default("seed", 0)))
     p.add_argument("--out", default=_env_default("out", "runs/evolve"), help="run folder")
     p.add_argument("--threads", type=int, default=None, help="evaluator threads (default: all)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--quiet", action="store_true", default=_env_flag("quiet"), help="no progress bar"
+    )
     p.add_argument(
         "--islands",
         type=int,
@@ -711,7 +748,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--program", action="append", help="program text (repeatable)")
     g.add_argument("--programs", help="file with one program per line ('-' for stdin)")
     _add_rooms(p)
-    p.add_argument("--json", action="store_true", help="one JSON line per program")
+    p.add_argument(
+        "--json", action="store_true", default=_env_flag("json"), help="one JSON line per program"
+    )
     _add_world(p)
     p.set_defaults(func=cmd_eval)
 
@@ -737,7 +776,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--token", default=_env_default("token", None), help="bearer token for submit and cancel"
     )
     p.add_argument(
-        "--closed-reads", action="store_true", help="reading endpoints need the token too"
+        "--closed-reads",
+        action="store_true",
+        default=_env_flag("closed-reads"),
+        help="reading endpoints need the token too",
     )
     p.add_argument(
         "--zenoh-listen",
@@ -761,6 +803,10 @@ def build_parser() -> argparse.ArgumentParser:
         )
     add_zenoh_args(p)
     p.set_defaults(func=cmd_coordinator)
+
+    p = sub.add_parser("router", help="a Zenoh router (session in router mode)")
+    add_zenoh_args(p)
+    p.set_defaults(func=cmd_router)
 
     p = sub.add_parser("run", help="coordinator + local workers + one job, with live progress")
     p.add_argument("--workers", type=int, default=5)
