@@ -59,6 +59,7 @@ class Coordinator:
         self.wake = threading.Event()
         self.failures: dict[tuple[str, int], int] = {}
         self.idle_since: dict[str, float] = {}
+        self.recancelled: dict[str, float] = {}
 
     # --- life -----------------------------------------------------------------------------
 
@@ -180,6 +181,14 @@ class Coordinator:
                 continue
         if reports or statuses or checkpoints:
             self.ingested += self.store.ingest(reports, statuses, checkpoints)
+        # an island still reporting for a cancelled job missed the cancel (it may not
+        # have been subscribed yet): say it again, at most once a second per job
+        for job in {r["job"] for r in reports}:
+            row = self.store.job(job)
+            if row is not None and row["status"] == "cancelled":
+                if time.monotonic() - self.recancelled.get(job, 0.0) > 1.0:
+                    self.recancelled[job] = time.monotonic()
+                    self._control(job, {"cancel": True})
         jobs = {s["job"] for s in statuses}
         for job in jobs:
             self._after_status(job)
