@@ -154,13 +154,18 @@ def test_unknown_job_is_404_and_queue_limit_is_429(api):
     assert r.status_code == 429 and "queued" in r.json()["detail"]
 
 
-def test_cancel_a_queued_job(api):
+def test_cancel_a_queued_job(tmp_path):
     """A queued job can be cancelled once; cancelling again is a conflict."""
-    rows = api.get("/api/v1/jobs", params={"status": "queued"}).json()["data"]
-    job = rows[0]["id"]
-    r = api.post(f"/api/v1/jobs/{job}/cancel")
-    assert r.status_code == 200 and r.json()["status"] == "cancelled"
-    assert api.post(f"/api/v1/jobs/{job}/cancel").status_code == 409
+    c = Cluster(tmp_path)
+    try:
+        c.start_coordinator()
+        job = c.submit(small_job())
+        r = c.post(f"/api/v1/jobs/{job}/cancel")
+        assert r.status_code == 200 and r.json()["status"] == "cancelled"
+        assert c.post(f"/api/v1/jobs/{job}/cancel").status_code == 409
+        assert c.get(f"/api/v1/jobs/{job}").json()["status"] == "cancelled"
+    finally:
+        c.close()
 
 
 def test_whole_job_through_real_processes(tmp_path):
