@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from common.geometry import DIRECTIONS, HEADINGS
+from common.geometry import DIRECTIONS, HEADINGS, point_wall_distance
 from common.jit import jit, parallel_jit, prange
 from common.program import (
     IFLTE,
@@ -100,18 +100,8 @@ def _blocked(qx, qy, walls, wbox, r):
             or qy > wbox[w, 3] + reach
         ):
             continue
-        ax = walls[w, 0]
-        ay = walls[w, 1]
-        ex = walls[w, 2] - ax
-        ey = walls[w, 3] - ay
-        s = ((qx - ax) * ex + (qy - ay) * ey) / (ex * ex + ey * ey)
-        if s < 0.0:
-            s = 0.0
-        elif s > 1.0:
-            s = 1.0
-        dx = qx - (ax + s * ex)
-        dy = qy - (ay + s * ey)
-        if math.sqrt(dx * dx + dy * dy) < r:
+        d = point_wall_distance(qx, qy, walls[w, 0], walls[w, 1], walls[w, 2], walls[w, 3])
+        if d < r:
             return True
     return False
 

@@ -119,7 +119,9 @@ def add_zenoh_args(p: argparse.ArgumentParser, default_mode: str | None = None) 
     )
 
 
-def zenoh_settings(args):
+def zenoh_settings(args, mode: str | None = None, listen: list[str] | None = None):
+    """ZenohSettings from the flags of add_zenoh_args (and ISLANDGP_CONNECT/LISTEN);
+    `mode` and `listen` are defaults for commands that have their own (a router)."""
     from common.settings import ZenohSettings, parse_settings
 
     def env_list(name):
@@ -127,8 +129,8 @@ def zenoh_settings(args):
         return [x for x in raw.split(",") if x] if raw else []
 
     connect = args.connect or env_list("connect")
-    listen = args.listen or env_list("listen")
-    mode = args.mode or ("client" if connect and not listen else "peer")
+    listen = args.listen or env_list("listen") or listen or []
+    mode = args.mode or mode or ("client" if connect and not listen else "peer")
     return parse_settings(
         ZenohSettings,
         {
@@ -198,28 +200,14 @@ def cmd_island(args) -> int:
 def cmd_coordinator(args) -> int:
     import uvicorn
 
-    from common.settings import ZenohSettings, parse_settings
+    from common.settings import parse_settings
     from coordinator.app import create_app
     from coordinator.settings import CoordinatorSettings
 
     if args.connect:
         z = zenoh_settings(args)
-    else:
-        z = parse_settings(
-            ZenohSettings,
-            {
-                "mode": "router",
-                "listen": args.zenoh_listen or ["tcp/127.0.0.1:7447"],
-                "multicast": bool(args.multicast),
-                "tls_root_ca": args.tls_root_ca,
-                "tls_certificate": args.tls_cert,
-                "tls_private_key": args.tls_key,
-                "tls_mtls": bool(args.tls_mtls),
-                "user": args.user,
-                "password": args.password,
-                "credentials_file": args.credentials_file,
-            },
-        )
+    else:  # its own router
+        z = zenoh_settings(args, mode="router", listen=args.zenoh_listen or ["tcp/127.0.0.1:7447"])
     settings = parse_settings(
         CoordinatorSettings,
         {
