@@ -417,6 +417,41 @@ def cmd_router(args) -> int:
     return 0
 
 
+def cmd_experiment(args) -> int:
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from islandgp.experiment import SCALES, STUDIES, run_study, write_report
+
+    if args.study not in STUDIES:
+        raise SettingsError(f"unknown study {args.study!r}; known: {', '.join(STUDIES)}")
+    if args.scale not in SCALES:
+        raise SettingsError(f"unknown scale {args.scale!r}; known: {', '.join(SCALES)}")
+    if args.repetitions is not None and args.repetitions < 2:
+        raise SettingsError("--repetitions must be at least 2 (the tests compare samples)")
+    out = Path(args.out)
+    with Progress(
+        TextColumn(f"{args.study} ({args.scale})"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("runs"),
+        TimeElapsedColumn(),
+    ) as progress:
+        task = progress.add_task("runs", total=None)
+        results = run_study(
+            args.study,
+            args.scale,
+            out,
+            args.repetitions,
+            args.coordinator,
+            args.token,
+            args.workers,
+            progress=lambda done, total: progress.update(task, completed=done, total=total),
+        )
+    report = write_report(args.study, args.scale, results, out)
+    print(f"{len(results)} runs; report: {report}")
+    return 0
+
+
 # --- evolve ---------------------------------------------------------------------------------
 
 
@@ -791,6 +826,25 @@ def build_parser() -> argparse.ArgumentParser:
         )
     add_zenoh_args(p)
     p.set_defaults(func=cmd_coordinator)
+
+    p = sub.add_parser("experiment", help="reproduce one of the source study's experiments")
+    p.add_argument("study", help="depth, memory, islands or generalisation")
+    p.add_argument("--scale", default="smoke", help="smoke, standard or paper")
+    p.add_argument("--repetitions", type=int, default=None, help="runs per configuration")
+    p.add_argument(
+        "--coordinator",
+        default=_env_default("coordinator", None),
+        help="run every run as a job on this coordinator (URL)",
+    )
+    p.add_argument("--token", default=_env_default("token", None))
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="local processes (default: every core) or jobs in flight",
+    )
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=cmd_experiment)
 
     p = sub.add_parser("router", help="a Zenoh router (session in router mode)")
     add_zenoh_args(p)

@@ -1,0 +1,35 @@
+"""Figures of an experiment: convergence of the average best score and steps, with bands."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from common.render import plt
+
+
+def render_curves(by_config: dict[str, list[dict]], out: Path) -> list[Path]:
+    paths = []
+    for field, label, name in (
+        ("best_score", "best score", "convergence-score.png"),
+        ("best_steps", "steps of the best", "convergence-steps.png"),
+    ):
+        fig, ax = plt.subplots(figsize=(7, 4.2))
+        for config, runs in by_config.items():
+            n = min(len(r["history"]) for r in runs)
+            values = np.array([[h[field] for h in r["history"][:n]] for r in runs], float)
+            gens = np.arange(n)
+            mean = values.mean(axis=0)
+            line = ax.plot(gens, mean, label=config)[0]
+            ax.fill_between(
+                gens, values.min(axis=0), values.max(axis=0), color=line.get_color(), alpha=0.15
+            )
+        ax.set_xlabel("generation")
+        ax.set_ylabel(f"{label} (average over runs)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        fig.savefig(out / name, dpi=110, bbox_inches="tight")
+        plt.close(fig)
+        paths.append(out / name)
+    return paths

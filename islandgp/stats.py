@@ -1,0 +1,28 @@
+"""Statistics for experiment reports: summaries and the Mann-Whitney U test (scipy)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from scipy.stats import mannwhitneyu
+
+
+def summary(values: Sequence[float]) -> dict:
+    a = np.asarray(values, dtype=float)
+    return {
+        "n": int(a.size),
+        "min": float(a.min()),
+        "mean": float(a.mean()),
+        "max": float(a.max()),
+        "sd": float(a.std(ddof=1)) if a.size > 1 else 0.0,
+    }
+
+
+def mann_whitney(a: Sequence[float], b: Sequence[float]) -> dict:
+    """Two-sided Mann-Whitney U test; p = 1 when both samples are constant and equal."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    if np.all(a == a[0]) and np.all(b == a[0]):
+        return {"u": float(a.size * b.size / 2), "p": 1.0}
+    res = mannwhitneyu(a, b, alternative="two-sided")
+    return {"u": float(res.statistic), "p": float(res.pvalue)}

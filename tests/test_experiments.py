@@ -1,0 +1,89 @@
+"""`islandgp experiment` at smoke scale, end to end; resume; the statistics helper."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from islandgp.experiment import REFERENCE, plan
+from islandgp.stats import mann_whitney, summary
+
+ISLANDGP = shutil.which("islandgp", path=str(Path(sys.executable).parent))
+
+
+@pytest.mark.parametrize("study", ["depth", "memory", "islands", "generalisation"])
+def test_smoke_experiment_report_has_every_row_and_figure(study, tmp_path):
+    """Each study runs end to end at smoke scale: raw results, a report with one row per
+    configuration and the p-value table, the figures, and the settings used."""
+    out = tmp_path / study
+    proc = subprocess.run(
+        [ISLANDGP, "experiment", study, "--scale", "smoke", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    report = (out / "report.md").read_text()
+    for config in REFERENCE[study]:
+        assert f"| {config} |" in report, config
+    assert "Mann-Whitney" in report and "| p |" in report
+    for fig in ("convergence-score.png", "convergence-steps.png"):
+        assert (out / fig).read_bytes()[:4] == b"\x89PNG"
+    runs = sorted((out / "runs").glob("*.json"))
+    assert len(runs) == len(REFERENCE[study]) * 2
+    doc = json.loads(runs[0].read_text())
+    assert {"best_score", "best_steps", "history", "spec", "best_program"} <= set(doc)
+    assert len(doc["history"]) == doc["spec"]["generations"] + 1
+    if study == "generalisation":
+        assert doc["test_room"] not in doc["spec"]["rooms"] and "test_score" in doc
+    settings = json.loads((out / "settings.json").read_text())
+    assert settings["study"] == study and settings["software"]["islandgp"]
+
+
+def test_an_interrupted_experiment_resumes_without_redoing_runs(tmp_path):
+    """Finished runs are kept; a second invocation runs only what is missing."""
+    out = tmp_path / "memory"
+    args = [ISLANDGP, "experiment", "memory", "--scale", "smoke", "--out", str(out)]
+    subprocess.run(args, check=True, capture_output=True, timeout=600)
+    runs = {p.name: p.stat().st_mtime_ns for p in (out / "runs").glob("*.json")}
+    victim = sorted(runs)[3]
+    (out / "runs" / victim).unlink()  # as if the experiment had stopped before it
+    subprocess.run(args, check=True, capture_output=True, timeout=600)
+    after = {p.name: p.stat().st_mtime_ns for p in (out / "runs").glob("*.json")}
+    assert set(after) == set(runs)
+    assert [n for n in runs if after[n] != runs[n]] == [victim]
+
+
+def test_plans_follow_the_study():
+    """The plans hold the study's configurations; generalisation never tests on a room
+    it learned on; the islands study compares 1 x N with 5 x N/5."""
+    assert {r.config for r in plan("depth", "paper", None)} == set(REFERENCE["depth"])
+    isl = plan("islands", "paper", 3)
+    one = [r for r in isl if r.config == "1 x 2000"][0].spec
+    five = [r for r in isl if r.config == "5 x 400"][0].spec
+    assert (one["islands"], one["population"]) == (1, 2000)
+    assert (five["islands"], five["population"]) == (5, 400)
+    assert five["migration"] == {"interval": 5, "fraction": 0.1, "topology": "fully_connected"}
+    gen = plan("generalisation", "standard", 10)
+    assert all(r.test_room not in r.spec["rooms"] for r in gen)
+    assert {len(r.spec["rooms"]) for r in gen} == {1, 2, 5, 10}
+    assert len(plan("memory", "standard", None)) == 40
+
+
+def test_statistics_against_known_values():
+    """Mann-Whitney U and the summaries match hand-computed values."""
+    t = mann_whitney([1, 2, 3], [4, 5, 6])
+    assert t["u"] == 0.0 and abs(t["p"] - 0.1) < 1e-12  # exact: 2 of 20 orderings
+    t = mann_whitney([1, 2, 3, 4, 5], [1, 2, 3, 4, 5])
+    assert t["u"] == 12.5 and t["p"] == pytest.approx(1.0)
+    assert mann_whitney([7, 7], [7, 7]) == {"u": 2.0, "p": 1.0}
+    s = summary([1.0, 2.0, 6.0])
+    assert (s["min"], s["mean"], s["max"], s["n"]) == (1.0, 3.0, 6.0, 3)
+    assert s["sd"] == pytest.approx(2.6457513, rel=1e-6)
+    assert os.cpu_count()
