@@ -214,15 +214,25 @@ class Store:
     def ingest(self, reports: list[dict], statuses: list[dict], checkpoints: list[dict]) -> int:
         """Store a batch of generation reports, statuses and checkpoints in one transaction.
 
-        A replayed generation replaces the stored one (primary key), never duplicates.
+        A replayed generation replaces the stored one (primary key), never duplicates; a
+        report or status seen before (a backfill) changes nothing and makes no event.
         Returns the number of reports stored."""
 
         def fn(db):
+            stored = 0
             for r in reports:
                 job, isl, gen = r["job"], r["island"], r["generation"]
+                data = json.dumps(r)
+                old = db.execute(
+                    "SELECT data FROM generations WHERE job = ? AND island = ? AND generation = ?",
+                    (job, isl, gen),
+                ).fetchone()
+                if old is not None and old["data"] == data:
+                    continue  # seen before (a backfill or a resend): no change, no event
+                stored += 1
                 db.execute(
                     "INSERT OR REPLACE INTO generations VALUES (?, ?, ?, ?)",
-                    (job, isl, gen, json.dumps(r)),
+                    (job, isl, gen, data),
                 )
                 db.execute(
                     "UPDATE islands SET generation = MAX(generation, ?), best_score = ?, "
@@ -260,8 +270,8 @@ class Store:
                     "SELECT status, worker FROM islands WHERE job = ? AND island = ?",
                     (s["job"], s["island"]),
                 ).fetchone()
-                if cur is None or cur["status"] == "cancelled":
-                    continue
+                if cur is None or cur["status"] in ("cancelled", s["state"]):
+                    continue  # unknown, cancelled by the user, or no change
                 if cur["worker"] and s.get("worker") and s["worker"] != cur["worker"]:
                     continue  # a late word from a worker the island was taken from
                 db.execute(
@@ -290,7 +300,7 @@ class Store:
                     "WHERE excluded.generation >= generation",
                     (c["job"], c["island"], c["generation"], c["state"]),
                 )
-            return len(reports)
+            return stored
 
         return self.write(fn)
 
