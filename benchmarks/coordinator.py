@@ -75,7 +75,14 @@ def ingest_over_zenoh(c: Cluster, job: str, n: int) -> float:
     from island.zenoh_session import open_session
 
     with open_session(ZenohSettings(mode="client", connect=[c.router])) as s:
-        pubs = [s.declare_publisher(f"islandgp/{job}/stats/{i}") for i in range(4)]
+        import zenoh
+
+        pubs = [
+            s.declare_publisher(
+                f"islandgp/{job}/stats/{i}", congestion_control=zenoh.CongestionControl.BLOCK
+            )
+            for i in range(4)
+        ]
         blobs = [report(job, i % 4, 100_000 + i // 4).encode() for i in range(n)]
         before = c.get(f"/api/v1/jobs/{job}/generations", params={"limit": 1}).status_code
         assert before == 200
@@ -122,6 +129,8 @@ async def load(url: str, job: str, clients: int, seconds: float) -> list[float]:
 def main() -> int:
     from rich.console import Console
 
+    skip_memory = "--skip-memory" in sys.argv
+
     console = Console(width=160)
     console.print("[bold]islandgp coordinator benchmark[/bold] (loopback)")
     with tempfile.TemporaryDirectory() as tmp:
@@ -136,7 +145,11 @@ def main() -> int:
         (tmp / "cluster").mkdir()
         try:
             c.start_coordinator()
-            c.start_workers(2)
+            # the workers evolve at low priority, one thread each, as on a shared machine;
+            # the coordinator must still answer while they keep both cores busy
+            import os as _os
+
+            c.start_workers(2, env={**_os.environ, "NUMBA_NUM_THREADS": "1"}, nice=10)
             c.wait_workers(2)
             job = c.submit(
                 small_job(islands=2, generations=100_000, population=100, rooms="learning")
@@ -157,6 +170,8 @@ def main() -> int:
             c.post(f"/api/v1/jobs/{job}/cancel")
         finally:
             c.close()
+        if skip_memory:
+            return 0
         with console.status("filling a store with 1,000,000 reports..."):
             store = Store(tmp / "big.db")
             store.add_job("jbig", "big", {"generations": 99_999}, 10)

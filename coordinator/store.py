@@ -72,6 +72,8 @@ class Store:
         if self.path != ":memory:":
             Path(self.path).parent.mkdir(parents=True, exist_ok=True)
         self._lock = threading.RLock()
+        self._local = threading.local()
+        self._readers: list[sqlite3.Connection] = []
         self._db = self._connect()
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.execute("PRAGMA synchronous=NORMAL")
@@ -108,16 +110,22 @@ class Store:
 
     def close(self) -> None:
         with self._lock:
+            for db in self._readers:
+                try:
+                    db.close()
+                except sqlite3.ProgrammingError:  # made in another thread: closed at exit
+                    pass
             self._db.close()
 
     # --- primitives --------------------------------------------------------------------------
 
     def read(self, sql: str, args: Iterable = ()) -> list[sqlite3.Row]:
-        db = self._connect()
-        try:
-            return db.execute(sql, tuple(args)).fetchall()
-        finally:
-            db.close()
+        """A read on this thread's own connection (WAL: readers never block the writer)."""
+        db = getattr(self._local, "db", None)
+        if db is None:
+            db = self._local.db = self._connect()
+            self._readers.append(db)
+        return db.execute(sql, tuple(args)).fetchall()
 
     def write(self, fn):
         """Run fn(db) in one immediate transaction; returns its result."""

@@ -64,12 +64,18 @@ class Cluster:
             time.sleep(0.1)
         raise AssertionError("the coordinator did not come up")
 
-    def start_workers(self, n: int) -> list[subprocess.Popen]:
+    def start_workers(
+        self, n: int, env: dict | None = None, nice: int = 0
+    ) -> list[subprocess.Popen]:
         new = []
         for _ in range(n):
             log = self._log(f"worker-{len(self.workers)}")
+            prefix = ["nice", "-n", str(nice)] if nice else []
             p = subprocess.Popen(
-                [ISLANDGP, "worker", "--connect", self.router], stdout=log, stderr=subprocess.STDOUT
+                [*prefix, ISLANDGP, "worker", "--connect", self.router],
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                env=env,
             )
             self.workers.append(p)
             new.append(p)
