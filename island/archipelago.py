@@ -138,15 +138,9 @@ class Archipelago:
                     p.wait(timeout=max(0.1, deadline - time.monotonic()))
                 except subprocess.TimeoutExpired:
                     pass
-        for p in self.procs:
-            if p.poll() is None:
-                p.terminate()
-        for p in self.procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        from island.process import stop_processes
+
+        stop_processes(self.procs)
         for s in self.subs:
             s.undeclare()
         self.subs = []

@@ -19,6 +19,22 @@ from island.runner import IslandRunner
 from island.zenoh_session import open_session
 
 
+def stop_processes(procs, timeout: float = 20.0) -> None:
+    """SIGTERM every process still running (they stop cleanly), then SIGKILL any that
+    has not exited within `timeout` seconds."""
+    import subprocess
+
+    for p in procs:
+        if p.poll() is None:
+            p.terminate()
+    for p in procs:
+        try:
+            p.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
 def load_grids(spec: JobSpec, allow_paths: bool = True):
     grids = [build_grid(r, spec.world) for r in resolve_rooms(spec.rooms, allow_paths=allow_paths)]
     for g in grids:

@@ -19,6 +19,7 @@ from pathlib import Path
 import httpx
 
 from island.archipelago import free_ports
+from island.process import stop_processes
 
 DEFAULT_JOB = {
     "name": "make run",
@@ -120,11 +121,4 @@ def run_service(out: Path, workers: int, job: dict, watch) -> int:
         print("\nstopping...", file=sys.stderr)
         return 130
     finally:
-        for p in reversed(procs):
-            if p.poll() is None:
-                p.send_signal(signal.SIGTERM)
-        for p in procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        stop_processes(list(reversed(procs)))  # workers first, the coordinator last

@@ -14,6 +14,7 @@ from pathlib import Path
 import httpx
 
 from island.archipelago import free_ports
+from island.process import stop_processes
 
 ISLANDGP = shutil.which("islandgp", path=str(Path(sys.executable).parent))
 TOKEN = "test-token-0123456789"
@@ -123,16 +124,7 @@ class Cluster:
         self.coordinator.wait()
 
     def close(self) -> None:
-        procs = [*self.workers, *([self.coordinator] if self.coordinator else [])]
-        for p in procs:
-            if p.poll() is None:
-                p.send_signal(signal.SIGTERM)
-        for p in procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        stop_processes([*self.workers, *([self.coordinator] if self.coordinator else [])])
         for fh in self.logs:
             fh.close()
 
