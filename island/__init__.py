@@ -1,1 +1,1 @@
-"""Worker process that evolves one island of a job (see island/README in later issues)."""
+"""Islands: one island's life on Zenoh (runner), the local archipelago, the idle worker."""

@@ -1,4 +1,5 @@
-"""The `islandgp` command: evolve, eval, render and rooms.
+"""The `islandgp` command: evolve, eval, render, rooms, island, worker, router,
+coordinator, submit, jobs, watch, run and experiment.
 
 User mistakes (unknown room, bad program text, bad setting) print one line starting
 with `islandgp: error:` and exit with status 2; no traceback.
@@ -714,7 +715,7 @@ def cmd_rooms(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     from islandgp import __version__
 
-    parser = argparse.ArgumentParser(prog="islandgp", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="islandgp", description="island-model genetic programming of robot controllers")
     parser.add_argument("--version", action="version", version=f"islandgp {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
