@@ -715,7 +715,9 @@ def cmd_rooms(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     from islandgp import __version__
 
-    parser = argparse.ArgumentParser(prog="islandgp", description="island-model genetic programming of robot controllers")
+    parser = argparse.ArgumentParser(
+        prog="islandgp", description="island-model genetic programming of robot controllers"
+    )
     parser.add_argument("--version", action="version", version=f"islandgp {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
