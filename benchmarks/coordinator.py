@@ -126,6 +126,57 @@ async def load(url: str, job: str, clients: int, seconds: float) -> list[float]:
     return lat
 
 
+WRK_SCRIPT = """
+local paths = {%s}
+local i = 0
+request = function()
+  i = i + 1
+  return wrk.format("GET", paths[(i %% #paths) + 1])
+end
+"""
+
+
+def _ms(text: str) -> float:
+    for unit, scale in (("us", 1e-3), ("ms", 1.0), ("s", 1000.0)):
+        if text.endswith(unit):
+            return float(text[: -len(unit)]) * scale
+    return float(text)
+
+
+def load_wrk(url: str, job: str, clients: int, seconds: int) -> dict | None:
+    """50 connections from wrk (a C load generator, Debian's `wrk`), so the client does
+    not eat the CPU the server needs; None when wrk is not installed."""
+    import shutil
+    import subprocess
+
+    if shutil.which("wrk") is None:
+        return None
+    paths = [
+        f"/api/v1/jobs/{job}",
+        "/api/v1/jobs?limit=10",
+        "/api/v1/workers",
+        f"/api/v1/jobs/{job}/generations?island=0&since=0&limit=50",
+    ]
+    with tempfile.NamedTemporaryFile("w", suffix=".lua", delete=False) as fh:
+        fh.write(WRK_SCRIPT % ", ".join(f'"{p}"' for p in paths))
+    out = subprocess.run(
+        ["wrk", "-t2", f"-c{clients}", f"-d{seconds}s", "--latency", "-s", fh.name, url],
+        capture_output=True,
+        text=True,
+        timeout=seconds + 60,
+    )
+    found = {}
+    for line in out.stdout.splitlines():
+        parts = line.split()
+        if len(parts) == 2 and parts[0] in ("50%", "99%"):
+            found[parts[0]] = _ms(parts[1])
+        if line.startswith("Requests/sec:"):
+            found["rps"] = float(line.split()[1])
+        if "Non-2xx" in line:
+            found["errors"] = int(line.split()[-1])
+    return found
+
+
 def main() -> int:
     from rich.console import Console
 
@@ -156,13 +207,25 @@ def main() -> int:
             )
             c.wait_job(job, states=("running",))
             with console.status("50 concurrent clients for 10 s while a job runs..."):
+                wrk = load_wrk(c.url, job, 50, 10)
                 lat = asyncio.run(load(c.url, job, 50, 10.0))
             p50, p99 = 1000 * np.percentile(lat, 50), 1000 * np.percentile(lat, 99)
+            if wrk:
+                ok = wrk["99%"] < TARGET_P99_MS
+                console.print(
+                    f"REST latency, 50 wrk connections:    median {wrk['50%']:6.1f} ms, p99 "
+                    f"{wrk['99%']:6.1f} ms ({wrk['rps']:.0f} requests/s, "
+                    f"{wrk.get('errors', 0)} non-2xx)   target p99 < {TARGET_P99_MS} ms: "
+                    f"{'meets target' if ok else 'MISSES target'}"
+                )
+            else:
+                console.print(
+                    "wrk is not installed (apt-get install wrk): only the Python "
+                    "client's figure below"
+                )
             console.print(
-                f"REST latency, 50 clients:            median {p50:6.1f} ms, p99 "
-                f"{p99:6.1f} ms over {len(lat)} requests ({len(lat) / 10:.0f}/s)   "
-                f"target p99 < {TARGET_P99_MS} ms: "
-                f"{'meets target' if p99 < TARGET_P99_MS else 'MISSES target'}"
+                f"REST latency, 50 Python clients:     median {p50:6.1f} ms, p99 {p99:6.1f} ms "
+                f"over {len(lat)} requests ({len(lat) / 10:.0f}/s; this client shares the cores)"
             )
             with console.status("end to end over Zenoh, 20,000 reports..."):
                 zrate = ingest_over_zenoh(c, job, 20_000)

@@ -41,7 +41,40 @@ class IslandPublic(BaseModel):
     error: str | None = None
 
 
+EXAMPLE_PUBLIC = {
+    "id": "j3f9c2a1b7e04",
+    "name": "demo",
+    "status": "running",
+    "created_at": 1797150000.0,
+    "started_at": 1797150001.2,
+    "finished_at": None,
+    "error": None,
+    "spec": EXAMPLE_JOB,
+    "islands": [
+        {
+            "island": 0,
+            "status": "running",
+            "worker": "w-host-4242-a1b2c3",
+            "generation": 5,
+            "best_score": 81.4,
+            "best_steps": 5600,
+            "error": None,
+        }
+    ],
+    "best": {
+        "program": "(PROGN2 MF (IFLTE S00 S03 TL TR))",
+        "score": 81.4,
+        "steps": 5600,
+        "island": 0,
+        "generation": 5,
+    },
+    "progress": 0.67,
+}
+
+
 class JobPublic(BaseModel):
+    model_config = ConfigDict(json_schema_extra={"examples": [EXAMPLE_PUBLIC]})
+
     id: str
     name: str | None
     status: str = Field(description="queued, running, finished, failed or cancelled")
@@ -91,6 +124,22 @@ class JobsPublic(BaseModel):
 
 
 class WorkerPublic(BaseModel):
+    model_config = ConfigDict(
+        json_schema_extra={
+            "examples": [
+                {
+                    "id": "w-host-4242-a1b2c3",
+                    "alive": True,
+                    "state": "busy",
+                    "job": "j3f9c2a1b7e04",
+                    "island": 0,
+                    "first_seen": 1797149990.0,
+                    "last_seen": 1797150001.2,
+                }
+            ]
+        }
+    )
+
     id: str
     alive: bool
     state: str
@@ -106,6 +155,10 @@ class WorkersPublic(BaseModel):
 
 
 class Health(BaseModel):
+    model_config = ConfigDict(
+        json_schema_extra={"examples": [{"status": "ok", "store": True, "zenoh": True}]}
+    )
+
     status: str
     store: bool
     zenoh: bool
