@@ -12,8 +12,10 @@ from typing import Any, ClassVar, Literal
 
 import msgpack
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from common.errors import IslandGPError
+from common.program import from_key
 
 SCHEMA_VERSION = 1
 MAX_MESSAGE_BYTES = 64 * 1024 * 1024
@@ -107,7 +109,7 @@ def decode_checkpoint(blob: bytes) -> dict[str, Any]:
         raise MessageError(f"bad JSON inside checkpoint: {exc}") from None
     return {
         "generation": gen,
-        "population": [np.frombuffer(p, dtype=np.int8).copy() for p in pop],
+        "population": [from_key(p) for p in pop],
         "scores": scores,
         "steps": steps,
         "rng": rng,
@@ -119,8 +121,6 @@ def decode_checkpoint(blob: bytes) -> dict[str, Any]:
 
 
 # --- island-model messages ------------------------------------------------------------------
-
-from pydantic import BaseModel, ConfigDict, Field, ValidationError  # noqa: E402
 
 
 class Message(BaseModel):

@@ -282,10 +282,6 @@ def to_text(code: np.ndarray) -> str:
     return "".join(parts).replace("( ", "(")
 
 
-def size(code: np.ndarray) -> int:
-    return int(code.shape[0])
-
-
 def key(code: np.ndarray) -> bytes:
     """The program's encoding, used as a cache key and on the wire."""
     return np.ascontiguousarray(code, dtype=np.int8).tobytes()

@@ -20,7 +20,6 @@ from common.geometry import (
     DIRECTIONS,
     HEADINGS,
     min_wall_distance,
-    point_wall_distance,
     ray_wall,
     segment_wall_distance,
 )
@@ -275,7 +274,7 @@ def build_grid(room: Room, world: WorldSettings | None = None) -> RoomGrid:
     dist = _cell_wall_distances(cx, cy, walls)
     free = dist >= r
     sx, sy = room.start_x, room.start_y
-    clearance = min(point_wall_distance(sx, sy, *map(float, w)) for w in walls)
+    clearance = min_wall_distance(sx, sy, walls)
     if clearance < r:
         raise RoomError(
             src, f"start ({sx}, {sy}) is {clearance:.4g} m from a wall, less than r = {r}"

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import functools
-import io
 
 from common.evaluator import Evaluator
 from common.program import parse
@@ -102,4 +101,4 @@ def best_render(spec: JobSpec, program: str, room: str | None, fmt: str) -> byte
     tr = ev.trace(parse(program), q)
     with tempfile.TemporaryDirectory() as tmp:
         out = render_trace(tr, ev.grids[q], Path(tmp) / f"path.{fmt}")
-        return io.BytesIO(out.read_bytes()).getvalue()
+        return out.read_bytes()

@@ -14,7 +14,6 @@
 
 from __future__ import annotations
 
-import json
 import queue
 import threading
 import time
@@ -424,7 +423,3 @@ class Coordinator:
         for _ in range(3):  # islands check for it every generation; repeat to be sure
             self._control(job_id, {"cancel": True})
         self.wake.set()
-
-
-def spec_json(spec: JobSpec) -> str:
-    return json.dumps(spec.model_dump(mode="json"), sort_keys=True)

@@ -19,7 +19,6 @@ from collections import Counter
 from dataclasses import dataclass, field
 
 import msgpack
-import numpy as np
 import zenoh
 
 from common.errors import ProgramError
@@ -33,7 +32,7 @@ from common.messages import (
     MigrationRecord,
 )
 from common.migration import receivers, senders
-from common.program import check_program
+from common.program import check_program, from_key
 from common.room import RoomGrid
 from common.settings import JobSpec, evaluation_hash
 from island.zenoh_session import key
@@ -258,7 +257,7 @@ class IslandRunner:
         try:
             for blob in batch.programs:
                 check_program(
-                    np.frombuffer(blob, dtype=np.int8),
+                    from_key(blob),
                     functions=gp.functions,
                     max_depth=gp.max_depth,
                     max_nodes=MAX_PROGRAM_NODES,
@@ -333,7 +332,7 @@ class IslandRunner:
             return state, []
         programs, scores, steps = [], [], []
         for b in batches:
-            progs = [np.frombuffer(p, dtype=np.int8).copy() for p in b.programs]
+            progs = [from_key(p) for p in b.programs]
             if b.settings_hash == self.hash:
                 sc, st = list(b.scores), list(b.steps)
             else:  # another world: never trust its scores
