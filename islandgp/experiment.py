@@ -253,17 +253,32 @@ def _result(
 
 
 def _unseen(run: Run, program: str) -> dict:
-    """Score the best program on the room that was not in its learning set."""
+    """Score the best program on the room that was not in its learning set (the study's
+    measure), and on every pool room it did not learn on (a steadier measure: one drawn
+    room says as much about the room as about the program)."""
     from common.evaluator import Evaluator
     from common.program import parse
     from common.room import build_grid
-    from common.roomsets import resolve_rooms
+    from common.roomsets import read_set, resolve_rooms
     from common.settings import JobSpec
 
     spec = JobSpec.model_validate(run.spec)
-    grids = [build_grid(r, spec.world) for r in resolve_rooms([run.test_room])]
-    res = Evaluator(grids, spec.behaviour, spec.world).evaluate([parse(program)])
-    return {"test_score": float(res.score[0]), "test_steps": int(res.steps[0])}
+    tree = parse(program)
+
+    def score(names: list[str]):
+        grids = [build_grid(r, spec.world) for r in resolve_rooms(names)]
+        return Evaluator(grids, spec.behaviour, spec.world).evaluate([tree])
+
+    one = score([run.test_room])
+    others = [r for r in read_set("pool") if r not in spec.rooms]
+    every = [float(score([r]).score[0]) for r in others]
+    return {
+        "test_score": float(one.score[0]),
+        "test_steps": int(one.steps[0]),
+        "unseen_rooms": len(others),
+        "unseen_mean_score": float(np.mean(every)),
+        "unseen_min_score": float(np.min(every)),
+    }
 
 
 def run_study(
@@ -326,7 +341,7 @@ def run_study(
 
 def write_report(study: str, scale: str, results: list[dict], out: Path) -> Path:
     """report.md (the table laid out like the study's, with p-values), figures, settings."""
-    from islandgp.render_study import render_curves
+    from islandgp.render_study import render_curves, render_unseen
     from islandgp.stats import mann_whitney, summary
 
     configs = list(dict.fromkeys(r["config"] for r in results))
@@ -341,10 +356,12 @@ def write_report(study: str, scale: str, results: list[dict], out: Path) -> Path
         "",
     ]
     head = "unseen-room score" if study == "generalisation" else "best score"
+    general = study == "generalisation" and all("unseen_mean_score" in r for r in results)
+    extra = " all unseen pool rooms: avg | worst room (avg) |" if general else ""
     lines += [
-        f"| configuration | {head} min | avg | max | steps of the best (avg) | "
-        f"mean size (final, avg) | study's average |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
+        f"| configuration | runs as | {head} min | avg | max | steps of the best (avg) | "
+        f"mean size (final, avg) |{extra} study's average |",
+        "| --- " * (8 + 2 * general) + "|",
     ]
     for c in configs:
         s = summary([r[metric] for r in by[c]])
@@ -353,9 +370,16 @@ def write_report(study: str, scale: str, results: list[dict], out: Path) -> Path
         )
         size = summary([r["history"][-1]["mean_size"] for r in by[c]])
         ref = REFERENCE[study].get(c, "")
+        spec = by[c][0]["spec"]
+        shape = f"{spec.get('islands', 1)} x {spec['population']}, {spec['generations']} gen."
+        cells = ""
+        if general:
+            every = summary([r["unseen_mean_score"] for r in by[c]])
+            worst = summary([r["unseen_min_score"] for r in by[c]])
+            cells = f" {every['mean']:.2f} | {worst['mean']:.2f} |"
         lines.append(
-            f"| {c} | {s['min']:.2f} | {s['mean']:.2f} | {s['max']:.2f} | "
-            f"{steps['mean']:.1f} | {size['mean']:.1f} | {ref} |"
+            f"| {c} | {shape} | {s['min']:.2f} | {s['mean']:.2f} | {s['max']:.2f} | "
+            f"{steps['mean']:.1f} | {size['mean']:.1f} |{cells} {ref} |"
         )
     lines += [
         "",
@@ -371,7 +395,14 @@ def write_report(study: str, scale: str, results: list[dict], out: Path) -> Path
         if study == "islands":
             t = mann_whitney([r["best_steps"] for r in by[a]], [r["best_steps"] for r in by[b]])
             lines.append(f"| {a} (steps) | {b} (steps) | {t['u']:.1f} | {t['p']:.4f} |")
+        if general:
+            t = mann_whitney(
+                [r["unseen_mean_score"] for r in by[a]], [r["unseen_mean_score"] for r in by[b]]
+            )
+            lines.append(f"| {a} (all unseen) | {b} (all unseen) | {t['u']:.1f} | {t['p']:.4f} |")
     figures = render_curves(by, out)
+    if general:
+        figures.append(render_unseen(by, out))
     lines += ["", "Figures (average over repetitions, band from min to max):", ""]
     lines += [f"![{f.stem}]({f.name})" for f in figures]
     (out / "report.md").write_text("\n".join(lines) + "\n")

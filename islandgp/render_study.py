@@ -33,3 +33,48 @@ def render_curves(by_config: dict[str, list[dict]], out: Path) -> list[Path]:
         plt.close(fig)
         paths.append(out / name)
     return paths
+
+
+def render_unseen(by_config: dict[str, list[dict]], out: Path) -> Path:
+    """Generalisation: per configuration, the score on the one drawn unseen room and the
+    average over every unseen pool room, one point per run."""
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    names = list(by_config)
+    one = [[r["test_score"] for r in by_config[c]] for c in names]
+    every = [[r["unseen_mean_score"] for r in by_config[c]] for c in names]
+    pos = np.arange(len(names))
+    ax.boxplot(
+        one,
+        positions=pos - 0.18,
+        widths=0.3,
+        patch_artist=True,
+        boxprops={"facecolor": "#9ecae1"},
+        medianprops={"color": "black"},
+    )
+    ax.boxplot(
+        every,
+        positions=pos + 0.18,
+        widths=0.3,
+        patch_artist=True,
+        boxprops={"facecolor": "#fdae6b"},
+        medianprops={"color": "black"},
+    )
+    ax.set_xticks(pos, names)
+    ax.set_xlabel("learning rooms")
+    ax.set_ylabel("score on unseen rooms")
+    ax.set_ylim(0, 101)
+    ax.grid(alpha=0.3, axis="y")
+    from matplotlib.patches import Patch
+
+    ax.legend(
+        handles=[
+            Patch(facecolor="#9ecae1", label="the one drawn unseen room (the study's measure)"),
+            Patch(facecolor="#fdae6b", label="average over every unseen pool room"),
+        ],
+        fontsize=8,
+        loc="lower right",
+    )
+    path = out / "unseen-rooms.png"
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return path

@@ -42,6 +42,12 @@ def test_smoke_experiment_report_has_every_row_and_figure(study, tmp_path):
     assert len(doc["history"]) == doc["spec"]["generations"] + 1
     if study == "generalisation":
         assert doc["test_room"] not in doc["spec"]["rooms"] and "test_score" in doc
+        # every pool room it did not learn on is scored too, and the report shows it
+        assert doc["unseen_rooms"] == 60 - len(doc["spec"]["rooms"])
+        assert doc["unseen_min_score"] <= doc["test_score"]
+        assert doc["unseen_min_score"] <= doc["unseen_mean_score"] <= 100
+        assert "all unseen pool rooms" in report and "(all unseen)" in report
+        assert (out / "unseen-rooms.png").read_bytes()[:4] == b"\x89PNG"
     settings = json.loads((out / "settings.json").read_text())
     assert settings["study"] == study and settings["software"]["islandgp"]
 
