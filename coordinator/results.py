@@ -22,9 +22,10 @@ def evaluator_for(spec: JobSpec) -> Evaluator:
     return _evaluator(spec.model_dump_json())
 
 
-def best_so_far(store: Store, job_id: str) -> dict | None:
-    """The best program over the islands' latest reports (ties: fewer steps, lower island)."""
-    rows = [r for r in store.islands(job_id) if r["best_program"]]
+def best_so_far(islands: list) -> dict | None:
+    """The best program over the islands' latest reports (ties: fewer steps, lower island);
+    `islands` are the job's island rows."""
+    rows = [r for r in islands if r["best_program"]]
     if not rows:
         return None
     r = min(rows, key=lambda r: (-r["best_score"], r["best_steps"], r["island"]))
@@ -38,7 +39,7 @@ def best_so_far(store: Store, job_id: str) -> dict | None:
 
 
 def job_best(store: Store, job_id: str, spec: JobSpec) -> dict | None:
-    best = best_so_far(store, job_id)
+    best = best_so_far(store.islands(job_id))
     if best is None:
         return None
     (doc,) = program_results(evaluator_for(spec), [parse(best["program"])])

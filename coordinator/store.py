@@ -315,6 +315,12 @@ class Store:
     def generations(
         self, job_id: str, island: int | None, since: int | None, limit: int, offset: int
     ) -> list[dict]:
+        return json.loads(self.generations_json(job_id, island, since, limit, offset))
+
+    def generations_json(
+        self, job_id: str, island: int | None, since: int | None, limit: int, offset: int
+    ) -> str:
+        """The reports as one JSON array, joined from the stored JSON texts unparsed."""
         sql = "SELECT data FROM generations WHERE job = ?"
         args: list = [job_id]
         if island is not None:
@@ -324,7 +330,7 @@ class Store:
             sql += " AND generation >= ?"
             args.append(since)
         sql += " ORDER BY island, generation LIMIT ? OFFSET ?"
-        return [json.loads(r["data"]) for r in self.read(sql, [*args, limit, offset])]
+        return "[" + ",".join(r["data"] for r in self.read(sql, [*args, limit, offset])) + "]"
 
     def generation_numbers(self, job_id: str, island: int) -> list[int]:
         rows = self.read(

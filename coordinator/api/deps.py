@@ -13,7 +13,11 @@ from coordinator.service import Coordinator
 bearer = HTTPBearer(auto_error=False)
 
 
-def get_coordinator(request: Request) -> Coordinator:
+# The dependencies are `async def`: they never block, and a plain `def` would cost each
+# request a hop through the thread pool per dependency.
+
+
+async def get_coordinator(request: Request) -> Coordinator:
     return request.app.state.coordinator
 
 
@@ -34,14 +38,14 @@ def _check(coordinator: Coordinator, creds: HTTPAuthorizationCredentials | None)
         raise HTTPException(status.HTTP_403_FORBIDDEN, "wrong token")
 
 
-def require_writer(
+async def require_writer(
     coordinator: CoordinatorDep,
     creds: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)],
 ):
     _check(coordinator, creds)
 
 
-def require_reader(coordinator: CoordinatorDep, request: Request):
+async def require_reader(coordinator: CoordinatorDep, request: Request):
     """Reads are open by default (so the OpenAPI document declares no security for them);
     with closed reads the same bearer token is checked."""
     if coordinator.settings.open_reads:

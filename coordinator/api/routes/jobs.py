@@ -30,9 +30,22 @@ def _job_or_404(coordinator, job_id: str):
     return job
 
 
+async def _read(fn, *args, heavy: bool = False):
+    """Small reads run on the event loop: SQLite answers them in well under a millisecond,
+    less than a hop through the thread pool costs. Big ones (`heavy`) go to a thread so
+    they never stall other requests."""
+    return await asyncio.to_thread(fn, *args) if heavy else fn(*args)
+
+
+def _json(text: str | bytes) -> Response:
+    """A JSON body made here, which FastAPI sends without validating and encoding again."""
+    return Response(text, media_type="application/json")
+
+
 def _public(coordinator, job) -> JobPublic:
-    best = json.loads(job["best"]) if job["best"] else best_so_far(coordinator.store, job["id"])
-    return JobPublic.from_rows(job, coordinator.store.islands(job["id"]), best)
+    islands = coordinator.store.islands(job["id"])
+    best = json.loads(job["best"]) if job["best"] else best_so_far(islands)
+    return JobPublic.from_rows(job, islands, best)
 
 
 @router.post(
@@ -87,15 +100,20 @@ def submit_job(spec: JobCreate, coordinator: CoordinatorDep) -> JobPublic:
 
 
 @router.get("", response_model=JobsPublic, dependencies=[Depends(require_reader)])
-def list_jobs(
+async def list_jobs(
     coordinator: CoordinatorDep,
     status_: Annotated[JobStatus | None, Query(alias="status")] = None,
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
     offset: Annotated[int, Query(ge=0, le=1_000_000_000)] = 0,
-) -> JobsPublic:
+) -> Response:
     """Jobs, newest first, optionally of one status."""
-    rows, total = coordinator.store.jobs(status_, limit, offset)
-    return JobsPublic(data=[_public(coordinator, r) for r in rows], count=total)
+
+    def page() -> str:
+        rows, total = coordinator.store.jobs(status_, limit, offset)
+        data = [_public(coordinator, r) for r in rows]
+        return JobsPublic(data=data, count=total).model_dump_json()
+
+    return _json(await _read(page, heavy=limit > 50))
 
 
 @router.get(
@@ -104,9 +122,9 @@ def list_jobs(
     dependencies=[Depends(require_reader)],
     responses=NOT_FOUND,
 )
-def get_job(job_id: str, coordinator: CoordinatorDep) -> JobPublic:
+async def get_job(job_id: str, coordinator: CoordinatorDep) -> Response:
     """A job: status, each island's generation, best score, steps and worker, the best."""
-    return _public(coordinator, _job_or_404(coordinator, job_id))
+    return _json(_public(coordinator, _job_or_404(coordinator, job_id)).model_dump_json())
 
 
 @router.post(
@@ -124,18 +142,27 @@ def cancel_job(job_id: str, coordinator: CoordinatorDep) -> JobPublic:
     return _public(coordinator, coordinator.store.job(job_id))
 
 
-@router.get("/{job_id}/generations", dependencies=[Depends(require_reader)], responses=NOT_FOUND)
-def get_generations(
+@router.get(
+    "/{job_id}/generations",
+    response_model=list[dict],
+    dependencies=[Depends(require_reader)],
+    responses=NOT_FOUND,
+)
+async def get_generations(
     job_id: str,
     coordinator: CoordinatorDep,
     island: Annotated[int | None, Query(ge=0, le=1_000_000_000)] = None,
     since: Annotated[int | None, Query(ge=0, le=1_000_000_000)] = None,
     limit: Annotated[int, Query(ge=1, le=100_000)] = 10_000,
     offset: Annotated[int, Query(ge=0, le=1_000_000_000)] = 0,
-) -> list[dict]:
+) -> Response:
     """Generation reports, by island then generation (`since`: from that generation on)."""
     _job_or_404(coordinator, job_id)
-    return coordinator.store.generations(job_id, island, since, limit, offset)
+    # the stored JSON goes out as it is: no parse and re-encode of thousands of reports
+    text = await _read(
+        coordinator.store.generations_json, job_id, island, since, limit, offset, heavy=limit > 500
+    )
+    return _json(text)
 
 
 @router.get("/{job_id}/migrations", dependencies=[Depends(require_reader)], responses=NOT_FOUND)

@@ -13,7 +13,7 @@ router = APIRouter(tags=["system"])
 
 
 @router.get("/api/v1/workers", response_model=WorkersPublic, dependencies=[Depends(require_reader)])
-def list_workers(coordinator: CoordinatorDep) -> WorkersPublic:
+async def list_workers(coordinator: CoordinatorDep) -> Response:
     """Workers seen: liveliness (alive), state (idle, busy, gone), current assignment."""
     rows = coordinator.store.workers()
     data = [
@@ -28,7 +28,10 @@ def list_workers(coordinator: CoordinatorDep) -> WorkersPublic:
         )
         for r in rows
     ]
-    return WorkersPublic(data=data, count=len(data))
+    # one quick read, on the event loop; the body is encoded once, here
+    return Response(
+        WorkersPublic(data=data, count=len(data)).model_dump_json(), media_type="application/json"
+    )
 
 
 @router.get("/health", response_model=Health, responses={503: {"model": Health}})
