@@ -40,6 +40,8 @@ def create_app(settings: CoordinatorSettings) -> FastAPI:
     )
     app.include_router(jobs.router)
     app.include_router(system.router)
+    if not settings.open_reads:
+        _declare_closed_reads(app)
     if (DASHBOARD / "index.html").is_file():
         app.mount("/static", StaticFiles(directory=DASHBOARD / "static"), name="static")
 
@@ -48,3 +50,31 @@ def create_app(settings: CoordinatorSettings) -> FastAPI:
             return FileResponse(DASHBOARD / "index.html")
 
     return app
+
+
+def _declare_closed_reads(app: FastAPI) -> None:
+    """With closed reads, the OpenAPI document says that every read under /api/v1 needs
+    the bearer token too (the check itself is `require_reader`)."""
+    from fastapi.openapi.utils import get_openapi
+
+    def openapi() -> dict:
+        if app.openapi_schema is None:
+            doc = get_openapi(
+                title=app.title,
+                version=app.version,
+                description=app.description,
+                routes=app.routes,
+            )
+            for path, ops in doc["paths"].items():
+                if path.startswith("/api/v1/") and "get" in ops:
+                    ops["get"]["security"] = [{"HTTPBearer": []}]
+                    ops["get"].setdefault("responses", {}).update(
+                        {
+                            "401": {"description": "missing bearer token"},
+                            "403": {"description": "wrong token"},
+                        }
+                    )
+            app.openapi_schema = doc
+        return app.openapi_schema
+
+    app.openapi = openapi

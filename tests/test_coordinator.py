@@ -110,6 +110,50 @@ def test_writes_need_the_token(api):
     assert api.get("/api/v1/jobs").status_code == 200  # reads are open by default
 
 
+def test_closed_reads_need_the_token_and_say_so(tmp_path):
+    """With --closed-reads every read under /api/v1 needs the token (header, or the
+    `access_token` query parameter that a browser's EventSource can send); /health stays
+    open, and the OpenAPI document declares the security on the reads."""
+    c = Cluster(tmp_path, extra=["--closed-reads"])
+    try:
+        c.start_coordinator()
+        job = c.submit(small_job())
+        auth = c.headers()
+        wrong = {"Authorization": "Bearer nope-nope-nope"}
+        for path in (
+            "/api/v1/jobs",
+            f"/api/v1/jobs/{job}",
+            f"/api/v1/jobs/{job}/generations",
+            f"/api/v1/jobs/{job}/migrations",
+            "/api/v1/workers",
+        ):
+            assert c.get(path).status_code == 401, path
+            assert c.get(path, headers=wrong).status_code == 403, path
+            assert c.get(path, headers=auth).status_code == 200, path
+            assert c.get(path, params={"access_token": TOKEN}).status_code == 200, path
+            assert c.get(path, params={"access_token": "nope-nope-nope"}).status_code == 403
+        assert c.get(f"/api/v1/jobs/{job}/events").status_code == 401
+        with httpx.stream(
+            "GET", f"{c.url}/api/v1/jobs/{job}/events", params={"access_token": TOKEN}, timeout=30
+        ) as r:
+            assert r.status_code == 200
+            assert r.headers["content-type"].startswith("text/event-stream")
+        assert c.get("/health").status_code == 200
+        doc = c.get("/openapi.json").json()
+        assert doc["paths"]["/api/v1/jobs/{job_id}"]["get"]["security"] == [{"HTTPBearer": []}]
+        assert "HTTPBearer" in doc["components"]["securitySchemes"]
+        assert "security" not in doc["paths"]["/health"]["get"]
+    finally:
+        c.close()
+
+
+def test_reads_are_open_by_default_in_the_openapi_too(api):
+    """Open reads: the OpenAPI declares no security on reads, only on writes."""
+    doc = api.get("/openapi.json").json()
+    assert "security" not in doc["paths"]["/api/v1/jobs/{job_id}"]["get"]
+    assert doc["paths"]["/api/v1/jobs"]["post"]["security"] == [{"HTTPBearer": []}]
+
+
 @pytest.mark.parametrize(
     "body, status, where",
     [

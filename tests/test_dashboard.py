@@ -104,3 +104,34 @@ def test_dashboard_follows_a_running_job(tmp_path, browser):
         c.post(f"/api/v1/jobs/{job}/cancel")
     finally:
         c.close()
+
+
+def test_dashboard_with_closed_reads_asks_for_the_token(tmp_path, browser):
+    """With --closed-reads the page says that reads need the token; once it is typed in,
+    the job list appears and the job's stream opens (EventSource with access_token)."""
+    c = Cluster(tmp_path, extra=["--closed-reads"])
+    try:
+        c.start_coordinator()
+        job = c.submit(small_job())
+        browser.get(c.url + "/")
+        wait_for(
+            lambda: "need the token" in browser.find_element("id", "health").text,
+            what="the message that reads need the token",
+        )
+        assert not browser.find_elements("css selector", f"tr[data-job='{job}']")
+        box = browser.find_element("id", "token")
+        box.send_keys(c.token)
+        browser.execute_script("arguments[0].dispatchEvent(new Event('change'))", box)
+        wait_for(
+            lambda: browser.find_elements("css selector", f"tr[data-job='{job}']"),
+            what="the job in the list",
+        )
+        wait_for(
+            lambda: browser.execute_script(
+                "return document.getElementById('job-status').textContent.includes('queued')"
+            ),
+            what="the job panel",
+        )
+        assert browser.execute_script("return state.source && state.source.readyState") == 1
+    finally:
+        c.close()

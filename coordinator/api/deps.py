@@ -47,13 +47,13 @@ async def require_writer(
 
 async def require_reader(coordinator: CoordinatorDep, request: Request):
     """Reads are open by default (so the OpenAPI document declares no security for them);
-    with closed reads the same bearer token is checked."""
+    with closed reads the same bearer token is checked, from the `Authorization` header
+    or, for clients that cannot set headers (a browser's EventSource), from an
+    `access_token` query parameter (RFC 6750, section 2.3)."""
     if coordinator.settings.open_reads:
         return
     scheme, _, value = request.headers.get("authorization", "").partition(" ")
-    creds = (
-        HTTPAuthorizationCredentials(scheme=scheme, credentials=value)
-        if scheme.lower() == "bearer" and value
-        else None
-    )
+    if not (scheme.lower() == "bearer" and value):
+        value = request.query_params.get("access_token", "")
+    creds = HTTPAuthorizationCredentials(scheme="Bearer", credentials=value) if value else None
     _check(coordinator, creds)

@@ -5,11 +5,23 @@ const COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b"
 const state = { job: null, source: null, series: {}, flows: {}, spec: null, rooms: [],
                 best: null, path: null, anim: null, lastBest: null };
 
+// The token (for submitting, and for reading when the coordinator closes reads) lives in
+// this tab's sessionStorage only.
+const tokenInput = document.getElementById("token");
+tokenInput.value = sessionStorage.getItem("islandgp-token") || "";
+tokenInput.onchange = () => { sessionStorage.setItem("islandgp-token", tokenInput.value); refreshJobs(); };
+const authHeaders = () => tokenInput.value ? { "Authorization": "Bearer " + tokenInput.value } : {};
+
 async function getJSON(url) {
-  const r = await fetch(url);
+  const r = await fetch(url, { headers: authHeaders() });
+  if (r.status === 401 || r.status === 403)
+    throw new Error("this coordinator's reads need the token: enter it in the Token field (HTTP " + r.status + ")");
   if (!r.ok) throw new Error(url + ": HTTP " + r.status);
   return r.json();
 }
+
+// EventSource cannot send headers: the token goes as access_token (RFC 6750) when set
+const streamURL = url => tokenInput.value ? url + "?access_token=" + encodeURIComponent(tokenInput.value) : url;
 
 function el(tag, attrs, text) {
   const e = document.createElementNS(tag === "svg" || attrs && attrs.svg ? "http://www.w3.org/2000/svg" : "http://www.w3.org/1999/xhtml", tag);
@@ -58,7 +70,7 @@ async function selectJob(id) {
   document.getElementById("job-title").textContent = "Job " + id + (job.name ? " (" + job.name + ")" : "");
   setStatus(job.status);
   for (const r of document.querySelectorAll("#jobs tbody tr")) r.classList.toggle("selected", r.dataset.job === id);
-  state.source = new EventSource("/api/v1/jobs/" + id + "/events");
+  state.source = new EventSource(streamURL("/api/v1/jobs/" + id + "/events"));
   state.source.addEventListener("generation", ev => onGeneration(JSON.parse(ev.data)));
   state.source.addEventListener("migration", ev => onMigration(JSON.parse(ev.data)));
   state.source.addEventListener("status", ev => { const d = JSON.parse(ev.data); setStatus(d.status); if (d.status === "finished") loadBest(true); });
@@ -232,7 +244,7 @@ document.getElementById("submit").onclick = async () => {
   const out = document.getElementById("submit-result");
   try {
     const r = await fetch("/api/v1/jobs", { method: "POST", body: document.getElementById("spec").value,
-      headers: { "Content-Type": "application/json", "Authorization": "Bearer " + document.getElementById("token").value } });
+      headers: { "Content-Type": "application/json", ...authHeaders() } });
     const d = await r.json();
     out.textContent = r.ok ? "submitted " + d.id : "HTTP " + r.status + ": " + JSON.stringify(d.detail);
     if (r.ok) { await refreshJobs(); selectJob(d.id); }
