@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 PY     := $(BIN)/python
 export PYTHONUNBUFFERED := 1
 
-.PHONY: install run test verify bench lint format rooms clean browser wheels base-image image up down logs e2e
+.PHONY: install run test verify bench lint format rooms clean browser wrk wheels base-image image up down logs e2e
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -27,6 +27,14 @@ browser:
 	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver >/dev/null; } || \
 	  echo "no chromium: the dashboard browser test will be skipped"
 
+# wrk (a C HTTP load generator) measures REST latency without eating the cores the
+# coordinator needs; without it the benchmark reports its Python client's figure only
+wrk:
+	@command -v wrk >/dev/null || \
+	  { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq wrk >/dev/null; } || \
+	  echo "no wrk: the REST latency figure will come from the Python client only"
+
 ## test: the whole test suite (fast pass, then the evaluator tests with NUMBA_DISABLE_JIT=1)
 test: $(STAMP) browser
 	$(BIN)/pytest -q -m "not slow and not docker"
@@ -37,7 +45,7 @@ verify: $(STAMP)
 	$(BIN)/pytest -q -m slow
 
 ## bench: speed figures, printed (never asserted)
-bench: $(STAMP)
+bench: $(STAMP) wrk
 	$(PY) -m benchmarks.engine
 	$(PY) -m benchmarks.islands
 	$(PY) -m benchmarks.coordinator

@@ -187,13 +187,15 @@ def _remote(run: Run, url: str, token: str | None) -> dict:
     r.raise_for_status()
     job = r.json()["id"]
     while True:
-        j = httpx.get(f"{url}/api/v1/jobs/{job}", timeout=60).json()
+        j = httpx.get(f"{url}/api/v1/jobs/{job}", headers=headers, timeout=60).json()
         if j["status"] in ("finished", "failed", "cancelled"):
             break
         time.sleep(1.0)
     if j["status"] != "finished":
         raise RuntimeError(f"job {job} ({run.key}) ended {j['status']}: {j.get('error')}")
-    gens = httpx.get(f"{url}/api/v1/jobs/{job}/generations", timeout=120).json()
+    gens = httpx.get(f"{url}/api/v1/jobs/{job}/generations", headers=headers, timeout=120)
+    gens.raise_for_status()
+    gens = gens.json()
     by_gen: dict[int, list] = {}
     for g in gens:
         by_gen.setdefault(g["generation"], []).append(g)

@@ -85,7 +85,7 @@ class Cluster:
     def wait_workers(self, n: int, timeout: float = 60) -> None:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            data = self.get("/api/v1/workers").json()["data"]
+            data = self.get("/api/v1/workers", headers=self.headers()).json()["data"]
             if sum(1 for w in data if w["alive"] and w["state"] == "idle") >= n:
                 return
             time.sleep(0.1)
@@ -111,7 +111,7 @@ class Cluster:
     ) -> dict:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            j = self.get(f"/api/v1/jobs/{job}").json()
+            j = self.get(f"/api/v1/jobs/{job}", headers=self.headers()).json()
             if j["status"] in states:
                 return j
             time.sleep(0.2)

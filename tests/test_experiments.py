@@ -52,6 +52,58 @@ def test_smoke_experiment_report_has_every_row_and_figure(study, tmp_path):
     assert settings["study"] == study and settings["software"]["islandgp"]
 
 
+def test_experiment_through_a_coordinator_spreads_runs_over_its_workers(tmp_path):
+    """With --coordinator every run is a job submitted over REST (here with closed reads,
+    so every call carries the token), the runs spread over the workers, and the report
+    is the same kind as a local one."""
+    from cluster import TOKEN, Cluster
+
+    c = Cluster(tmp_path / "cluster", extra=["--closed-reads"])
+    (tmp_path / "cluster").mkdir()
+    try:
+        c.start_coordinator()
+        c.start_workers(2)
+        c.wait_workers(2)
+        out = tmp_path / "memory"
+        proc = subprocess.run(
+            [
+                ISLANDGP,
+                "experiment",
+                "memory",
+                "--scale",
+                "smoke",
+                "--out",
+                str(out),
+                "--coordinator",
+                c.url,
+                "--token",
+                TOKEN,
+            ],
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
+        assert proc.returncode == 0, proc.stderr
+        runs = [json.loads(p.read_text()) for p in sorted((out / "runs").glob("*.json"))]
+        assert len(runs) == 8 and all(r["job"] for r in runs)
+        jobs = c.get("/api/v1/jobs", headers=c.headers(), params={"limit": 10}).json()["data"]
+        assert {j["id"] for j in jobs} == {r["job"] for r in runs}
+        assert all(j["status"] == "finished" for j in jobs)
+        workers = set()
+        for j in jobs:
+            workers |= {i["worker"] for i in j["islands"]}
+            gens = c.get(f"/api/v1/jobs/{j['id']}/generations", headers=c.headers()).json()
+            assert len(gens) == j["spec"]["islands"] * (j["spec"]["generations"] + 1)
+        assert len(workers) == 2  # both workers took runs
+        for r in runs:
+            assert len(r["history"]) == r["spec"]["generations"] + 1
+            assert r["best_score"] == max(h["best_score"] for h in r["history"])
+        report = (out / "report.md").read_text()
+        assert all(f"| {f} |" in report for f in ("MEM0", "MEM1", "MEM2", "MEM3"))
+    finally:
+        c.close()
+
+
 def test_an_interrupted_experiment_resumes_without_redoing_runs(tmp_path):
     """Finished runs are kept; a second invocation runs only what is missing."""
     out = tmp_path / "memory"
