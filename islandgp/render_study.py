@@ -14,6 +14,7 @@ def render_curves(by_config: dict[str, list[dict]], out: Path) -> list[Path]:
     for field, label, name in (
         ("best_score", "best score", "convergence-score.png"),
         ("best_steps", "steps of the best", "convergence-steps.png"),
+        ("mean_size", "mean program size (nodes)", "convergence-size.png"),
     ):
         fig, ax = plt.subplots(figsize=(7, 4.2))
         for config, runs in by_config.items():

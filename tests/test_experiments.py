@@ -33,7 +33,7 @@ def test_smoke_experiment_report_has_every_row_and_figure(study, tmp_path):
     for config in REFERENCE[study]:
         assert f"| {config} |" in report, config
     assert "Mann-Whitney" in report and "| p |" in report
-    for fig in ("convergence-score.png", "convergence-steps.png"):
+    for fig in ("convergence-score.png", "convergence-steps.png", "convergence-size.png"):
         assert (out / fig).read_bytes()[:4] == b"\x89PNG"
     runs = sorted((out / "runs").glob("*.json"))
     assert len(runs) == len(REFERENCE[study]) * 2
