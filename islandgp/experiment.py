@@ -47,6 +47,14 @@ REFERENCE = {
     "generalisation": {"1 room": 68.2, "2 rooms": 83.9, "5 rooms": 85.7, "10 rooms": 86.4},
 }
 
+# what the study's figure in REFERENCE measures
+REFERENCE_OF = {
+    "depth": "best score",
+    "memory": "best score",
+    "islands": "steps of the best",
+    "generalisation": "unseen-room score",
+}
+
 
 @dataclass(frozen=True)
 class Run:
@@ -362,7 +370,7 @@ def write_report(study: str, scale: str, results: list[dict], out: Path) -> Path
     extra = " all unseen pool rooms: avg | worst room (avg) |" if general else ""
     lines += [
         f"| configuration | runs as | {head} min | avg | max | steps of the best (avg) | "
-        f"mean size (final, avg) |{extra} study's average |",
+        f"mean size (final, avg) |{extra} study's average ({REFERENCE_OF[study]}) |",
         "| --- " * (8 + 2 * general) + "|",
     ]
     for c in configs:
@@ -402,7 +410,14 @@ def write_report(study: str, scale: str, results: list[dict], out: Path) -> Path
                 [r["unseen_mean_score"] for r in by[a]], [r["unseen_mean_score"] for r in by[b]]
             )
             lines.append(f"| {a} (all unseen) | {b} (all unseen) | {t['u']:.1f} | {t['p']:.4f} |")
-    figures = render_curves(by, out)
+    labels = {}
+    if study == "islands":  # below paper scale the rows keep the study's names
+        for c in configs:
+            spec = by[c][0]["spec"]
+            shape = f"{spec.get('islands', 1)} x {spec['population']}"
+            if shape != c:
+                labels[c] = f"{c} (ran as {shape})"
+    figures = render_curves(by, out, labels)
     if general:
         figures.append(render_unseen(by, out))
     lines += ["", "Figures (average over repetitions, band from min to max):", ""]

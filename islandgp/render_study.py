@@ -9,7 +9,11 @@ import numpy as np
 from common.render import plt
 
 
-def render_curves(by_config: dict[str, list[dict]], out: Path) -> list[Path]:
+def render_curves(
+    by_config: dict[str, list[dict]], out: Path, labels: dict[str, str] | None = None
+) -> list[Path]:
+    """The convergence figures; `labels` can name a configuration in the legend."""
+    labels = labels or {}
     paths = []
     for field, label, name in (
         ("best_score", "best score", "convergence-score.png"),
@@ -22,7 +26,7 @@ def render_curves(by_config: dict[str, list[dict]], out: Path) -> list[Path]:
             values = np.array([[h[field] for h in r["history"][:n]] for r in runs], float)
             gens = np.arange(n)
             mean = values.mean(axis=0)
-            line = ax.plot(gens, mean, label=config)[0]
+            line = ax.plot(gens, mean, label=labels.get(config, config))[0]
             ax.fill_between(
                 gens, values.min(axis=0), values.max(axis=0), color=line.get_color(), alpha=0.15
             )
