@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 from contextlib import asynccontextmanager
 from pathlib import Path
 
@@ -25,6 +26,9 @@ def create_app(settings: CoordinatorSettings) -> FastAPI:
         coordinator = Coordinator(settings, store)
         coordinator.start()
         app.state.coordinator = coordinator
+        # everything loaded so far lives as long as the process: keep it out of the
+        # collector's scans, which otherwise show as pauses in the latency tail
+        gc.freeze()
         try:
             yield
         finally:

@@ -30,6 +30,7 @@ from common.messages import (
     MessageError,
 )
 from common.settings import JobSpec
+from coordinator.read_cache import ReadCache
 from coordinator.settings import CoordinatorSettings
 from coordinator.store import Store
 from island.zenoh_session import open_session
@@ -46,6 +47,7 @@ class Coordinator:
     def __init__(self, settings: CoordinatorSettings, store: Store):
         self.settings = settings
         self.store = store
+        self.reads = ReadCache(store)
         self.inbox: queue.Queue = queue.Queue()
         self.stop = threading.Event()
         self.session = None

@@ -393,13 +393,20 @@ def write_report(study: str, scale: str, results: list[dict], out: Path) -> Path
         )
     lines += [
         "",
-        "Mann-Whitney U (two-sided) between consecutive configurations, on "
-        f"{head}" + (" and on steps of the best" if study == "islands" else "") + ":",
+        "Mann-Whitney U (two-sided) between consecutive configurations"
+        + (" and between the first and the last" if len(configs) > 2 else "")
+        + f", on {head}"
+        + (" and on steps of the best" if study == "islands" else "")
+        + (" and on the average over all unseen pool rooms" if general else "")
+        + ":",
         "",
         "| A | B | U | p |",
         "| --- | --- | --- | --- |",
     ]
-    for a, b in zip(configs, configs[1:], strict=False):
+    pairs = list(zip(configs, configs[1:], strict=False))
+    if len(configs) > 2:
+        pairs.append((configs[0], configs[-1]))
+    for a, b in pairs:
         t = mann_whitney([r[metric] for r in by[a]], [r[metric] for r in by[b]])
         lines.append(f"| {a} | {b} | {t['u']:.1f} | {t['p']:.4f} |")
         if study == "islands":

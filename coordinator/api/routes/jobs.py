@@ -113,7 +113,8 @@ async def list_jobs(
         data = [_public(coordinator, r) for r in rows]
         return JobsPublic(data=data, count=total).model_dump_json()
 
-    return _json(await _read(page, heavy=limit > 50))
+    key = ("jobs", status_, limit, offset)
+    return _json(await _read(coordinator.reads.get, key, page, heavy=limit > 50))
 
 
 @router.get(
@@ -124,7 +125,11 @@ async def list_jobs(
 )
 async def get_job(job_id: str, coordinator: CoordinatorDep) -> Response:
     """A job: status, each island's generation, best score, steps and worker, the best."""
-    return _json(_public(coordinator, _job_or_404(coordinator, job_id)).model_dump_json())
+
+    def doc() -> str:
+        return _public(coordinator, _job_or_404(coordinator, job_id)).model_dump_json()
+
+    return _json(coordinator.reads.get(("job", job_id), doc))
 
 
 @router.post(
@@ -158,11 +163,12 @@ async def get_generations(
 ) -> Response:
     """Generation reports, by island then generation (`since`: from that generation on)."""
     _job_or_404(coordinator, job_id)
-    # the stored JSON goes out as it is: no parse and re-encode of thousands of reports
-    text = await _read(
-        coordinator.store.generations_json, job_id, island, since, limit, offset, heavy=limit > 500
-    )
-    return _json(text)
+
+    def page() -> str:  # the stored JSON goes out as it is: no parse and re-encode
+        return coordinator.store.generations_json(job_id, island, since, limit, offset)
+
+    key = ("generations", job_id, island, since, limit, offset)
+    return _json(await _read(coordinator.reads.get, key, page, heavy=limit > 500))
 
 
 @router.get("/{job_id}/migrations", dependencies=[Depends(require_reader)], responses=NOT_FOUND)

@@ -15,23 +15,24 @@ router = APIRouter(tags=["system"])
 @router.get("/api/v1/workers", response_model=WorkersPublic, dependencies=[Depends(require_reader)])
 async def list_workers(coordinator: CoordinatorDep) -> Response:
     """Workers seen: liveliness (alive), state (idle, busy, gone), current assignment."""
-    rows = coordinator.store.workers()
-    data = [
-        WorkerPublic(
-            id=r["id"],
-            alive=bool(r["alive"]),
-            state=r["state"],
-            job=r["job"],
-            island=r["island"],
-            first_seen=r["first_seen"],
-            last_seen=r["last_seen"],
-        )
-        for r in rows
-    ]
-    # one quick read, on the event loop; the body is encoded once, here
-    return Response(
-        WorkersPublic(data=data, count=len(data)).model_dump_json(), media_type="application/json"
-    )
+
+    def doc() -> str:
+        data = [
+            WorkerPublic(
+                id=r["id"],
+                alive=bool(r["alive"]),
+                state=r["state"],
+                job=r["job"],
+                island=r["island"],
+                first_seen=r["first_seen"],
+                last_seen=r["last_seen"],
+            )
+            for r in coordinator.store.workers()
+        ]
+        return WorkersPublic(data=data, count=len(data)).model_dump_json()
+
+    # one quick read, on the event loop, kept until the store's next write
+    return Response(coordinator.reads.get(("workers",), doc), media_type="application/json")
 
 
 @router.get("/health", response_model=Health, responses={503: {"model": Health}})
