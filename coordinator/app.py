@@ -28,6 +28,7 @@ def create_app(settings: CoordinatorSettings) -> FastAPI:
         app.state.coordinator = coordinator
         # everything loaded so far lives as long as the process: keep it out of the
         # collector's scans, which otherwise show as pauses in the latency tail
+        gc.collect()
         gc.freeze()
         try:
             yield
