@@ -82,6 +82,29 @@ def test_health_metrics_and_openapi(api):
     assert "examples" in json.dumps(doc["components"]["schemas"]["JobCreate"])
 
 
+def test_reads_are_served_from_the_cache_but_never_stale(api):
+    """Repeated reads hit the read cache (counted in /metrics); a write is seen by the
+    very next read, in the job and in the job list."""
+
+    def cache(result: str) -> float:
+        line = [
+            ln
+            for ln in api.get("/metrics").text.splitlines()
+            if ln.startswith(f'islandgp_read_cache{{result="{result}"}}')
+        ]
+        return float(line[0].split()[-1])
+
+    job = api.submit(small_job(name="cached"))
+    hits = cache("hit")
+    for _ in range(5):
+        assert api.get(f"/api/v1/jobs/{job}").json()["status"] == "queued"
+    assert cache("hit") >= hits + 4
+    assert api.post(f"/api/v1/jobs/{job}/cancel").status_code == 200
+    assert api.get(f"/api/v1/jobs/{job}").json()["status"] == "cancelled"
+    listed = api.get("/api/v1/jobs", params={"limit": 50}).json()["data"]
+    assert [j["status"] for j in listed if j["id"] == job] == ["cancelled"]
+
+
 def test_example_spec_is_accepted_and_defaults_filled(api):
     """The example JobSpec is accepted as written; omitted fields take the defaults."""
     r = api.post("/api/v1/jobs", EXAMPLE)

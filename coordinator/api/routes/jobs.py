@@ -30,11 +30,14 @@ def _job_or_404(coordinator, job_id: str):
     return job
 
 
-async def _read(fn, *args, heavy: bool = False):
-    """Small reads run on the event loop: SQLite answers them in well under a millisecond,
-    less than a hop through the thread pool costs. Big ones (`heavy`) go to a thread so
-    they never stall other requests."""
-    return await asyncio.to_thread(fn, *args) if heavy else fn(*args)
+async def _read(coordinator, key, build, heavy: bool = False) -> str:
+    """A document for a read. Small ones are built on the event loop (SQLite answers in
+    well under a millisecond, less than a hop through the thread pool costs) and kept in
+    the read cache until the store's next write. Big ones (`heavy`) are built in a thread
+    so they never stall other requests, and never kept (they would crowd the cache)."""
+    if heavy:
+        return await asyncio.to_thread(build)
+    return coordinator.reads.get(key, build)
 
 
 def _json(text: str | bytes) -> Response:
@@ -114,7 +117,7 @@ async def list_jobs(
         return JobsPublic(data=data, count=total).model_dump_json()
 
     key = ("jobs", status_, limit, offset)
-    return _json(await _read(coordinator.reads.get, key, page, heavy=limit > 50))
+    return _json(await _read(coordinator, key, page, heavy=limit > 50))
 
 
 @router.get(
@@ -129,7 +132,7 @@ async def get_job(job_id: str, coordinator: CoordinatorDep) -> Response:
     def doc() -> str:
         return _public(coordinator, _job_or_404(coordinator, job_id)).model_dump_json()
 
-    return _json(coordinator.reads.get(("job", job_id), doc))
+    return _json(await _read(coordinator, ("job", job_id), doc))
 
 
 @router.post(
@@ -168,7 +171,7 @@ async def get_generations(
         return coordinator.store.generations_json(job_id, island, since, limit, offset)
 
     key = ("generations", job_id, island, since, limit, offset)
-    return _json(await _read(coordinator.reads.get, key, page, heavy=limit > 500))
+    return _json(await _read(coordinator, key, page, heavy=limit > 500))
 
 
 @router.get("/{job_id}/migrations", dependencies=[Depends(require_reader)], responses=NOT_FOUND)

@@ -60,6 +60,11 @@ def metrics(coordinator: CoordinatorDep) -> Response:
         coordinator.ingested
     )
     Gauge("islandgp_migrants", "migrants applied (all jobs)", registry=reg).set(counts["migrants"])
+    cache = Gauge(
+        "islandgp_read_cache", "API documents served from the read cache", ["result"], registry=reg
+    )
+    cache.labels("hit").set(coordinator.reads.hits)
+    cache.labels("miss").set(coordinator.reads.misses)
     workers = Gauge("islandgp_workers", "connected workers by state", ["state"], registry=reg)
     for st in ("idle", "busy"):
         workers.labels(st).set(counts["workers"].get(st, 0))
