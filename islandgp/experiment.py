@@ -373,6 +373,11 @@ def write_report(study: str, scale: str, results: list[dict], out: Path) -> Path
         f"mean size (final, avg) |{extra} study's average ({REFERENCE_OF[study]}) |",
         "| --- " * (8 + 2 * general) + "|",
     ]
+    # what each row ran as (below paper scale the islands rows keep the study's names)
+    shapes = {
+        c: f"{by[c][0]['spec'].get('islands', 1)} x {by[c][0]['spec']['population']}"
+        for c in configs
+    }
     for c in configs:
         s = summary([r[metric] for r in by[c]])
         steps = summary(
@@ -380,8 +385,7 @@ def write_report(study: str, scale: str, results: list[dict], out: Path) -> Path
         )
         size = summary([r["history"][-1]["mean_size"] for r in by[c]])
         ref = REFERENCE[study].get(c, "")
-        spec = by[c][0]["spec"]
-        shape = f"{spec.get('islands', 1)} x {spec['population']}, {spec['generations']} gen."
+        shape = f"{shapes[c]}, {by[c][0]['spec']['generations']} gen."
         cells = ""
         if general:
             every = summary([r["unseen_mean_score"] for r in by[c]])
@@ -418,12 +422,8 @@ def write_report(study: str, scale: str, results: list[dict], out: Path) -> Path
             )
             lines.append(f"| {a} (all unseen) | {b} (all unseen) | {t['u']:.1f} | {t['p']:.4f} |")
     labels = {}
-    if study == "islands":  # below paper scale the rows keep the study's names
-        for c in configs:
-            spec = by[c][0]["spec"]
-            shape = f"{spec.get('islands', 1)} x {spec['population']}"
-            if shape != c:
-                labels[c] = f"{c} (ran as {shape})"
+    if study == "islands":
+        labels = {c: f"{c} (ran as {shapes[c]})" for c in configs if shapes[c] != c}
     figures = render_curves(by, out, labels)
     if general:
         figures.append(render_unseen(by, out))

@@ -41,8 +41,8 @@ def render_curves(
 
 
 def render_unseen(by_config: dict[str, list[dict]], out: Path) -> Path:
-    """Generalisation: per configuration, the score on the one drawn unseen room and the
-    average over every unseen pool room, one point per run."""
+    """Generalisation: per configuration, box plots over the runs of the score on the one
+    drawn unseen room and of the average over every unseen pool room."""
     fig, ax = plt.subplots(figsize=(7, 4.2))
     names = list(by_config)
     one = [[r["test_score"] for r in by_config[c]] for c in names]
