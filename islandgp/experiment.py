@@ -265,26 +265,24 @@ def _result(
 def _unseen(run: Run, program: str) -> dict:
     """Score the best program on the room that was not in its learning set (the study's
     measure), and on every pool room it did not learn on (a steadier measure: one drawn
-    room says as much about the room as about the program)."""
+    room says as much about the room as about the program). The drawn room is one of
+    those, so one compiled batch over them gives both."""
     from common.evaluator import Evaluator
     from common.program import parse
     from common.room import build_grid
     from common.roomsets import read_set, resolve_rooms
     from common.settings import JobSpec
+    from islandgp.run_folder import program_results
 
     spec = JobSpec.model_validate(run.spec)
-    tree = parse(program)
-
-    def score(names: list[str]):
-        grids = [build_grid(r, spec.world) for r in resolve_rooms(names)]
-        return Evaluator(grids, spec.behaviour, spec.world).evaluate([tree])
-
-    one = score([run.test_room])
     others = [r for r in read_set("pool") if r not in spec.rooms]
-    every = [float(score([r]).score[0]) for r in others]
+    grids = [build_grid(r, spec.world) for r in resolve_rooms(others)]
+    (doc,) = program_results(Evaluator(grids, spec.behaviour, spec.world), [parse(program)])
+    by_room = {r["room"]: r for r in doc["rooms"]}
+    every = [r["score"] for r in doc["rooms"]]
     return {
-        "test_score": float(one.score[0]),
-        "test_steps": int(one.steps[0]),
+        "test_score": by_room[run.test_room]["score"],
+        "test_steps": by_room[run.test_room]["steps"],
         "unseen_rooms": len(others),
         "unseen_mean_score": float(np.mean(every)),
         "unseen_min_score": float(np.min(every)),
