@@ -314,11 +314,6 @@ class Store:
 
         return self.write(fn)
 
-    def generations(
-        self, job_id: str, island: int | None, since: int | None, limit: int, offset: int
-    ) -> list[dict]:
-        return json.loads(self.generations_json(job_id, island, since, limit, offset))
-
     def generations_json(
         self, job_id: str, island: int | None, since: int | None, limit: int, offset: int
     ) -> str:
