@@ -288,11 +288,16 @@ class Coordinator:
         when a worker comes back, and every few seconds)."""
         time.sleep(delay)
         for job in self.store.read("SELECT id FROM jobs WHERE status = 'running'"):
-            try:
-                self.backfill(job["id"])
-                self._after_status(job["id"])
-            except Exception as exc:
-                print(f"coordinator: backfill of {job['id']} failed: {exc}", flush=True)
+            self._recheck(job["id"], "backfill")
+
+    def _recheck(self, job_id: str, what: str) -> None:
+        """Backfill one running job and see whether it is complete; a failure is logged
+        (the next audit tries again)."""
+        try:
+            self.backfill(job_id)
+            self._after_status(job_id)
+        except Exception as exc:
+            print(f"coordinator: {what} of {job_id} failed: {exc}", flush=True)
 
     def _audit_loop(self) -> None:
         """Every few seconds, backfill running jobs whose islands went quiet: reports
@@ -303,11 +308,7 @@ class Coordinator:
             for job in self.store.read("SELECT id FROM jobs WHERE status = 'running'"):
                 islands = self.store.islands(job["id"])
                 if any((i["updated_at"] or 0) < quiet for i in islands):
-                    try:
-                        self.backfill(job["id"])
-                        self._after_status(job["id"])
-                    except Exception as exc:
-                        print(f"coordinator: audit of {job['id']} failed: {exc}", flush=True)
+                    self._recheck(job["id"], "audit")
 
     # --- scheduling -----------------------------------------------------------------------
 
