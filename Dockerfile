@@ -15,6 +15,7 @@ RUN python3 -m venv /opt/islandgp \
 COPY README.md /src/
 COPY islandgp /src/islandgp
 COPY common /src/common
+COPY wire /src/wire
 COPY island /src/island
 COPY coordinator /src/coordinator
 COPY rooms /src/rooms

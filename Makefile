@@ -61,7 +61,7 @@ format: $(STAMP)
 
 ## rooms: regenerate the bundled room files (identical output for the same generator)
 rooms: $(STAMP)
-	$(PY) -m rooms.generate
+	$(PY) -m islandgp.rooms.generate
 
 ## wheels: every wheel the image needs, downloaded on the host (the build then needs no network)
 wheels: docker/wheels/.stamp

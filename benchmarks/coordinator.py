@@ -23,9 +23,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 from cluster import Cluster, small_job  # noqa: E402
-
-from common.messages import GenerationMessage  # noqa: E402
-from coordinator.store import Store  # noqa: E402
+from islandgp.coordinator.store import Store  # noqa: E402
+from islandgp.wire.messages import GenerationMessage  # noqa: E402
 
 TARGET_INGEST = 5000
 TARGET_P99_MS = 50
@@ -57,8 +56,8 @@ def rss_mb(pid: int) -> float:
 
 
 def ingest_in_process(tmp: Path, n: int) -> float:
-    from coordinator.service import Coordinator
-    from coordinator.settings import CoordinatorSettings
+    from islandgp.coordinator.service import Coordinator
+    from islandgp.coordinator.settings import CoordinatorSettings
 
     store = Store(tmp / "ingest.db")
     store.add_job("jb", "bench", {}, 10)
@@ -71,8 +70,8 @@ def ingest_in_process(tmp: Path, n: int) -> float:
 
 
 def ingest_over_zenoh(c: Cluster, job: str, n: int) -> float:
-    from common.settings import ZenohSettings
-    from island.zenoh_session import open_session
+    from islandgp.common.settings import ZenohSettings
+    from islandgp.wire.session import open_session
 
     with open_session(ZenohSettings(mode="client", connect=[c.router])) as s:
         import zenoh

@@ -27,10 +27,10 @@ TARGET_GENERATION_S = 3.0
 
 FIRST_CALL = """
 import time; t0 = time.perf_counter()
-from common.room import build_grid
-from common.roomsets import resolve_rooms
-from common.evaluator import Evaluator
-from common.program import parse
+from islandgp.common.room import build_grid
+from islandgp.common.roomsets import resolve_rooms
+from islandgp.common.evaluator import Evaluator
+from islandgp.common.program import parse
 grids = [build_grid(r) for r in resolve_rooms('learning')]
 t1 = time.perf_counter()
 Evaluator(grids, 'wall').evaluate([parse('(PROGN2 MF (IFLTE S00 S03 TL TR))')])
@@ -54,8 +54,8 @@ def first_call(cache_dir: str) -> tuple[float, float]:
 
 def evolved_population(grids, size: int, generations: int):
     """A realistic population: what evolution holds after a few generations."""
-    from common.evolution import Evolution
-    from common.settings import RunSettings
+    from islandgp.common.evolution import Evolution
+    from islandgp.common.settings import RunSettings
 
     engine = Evolution(RunSettings(population=size, generations=generations, seed=1), grids)
     state, _ = engine.init()
@@ -69,13 +69,12 @@ def mark(ok: bool) -> str:
 
 
 def main() -> int:
+    from islandgp.common.evaluator import Evaluator
+    from islandgp.common.jit import set_threads
+    from islandgp.common.program import to_text
+    from islandgp.common.room import build_grid
+    from islandgp.common.roomsets import resolve_rooms
     from rich.console import Console
-
-    from common.evaluator import Evaluator
-    from common.jit import set_threads
-    from common.program import to_text
-    from common.room import build_grid
-    from common.roomsets import resolve_rooms
 
     console = Console(width=160)
     console.print(

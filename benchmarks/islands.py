@@ -15,9 +15,8 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-
-from common.settings import JobSpec
-from island.archipelago import Archipelago
+from islandgp.common.settings import JobSpec
+from islandgp.island.archipelago import Archipelago
 
 TARGET_OVERHEAD = 0.01
 TARGET_SPEEDUP = 1.8

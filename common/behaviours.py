@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from common.room import RoomGrid
+    from islandgp.common.room import RoomGrid
 
 
 @dataclass(frozen=True)

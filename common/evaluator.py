@@ -22,10 +22,9 @@ from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
-
-from common.geometry import DIRECTIONS, HEADINGS, point_wall_distance
-from common.jit import jit, parallel_jit, prange
-from common.program import (
+from islandgp.common.geometry import DIRECTIONS, HEADINGS, point_wall_distance
+from islandgp.common.jit import jit, parallel_jit, prange
+from islandgp.common.program import (
     IFLTE,
     IMEM1,
     IMEM2,
@@ -38,9 +37,9 @@ from common.program import (
     check_program,
     subtree_ends,
 )
-from common.program import key as program_key
-from common.room import RoomGrid
-from common.settings import WorldSettings
+from islandgp.common.program import key as program_key
+from islandgp.common.room import RoomGrid
+from islandgp.common.settings import WorldSettings
 
 # One batch at a time per process: a batch already uses every core, and numba's
 # workqueue threading layer (the fallback when no OpenMP or TBB is found) must not be

@@ -18,14 +18,14 @@ import time
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-
-from common import operators
-from common.evaluator import Evaluator, rank_order
-from common.messages import MessageError, decode_checkpoint, encode_checkpoint
-from common.migration import REPLACEMENTS, SELECTIONS, migration_rng
-from common.program import check_program, to_text
-from common.room import RoomGrid
-from common.settings import RunSettings
+from islandgp.common import operators
+from islandgp.common.checkpoint import decode_checkpoint, encode_checkpoint
+from islandgp.common.codec import MessageError
+from islandgp.common.evaluator import Evaluator, rank_order
+from islandgp.common.migration import REPLACEMENTS, SELECTIONS, migration_rng
+from islandgp.common.program import check_program, to_text
+from islandgp.common.room import RoomGrid
+from islandgp.common.settings import RunSettings
 
 
 def make_rng(seed: int, island: int = 0) -> np.random.Generator:

@@ -10,8 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
-from common.jit import jit
+from islandgp.common.jit import jit
 
 # Direction table d(h) for h = 0..11 (30 degrees each, counter-clockwise from +x).
 # Never computed with cos/sin: c is the float64 nearest to sqrt(3)/2.

@@ -11,8 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-
-from common.evaluator import rank_order
+from islandgp.common.evaluator import rank_order
 
 # --- topologies: which senders an island accepts ------------------------------------------
 

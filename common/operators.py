@@ -10,8 +10,7 @@ in Koza's subtree crossover).
 from __future__ import annotations
 
 import numpy as np
-
-from common.program import (
+from islandgp.common.program import (
     ARITY,
     FUNCTION_SETS,
     IMEM2,
@@ -21,7 +20,7 @@ from common.program import (
     subtree_ends,
     tree_depth,
 )
-from common.settings import GPSettings
+from islandgp.common.settings import GPSettings
 
 _MOTORS = np.array(MOTORS, dtype=np.int8)
 _TERMINALS = np.array(TERMINALS, dtype=np.int8)

@@ -8,9 +8,8 @@ checks (arity, depth, IMEM2's motor argument) used everywhere a program enters.
 from __future__ import annotations
 
 import numpy as np
-
-from common.errors import ProgramError
-from common.jit import jit
+from islandgp.common.errors import ProgramError
+from islandgp.common.jit import jit
 
 # --- the primitive set ---------------------------------------------------------------------
 SENSORS = tuple(f"S{k:02d}" for k in range(12))

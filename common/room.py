@@ -11,20 +11,20 @@ import hashlib
 import json
 import math
 from dataclasses import dataclass, field
+from importlib.resources.abc import Traversable
 from pathlib import Path
 
 import numpy as np
-
-from common.errors import RoomError
-from common.geometry import (
+from islandgp.common.errors import RoomError
+from islandgp.common.geometry import (
     DIRECTIONS,
     HEADINGS,
     min_wall_distance,
     ray_wall,
     segment_wall_distance,
 )
-from common.jit import jit
-from common.settings import WorldSettings
+from islandgp.common.jit import jit
+from islandgp.common.settings import WorldSettings
 
 ROOM_KEYS = {"name", "walls", "start"}
 START_KEYS = {"x", "y", "heading"}
@@ -124,9 +124,10 @@ def parse_room(data: object, source: str = "<memory>") -> Room:
     )
 
 
-def load_room(path: str | Path) -> Room:
-    """Read and parse a room file; errors name the file."""
-    path = Path(path)
+def load_room(path: str | Path | Traversable) -> Room:
+    """Read and parse a room file (a path, or package data); errors name the file."""
+    if isinstance(path, str):
+        path = Path(path)
     source = str(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -245,7 +246,7 @@ class RoomGrid:
 
     def targets(self, behaviour: str) -> np.ndarray:
         """Boolean mask of target cells for a registered behaviour (cached)."""
-        from common.behaviours import get_behaviour
+        from islandgp.common.behaviours import get_behaviour
 
         spec = get_behaviour(behaviour)
         if spec.name not in self._targets:

@@ -13,38 +13,43 @@ from __future__ import annotations
 
 import os
 import re
+from importlib.resources import files
+from importlib.resources.abc import Traversable
 from pathlib import Path
 
-from common.errors import RoomSetError
-from common.room import Room, load_room
+from islandgp.common.errors import RoomSetError
+from islandgp.common.room import Room, load_room
 
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$")
 
 
-def rooms_dir() -> Path:
-    """The bundled rooms folder, or $ISLANDGP_ROOMS when set."""
+def rooms_dir() -> Traversable:
+    """The bundled rooms (package data of `islandgp.rooms`), or $ISLANDGP_ROOMS when set."""
     env = os.environ.get("ISLANDGP_ROOMS")
     if env:
         return Path(env)
-    import rooms
-
-    return Path(rooms.__file__).parent
+    return files("islandgp.rooms")
 
 
-def set_names(base: Path | None = None) -> list[str]:
+def _stems(folder: Traversable, suffix: str) -> list[str]:
+    if not folder.is_dir():
+        return []
+    return sorted(p.name[: -len(suffix)] for p in folder.iterdir() if p.name.endswith(suffix))
+
+
+def set_names(base: Traversable | None = None) -> list[str]:
     base = base or rooms_dir()
-    return sorted(p.stem for p in (base / "sets").glob("*.txt"))
+    return _stems(base / "sets", ".txt")
 
 
-def room_names(base: Path | None = None) -> list[str]:
+def room_names(base: Traversable | None = None) -> list[str]:
     base = base or rooms_dir()
-    return sorted(p.stem for p in base.glob("*.json"))
+    return _stems(base, ".json")
 
 
-def read_set(name: str, base: Path | None = None) -> list[str]:
+def read_set(name: str, base: Traversable | None = None) -> list[str]:
     base = base or rooms_dir()
-    path = base / "sets" / f"{name}.txt"
-    lines = path.read_text(encoding="utf-8").splitlines()
+    lines = (base / "sets" / f"{name}.txt").read_text(encoding="utf-8").splitlines()
     return [ln.strip() for ln in lines if ln.strip() and not ln.lstrip().startswith("#")]
 
 
@@ -53,7 +58,7 @@ def _looks_like_path(item: str) -> bool:
 
 
 def expand(
-    spec: str | list[str], *, allow_paths: bool = True, base: Path | None = None
+    spec: str | list[str], *, allow_paths: bool = True, base: Traversable | None = None
 ) -> list[str]:
     """Turn a room spec into a list of room names and (if allowed) paths, in order."""
     base = base or rooms_dir()
@@ -83,7 +88,7 @@ def expand(
 
 
 def resolve_rooms(
-    spec: str | list[str], *, allow_paths: bool = True, base: Path | None = None
+    spec: str | list[str], *, allow_paths: bool = True, base: Traversable | None = None
 ) -> list[Room]:
     """Load the rooms a spec names (RoomSetError or RoomError on any fault)."""
     base = base or rooms_dir()

@@ -10,9 +10,8 @@ import hashlib
 import json
 from typing import Literal
 
+from islandgp.common.errors import SettingsError
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
-
-from common.errors import SettingsError
 
 FunctionSetName = Literal["MEM0", "MEM1", "MEM2", "MEM3"]
 
@@ -114,7 +113,7 @@ class RunSettings(FrozenModel):
     @field_validator("behaviour")
     @classmethod
     def _known_behaviour(cls, value: str) -> str:
-        from common.behaviours import behaviour_names, canonical_behaviour
+        from islandgp.common.behaviours import behaviour_names, canonical_behaviour
 
         try:
             return canonical_behaviour(value)

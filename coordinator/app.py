@@ -4,19 +4,18 @@ from __future__ import annotations
 
 import gc
 from contextlib import asynccontextmanager
-from pathlib import Path
+from importlib.resources import files
 
 from fastapi import FastAPI
-from fastapi.responses import FileResponse
+from fastapi.responses import Response
 from fastapi.staticfiles import StaticFiles
+from islandgp.common.version import __version__
+from islandgp.coordinator.api.routes import jobs, system
+from islandgp.coordinator.service import Coordinator
+from islandgp.coordinator.settings import CoordinatorSettings
+from islandgp.coordinator.store import Store
 
-from coordinator.api.routes import jobs, system
-from coordinator.service import Coordinator
-from coordinator.settings import CoordinatorSettings
-from coordinator.store import Store
-from islandgp import __version__
-
-DASHBOARD = Path(__file__).resolve().parent.parent / "dashboards"
+DASHBOARD = files("islandgp.dashboards")
 
 
 def create_app(settings: CoordinatorSettings) -> FastAPI:
@@ -47,12 +46,12 @@ def create_app(settings: CoordinatorSettings) -> FastAPI:
     app.include_router(system.router)
     if not settings.open_reads:
         _declare_closed_reads(app)
-    if (DASHBOARD / "index.html").is_file():
-        app.mount("/static", StaticFiles(directory=DASHBOARD / "static"), name="static")
+    page = (DASHBOARD / "index.html").read_bytes()
+    app.mount("/static", StaticFiles(packages=[("islandgp.dashboards", "static")]), name="static")
 
-        @app.get("/", include_in_schema=False)
-        def dashboard():
-            return FileResponse(DASHBOARD / "index.html")
+    @app.get("/", include_in_schema=False)
+    def dashboard() -> Response:
+        return Response(page, media_type="text/html")
 
     return app
 

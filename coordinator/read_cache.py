@@ -13,7 +13,7 @@ import threading
 from collections import OrderedDict
 from collections.abc import Callable, Hashable
 
-from coordinator.store import Store
+from islandgp.coordinator.store import Store
 
 
 class ReadCache:

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import functools
 
-from common.evaluator import Evaluator
-from common.program import parse
-from common.settings import JobSpec
-from coordinator.store import Store
-from island.process import load_grids
-from islandgp.run_folder import program_results
+from islandgp.common.evaluator import Evaluator
+from islandgp.common.program import parse
+from islandgp.common.settings import JobSpec
+from islandgp.coordinator.store import Store
+from islandgp.island.process import load_grids
+from islandgp.island.run_folder import program_results
 
 
 @functools.lru_cache(maxsize=32)
@@ -95,7 +95,7 @@ def best_render(spec: JobSpec, program: str, room: str | None, fmt: str) -> byte
     import tempfile
     from pathlib import Path
 
-    from common.render import render_trace
+    from islandgp.common.render import render_trace
 
     ev = evaluator_for(spec)
     q = room_index(spec, room)

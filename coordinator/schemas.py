@@ -5,9 +5,8 @@ from __future__ import annotations
 import json
 from typing import Any
 
+from islandgp.common.settings import JobSpec
 from pydantic import BaseModel, ConfigDict, Field
-
-from common.settings import JobSpec
 
 EXAMPLE_JOB = {
     "name": "demo",

@@ -21,19 +21,18 @@ import uuid
 
 import msgpack
 import zenoh
-
-from common.messages import (
+from islandgp.common.settings import JobSpec
+from islandgp.coordinator.read_cache import ReadCache
+from islandgp.coordinator.settings import CoordinatorSettings
+from islandgp.coordinator.store import Store
+from islandgp.wire.messages import (
     Assignment,
     CheckpointMessage,
     GenerationMessage,
     IslandStatus,
     MessageError,
 )
-from common.settings import JobSpec
-from coordinator.read_cache import ReadCache
-from coordinator.settings import CoordinatorSettings
-from coordinator.store import Store
-from island.zenoh_session import open_session
+from islandgp.wire.session import open_session
 
 ACTIVE = ("queued", "running")
 REASSIGN = ("lost", "failed", "cancelled")
@@ -252,7 +251,7 @@ class Coordinator:
             ]
             if missing:
                 return  # the next status or backfill completes it
-        from coordinator.results import job_best
+        from islandgp.coordinator.results import job_best
 
         best = job_best(self.store, job_id, spec)
         self.store.set_job_status(job_id, "finished", best=best)

@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import ipaddress
 
+from islandgp.common.settings import FrozenModel, ZenohSettings
 from pydantic import Field, model_validator
-
-from common.settings import FrozenModel, ZenohSettings
 
 WEAK_TOKENS = {"changeme", "token", "secret", "password", "islandgp"}
 

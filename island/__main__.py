@@ -1,4 +1,4 @@
-"""`python -m island ...` is `islandgp island ...` (used to spawn local island processes)."""
+"""`python -m islandgp.island ...` is `islandgp island ...` (how local islands are spawned)."""
 
 import sys
 

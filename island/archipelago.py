@@ -17,15 +17,15 @@ import sys
 import time
 from pathlib import Path
 
-from common.messages import (
+from islandgp.common.settings import JobSpec, ZenohSettings
+from islandgp.wire.messages import (
     CheckpointMessage,
     GenerationMessage,
     IslandStatus,
     MessageError,
     MigrantBatch,
 )
-from common.settings import JobSpec, ZenohSettings
-from island.zenoh_session import key, open_session
+from islandgp.wire.session import key, open_session
 
 DONE = ("finished", "failed", "cancelled")
 
@@ -105,7 +105,7 @@ class Archipelago:
             args = [
                 self.python,
                 "-m",
-                "island",
+                "islandgp.island",
                 "--job-file",
                 str(spec_file),
                 "--island",
@@ -138,7 +138,7 @@ class Archipelago:
                     p.wait(timeout=max(0.1, deadline - time.monotonic()))
                 except subprocess.TimeoutExpired:
                     pass
-        from island.process import stop_processes
+        from islandgp.island.process import stop_processes
 
         stop_processes(self.procs)
         for s in self.subs:
@@ -285,10 +285,10 @@ class Archipelago:
 
 def write_run_folder(arch: Archipelago, grids) -> dict:
     """The run folder of a local archipelago; returns a summary for printing."""
-    from common.evaluator import Evaluator
-    from common.program import parse
-    from common.render import render_convergence, render_islands
-    from islandgp import run_folder
+    from islandgp.common.evaluator import Evaluator
+    from islandgp.common.program import parse
+    from islandgp.common.render import render_convergence, render_islands
+    from islandgp.island import run_folder
 
     out = arch.out
     spec = arch.spec
@@ -379,10 +379,9 @@ def write_run_folder(arch: Archipelago, grids) -> dict:
 
 def run_local(spec: JobSpec, out: Path, *, quiet: bool = False, job: str | None = None) -> dict:
     """Run a whole job locally with a combined live view; returns the run summary."""
+    from islandgp.island.process import load_grids
     from rich.live import Live
     from rich.table import Table
-
-    from island.process import load_grids
 
     grids = load_grids(spec)
 

@@ -12,11 +12,11 @@ import signal
 import threading
 from pathlib import Path
 
-from common.room import build_grid
-from common.roomsets import resolve_rooms
-from common.settings import JobSpec, ZenohSettings
-from island.runner import IslandRunner
-from island.zenoh_session import open_session
+from islandgp.common.room import build_grid
+from islandgp.common.roomsets import resolve_rooms
+from islandgp.common.settings import JobSpec, ZenohSettings
+from islandgp.island.runner import IslandRunner
+from islandgp.wire.session import open_session
 
 
 def stop_processes(procs, timeout: float = 20.0) -> None:

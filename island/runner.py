@@ -20,10 +20,13 @@ from dataclasses import dataclass, field
 
 import msgpack
 import zenoh
-
-from common.errors import ProgramError
-from common.evolution import Evolution, GenerationReport, IslandState
-from common.messages import (
+from islandgp.common.errors import ProgramError
+from islandgp.common.evolution import Evolution, GenerationReport, IslandState
+from islandgp.common.migration import receivers, senders
+from islandgp.common.program import check_program, from_key
+from islandgp.common.room import RoomGrid
+from islandgp.common.settings import JobSpec, evaluation_hash
+from islandgp.wire.messages import (
     CheckpointMessage,
     GenerationMessage,
     IslandStatus,
@@ -31,11 +34,7 @@ from common.messages import (
     MigrantBatch,
     MigrationRecord,
 )
-from common.migration import receivers, senders
-from common.program import check_program, from_key
-from common.room import RoomGrid
-from common.settings import JobSpec, evaluation_hash
-from island.zenoh_session import key
+from islandgp.wire.session import key
 
 MAX_BATCH_BYTES = 8 * 1024 * 1024
 MAX_PROGRAM_NODES = 100_000
@@ -172,7 +171,7 @@ class IslandRunner:
         extra = {}
         if best is not None:
             i = best.best_index()
-            from common.program import to_text
+            from islandgp.common.program import to_text
 
             extra = {
                 "best_program": to_text(best.population[i]),

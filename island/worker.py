@@ -25,13 +25,12 @@ from collections import OrderedDict
 
 import msgpack
 import zenoh
-
-from common.errors import IslandGPError
-from common.messages import Assignment, MessageError
-from common.settings import JobSpec, ZenohSettings
-from island.process import load_grids
-from island.runner import IslandRunner
-from island.zenoh_session import open_session
+from islandgp.common.errors import IslandGPError
+from islandgp.common.settings import JobSpec, ZenohSettings
+from islandgp.island.process import load_grids
+from islandgp.island.runner import IslandRunner
+from islandgp.wire.messages import Assignment, MessageError
+from islandgp.wire.session import open_session
 
 KEEP_HISTORIES = 32
 

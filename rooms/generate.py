@@ -2,8 +2,8 @@
 
 Run from the repository root (``make rooms`` does exactly this)::
 
-    python -m rooms.generate          # (re)write rooms/*.json and rooms/sets/*.txt
-    python -m rooms.generate --check  # regenerate in memory; exit 1 if anything on disk differs
+    python -m islandgp.rooms.generate          # (re)write rooms/*.json, rooms/sets/*.txt
+    python -m islandgp.rooms.generate --check  # in memory; exit 1 if anything on disk differs
 
 The output depends only on this file and on ``SEED``: every run writes the same bytes.
 Each room draws from its own stream, ``numpy.random.default_rng([SEED, crc32(name)])``,
@@ -50,10 +50,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-
-from common.errors import RoomError
-from common.room import build_grid, parse_room
-from common.settings import WorldSettings
+from islandgp.common.errors import RoomError
+from islandgp.common.room import build_grid, parse_room
+from islandgp.common.settings import WorldSettings
 
 SEED = 20240613
 ROOMS_DIR = Path(__file__).resolve().parent
@@ -653,12 +652,12 @@ LEARNING_HEADER = """\
 # learning: the 10 rooms that evolution trains on (`--rooms learning`).
 # Picked for variety: two rectangles, an L, a U, two rooms with doors (one of two
 # sub-rooms, one of three), a pillar room and three rooms with free-standing walls.
-# Written by `python -m rooms.generate` (make rooms); do not edit by hand.
+# Written by `python -m islandgp.rooms.generate` (make rooms); do not edit by hand.
 """
 POOL_HEADER = """\
 # pool: the other 60 generated rooms (rectangles, L and U shapes, rooms joined by
 # doors, pillars and free-standing walls), for testing how programs generalise.
-# Written by `python -m rooms.generate` (make rooms); do not edit by hand.
+# Written by `python -m islandgp.rooms.generate` (make rooms); do not edit by hand.
 """
 
 
@@ -696,7 +695,7 @@ def _summary(b: Built) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        prog="python -m rooms.generate", description=__doc__.split("\n")[0]
+        prog="python -m islandgp.rooms.generate", description=__doc__.split("\n")[0]
     )
     parser.add_argument(
         "--check",

@@ -6,11 +6,10 @@ Lets the hand-worked spec cases of test_oracle_spec.py run unchanged against the
 from __future__ import annotations
 
 import numpy as np
-
-from common.evaluator import Evaluator
-from common.program import parse
-from common.room import build_grid, parse_room
-from common.settings import WorldSettings
+from islandgp.common.evaluator import Evaluator
+from islandgp.common.program import parse
+from islandgp.common.room import build_grid, parse_room
+from islandgp.common.settings import WorldSettings
 
 
 def _world(world: dict) -> WorldSettings:

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 from hypothesis import strategies as st
-
-from common.program import FUNCTION_SETS, MOTORS, NAMES, TERMINALS
+from islandgp.common.program import FUNCTION_SETS, MOTORS, NAMES, TERMINALS
 
 FUNCTION_SET_NAMES = sorted(FUNCTION_SETS)
 TERMINAL_NAMES = [NAMES[t] for t in TERMINALS]

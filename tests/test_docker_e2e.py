@@ -19,8 +19,7 @@ from pathlib import Path
 
 import httpx
 import pytest
-
-from island.archipelago import free_ports
+from islandgp.island.archipelago import free_ports
 
 ROOT = Path(__file__).resolve().parent.parent
 pytestmark = pytest.mark.docker

@@ -63,11 +63,10 @@ def test_engine_sensor_readings_in_square_room():
     direction 0, 3, 6, 9: 2.75, 2.25, 1.25, 1.75; diagonals 2.75/c, 2.25/c, 1.25/c; and
     the IMEM1 cell of direction 6 is (0, 3), just short of the wall x = 0."""
     import numpy as np
-
-    from common.evaluator import _PackedRooms, _sense
-    from common.geometry import C
-    from common.room import build_grid, parse_room
-    from common.settings import WorldSettings
+    from islandgp.common.evaluator import _PackedRooms, _sense
+    from islandgp.common.geometry import C
+    from islandgp.common.room import build_grid, parse_room
+    from islandgp.common.settings import WorldSettings
 
     grid = build_grid(parse_room(spec.square()))
     packed = _PackedRooms([grid], "wall", WorldSettings())

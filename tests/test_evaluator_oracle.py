@@ -16,14 +16,13 @@ from multiprocessing import get_context
 import numpy as np
 import oracle
 import pytest
-
-from common import operators
-from common.evaluator import Evaluator
-from common.evolution import Evolution
-from common.program import FUNCTION_SETS, parse, to_text
-from common.room import build_grid
-from common.roomsets import room_names, rooms_dir
-from common.settings import GPSettings, RunSettings
+from islandgp.common import operators
+from islandgp.common.evaluator import Evaluator
+from islandgp.common.evolution import Evolution
+from islandgp.common.program import FUNCTION_SETS, parse, to_text
+from islandgp.common.room import build_grid
+from islandgp.common.roomsets import room_names, rooms_dir
+from islandgp.common.settings import GPSettings, RunSettings
 
 VARIED_ROOMS = ["rect-01", "doors-04", "free-walls-07", "pillars-05"]
 NOJIT = os.environ.get("NUMBA_DISABLE_JIT") == "1"
@@ -118,7 +117,7 @@ def compare(texts: list[str], names_per_program: list[list[str]], behaviour: str
 
 
 def oracle_room_to_engine(name):
-    from common.room import load_room
+    from islandgp.common.room import load_room
 
     return load_room(rooms_dir() / f"{name}.json")
 

@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from common.evolution import Evolution
-from common.messages import MessageError
-from common.program import to_text
-from common.room import build_grid
-from common.roomsets import resolve_rooms
-from common.settings import RunSettings
+from islandgp.common.codec import MessageError
+from islandgp.common.evolution import Evolution
+from islandgp.common.program import to_text
+from islandgp.common.room import build_grid
+from islandgp.common.roomsets import resolve_rooms
+from islandgp.common.settings import RunSettings
 
 
 @pytest.fixture(scope="module")

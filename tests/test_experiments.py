@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from islandgp.experiment import REFERENCE, plan
-from islandgp.stats import mann_whitney, summary
+from islandgp.experiments import REFERENCE, plan
+from islandgp.experiments.stats import mann_whitney, summary
 
 ISLANDGP = shutil.which("islandgp", path=str(Path(sys.executable).parent))
 

@@ -10,10 +10,10 @@ import subprocess
 import sys
 from pathlib import Path
 
-from common.messages import CheckpointMessage, GenerationMessage
-from common.settings import ZenohSettings
-from island.archipelago import free_ports
-from island.zenoh_session import key, open_session
+from islandgp.common.settings import ZenohSettings
+from islandgp.island.archipelago import free_ports
+from islandgp.wire.messages import CheckpointMessage, GenerationMessage
+from islandgp.wire.session import key, open_session
 
 ISLANDGP = shutil.which("islandgp", path=str(Path(sys.executable).parent))
 

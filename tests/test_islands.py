@@ -10,11 +10,10 @@ import time
 import msgpack
 import numpy as np
 import zenoh
-
-from common.program import parse
-from common.settings import JobSpec, ZenohSettings
-from island.archipelago import Archipelago, free_ports
-from island.zenoh_session import key, open_session
+from islandgp.common.program import parse
+from islandgp.common.settings import JobSpec, ZenohSettings
+from islandgp.island.archipelago import Archipelago, free_ports
+from islandgp.wire.session import key, open_session
 
 ROOMS = "rect-01,doors-04"
 
@@ -57,7 +56,7 @@ def test_fully_connected_islands_hear_every_other_and_migrants_enter(tmp_path):
     for d in range(3):
         sources = {r["source"] for r in rows if r["destination"] == d}
         assert sources == {0, 1, 2} - {d}
-    from common.messages import decode_checkpoint
+    from islandgp.common.checkpoint import decode_checkpoint
 
     checked = 0
     for r in rows:

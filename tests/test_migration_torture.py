@@ -14,15 +14,14 @@ import time
 
 import numpy as np
 import pytest
-
-from common.evolution import Evolution
-from common.messages import MigrantBatch
-from common.migration import REPLACEMENTS, SELECTIONS, TOPOLOGIES, senders
-from common.program import parse, to_text
-from common.settings import JobSpec, ZenohSettings
-from island.process import load_grids
-from island.runner import IslandRunner, settings_hash
-from island.zenoh_session import key, open_session
+from islandgp.common.evolution import Evolution
+from islandgp.common.migration import REPLACEMENTS, SELECTIONS, TOPOLOGIES, senders
+from islandgp.common.program import parse, to_text
+from islandgp.common.settings import JobSpec, ZenohSettings
+from islandgp.island.process import load_grids
+from islandgp.island.runner import IslandRunner, settings_hash
+from islandgp.wire.messages import MigrantBatch
+from islandgp.wire.session import key, open_session
 
 COMBOS = list(
     itertools.product(

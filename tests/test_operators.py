@@ -5,11 +5,18 @@ from __future__ import annotations
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from islandgp.common import operators
+from islandgp.common.program import (
+    ARITY,
+    FUNCTION_SETS,
+    IMEM2,
+    MOTORS,
+    PROGN2,
+    check_program,
+    tree_depth,
+)
+from islandgp.common.settings import GPSettings
 from strategies import function_sets, rng_from, seeds
-
-from common import operators
-from common.program import ARITY, FUNCTION_SETS, IMEM2, MOTORS, PROGN2, check_program, tree_depth
-from common.settings import GPSettings
 
 
 def assert_valid(code, gp: GPSettings):
@@ -77,7 +84,7 @@ def test_crossover_picks_internal_nodes_ninety_percent():
 
 def test_points_never_land_on_imem2_motor_argument():
     """No crossover or mutation point is IMEM2's first argument."""
-    from common.program import parse
+    from islandgp.common.program import parse
 
     tree = parse("(IMEM2 MF (IMEM2 TL MB TR) (IMEM2 MB MF TL))")
     rng = np.random.default_rng(1)

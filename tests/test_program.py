@@ -5,10 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from hypothesis import given, settings
-from strategies import function_sets, program_texts
-
-from common.errors import ProgramError
-from common.program import (
+from islandgp.common.errors import ProgramError
+from islandgp.common.program import (
     FUNCTION_SETS,
     IMEM2,
     OPCODE,
@@ -20,6 +18,7 @@ from common.program import (
     to_text,
     tree_depth,
 )
+from strategies import function_sets, program_texts
 
 
 @given(program_texts(max_depth=6))

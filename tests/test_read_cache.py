@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import threading
 
-from coordinator.read_cache import ReadCache
-from coordinator.store import Store
+from islandgp.coordinator.read_cache import ReadCache
+from islandgp.coordinator.store import Store
 
 
 def test_a_document_is_rebuilt_after_every_write_and_kept_between(tmp_path):

@@ -8,10 +8,9 @@ import sys
 
 import numpy as np
 import pytest
-
-from common.errors import RoomError, RoomSetError
-from common.room import build_grid, load_room, parse_room
-from common.roomsets import expand, read_set, resolve_rooms, room_names, rooms_dir
+from islandgp.common.errors import RoomError, RoomSetError
+from islandgp.common.room import build_grid, load_room, parse_room
+from islandgp.common.roomsets import expand, read_set, resolve_rooms, room_names, rooms_dir
 
 SQUARE = [[0, 0, 4, 0], [4, 0, 4, 4], [4, 4, 0, 4], [0, 4, 0, 0]]
 
@@ -90,7 +89,7 @@ def test_world_errors(data, fault):
 
 def test_room_without_targets_is_refused(monkeypatch):
     """A room with no targets for the behaviour asked for is an error naming the room."""
-    from common import behaviours
+    from islandgp.common import behaviours
 
     monkeypatch.setitem(
         behaviours._REGISTRY,
@@ -105,9 +104,9 @@ def test_room_without_targets_is_refused(monkeypatch):
 
 def test_a_new_behaviour_is_one_function_and_a_registry_entry(monkeypatch):
     """Registering a behaviour function is enough for the evaluator to score it."""
-    from common import behaviours
-    from common.evaluator import Evaluator
-    from common.program import parse
+    from islandgp.common import behaviours
+    from islandgp.common.evaluator import Evaluator
+    from islandgp.common.program import parse
 
     monkeypatch.setattr(behaviours, "_REGISTRY", dict(behaviours._REGISTRY))
     monkeypatch.setattr(behaviours, "_ALIASES", dict(behaviours._ALIASES))
@@ -184,9 +183,9 @@ def test_room_sets():
 
 
 def test_generator_reproduces_the_bundled_files():
-    """Regenerating the rooms gives byte-identical files (`python -m rooms.generate --check`)."""
+    """Regenerating the rooms gives byte-identical files (`make rooms`, `--check`)."""
     proc = subprocess.run(
-        [sys.executable, "-m", "rooms.generate", "--check", "--quiet"],
+        [sys.executable, "-m", "islandgp.rooms.generate", "--check", "--quiet"],
         capture_output=True,
         text=True,
         cwd=rooms_dir().parent,

@@ -8,11 +8,10 @@ import time
 
 import pytest
 import zenoh
-
-from common.errors import SettingsError
-from common.settings import ZenohSettings, parse_settings
-from island.archipelago import free_ports
-from island.zenoh_session import make_config, open_session
+from islandgp.common.errors import SettingsError
+from islandgp.common.settings import ZenohSettings, parse_settings
+from islandgp.island.archipelago import free_ports
+from islandgp.wire.session import make_config, open_session
 
 
 def round_trip(server: ZenohSettings, client: ZenohSettings) -> bytes:

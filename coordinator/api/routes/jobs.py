@@ -8,14 +8,13 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Depends, Header, HTTPException, Query, Response, status
 from fastapi.sse import EventSourceResponse, ServerSentEvent
-
-from common.errors import IslandGPError
-from common.settings import JobSpec
-from coordinator.api.deps import CoordinatorDep, require_reader, require_writer
-from coordinator.results import best_path, best_render, best_so_far, job_best
-from coordinator.schemas import JobCreate, JobPublic, JobsPublic, Message
-from coordinator.service import new_job_id
-from island.process import load_grids
+from islandgp.common.errors import IslandGPError
+from islandgp.common.settings import JobSpec
+from islandgp.coordinator.api.deps import CoordinatorDep, require_reader, require_writer
+from islandgp.coordinator.results import best_path, best_render, best_so_far, job_best
+from islandgp.coordinator.schemas import JobCreate, JobPublic, JobsPublic, Message
+from islandgp.coordinator.service import new_job_id
+from islandgp.island.process import load_grids
 
 router = APIRouter(prefix="/api/v1/jobs", tags=["jobs"])
 TERMINAL = ("finished", "failed", "cancelled")

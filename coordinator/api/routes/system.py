@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, Depends, Response
+from islandgp.coordinator.api.deps import CoordinatorDep, require_reader
+from islandgp.coordinator.schemas import Health, WorkerPublic, WorkersPublic
 from prometheus_client import CollectorRegistry, Gauge, generate_latest
 from prometheus_client.exposition import CONTENT_TYPE_LATEST
-
-from coordinator.api.deps import CoordinatorDep, require_reader
-from coordinator.schemas import Health, WorkerPublic, WorkersPublic
 
 router = APIRouter(tags=["system"])
 

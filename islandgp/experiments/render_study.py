@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from common.render import plt
+from islandgp.common.render import plt
 
 
 def render_curves(

@@ -16,8 +16,7 @@ from __future__ import annotations
 import json
 
 import zenoh
-
-from common.settings import ZenohSettings
+from islandgp.common.settings import ZenohSettings
 
 KEY_ROOT = "islandgp"
 

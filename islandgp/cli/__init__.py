@@ -13,7 +13,7 @@ import os
 import sys
 from pathlib import Path
 
-from common.errors import IslandGPError, SettingsError
+from islandgp.common.errors import IslandGPError, SettingsError
 
 
 def _env_default(name: str, default):
@@ -56,9 +56,9 @@ def _world(args) -> dict:
 
 
 def _load_grids(spec, behaviour: str, world_json: dict):
-    from common.room import build_grid
-    from common.roomsets import resolve_rooms
-    from common.settings import WorldSettings, parse_settings
+    from islandgp.common.room import build_grid
+    from islandgp.common.roomsets import resolve_rooms
+    from islandgp.common.settings import WorldSettings, parse_settings
 
     world = parse_settings(WorldSettings, world_json)
     rooms = resolve_rooms(spec)
@@ -69,7 +69,7 @@ def _load_grids(spec, behaviour: str, world_json: dict):
 
 
 def _canonical_behaviour(name: str) -> str:
-    from common.behaviours import behaviour_names, canonical_behaviour
+    from islandgp.common.behaviours import behaviour_names, canonical_behaviour
 
     try:
         return canonical_behaviour(name)
@@ -123,7 +123,7 @@ def add_zenoh_args(p: argparse.ArgumentParser, default_mode: str | None = None) 
 def zenoh_settings(args, mode: str | None = None, listen: list[str] | None = None):
     """ZenohSettings from the flags of add_zenoh_args (and ISLANDGP_CONNECT/LISTEN);
     `mode` and `listen` are defaults for commands that have their own (a router)."""
-    from common.settings import ZenohSettings, parse_settings
+    from islandgp.common.settings import ZenohSettings, parse_settings
 
     def env_list(name):
         raw = os.environ.get("ISLANDGP_" + name.upper())
@@ -151,7 +151,7 @@ def zenoh_settings(args, mode: str | None = None, listen: list[str] | None = Non
 
 
 def load_job_file(path: str):
-    from common.settings import JobSpec, parse_settings
+    from islandgp.common.settings import JobSpec, parse_settings
 
     try:
         data = json.loads(Path(path).read_text(encoding="utf-8"))
@@ -168,7 +168,7 @@ def load_job_file(path: str):
 
 
 def cmd_island(args) -> int:
-    from island.process import run_island_process
+    from islandgp.island.process import run_island_process
 
     spec = load_job_file(args.job_file)
     if not 0 <= args.island < spec.islands:
@@ -201,9 +201,9 @@ def cmd_island(args) -> int:
 def cmd_coordinator(args) -> int:
     import uvicorn
 
-    from common.settings import parse_settings
-    from coordinator.app import create_app
-    from coordinator.settings import CoordinatorSettings
+    from islandgp.common.settings import parse_settings
+    from islandgp.coordinator.app import create_app
+    from islandgp.coordinator.settings import CoordinatorSettings
 
     if args.connect:
         z = zenoh_settings(args)
@@ -237,7 +237,7 @@ def cmd_coordinator(args) -> int:
 
 
 def cmd_worker(args) -> int:
-    from island.worker import run_worker
+    from islandgp.island.worker import run_worker
 
     return run_worker(zenoh_settings(args), args.id, args.max_islands)
 
@@ -384,7 +384,7 @@ def cmd_watch(args) -> int:
 def cmd_run(args) -> int:
     import argparse as _ap
 
-    from islandgp.local_service import DEFAULT_JOB, run_service
+    from islandgp.coordinator.local import DEFAULT_JOB, run_service
 
     job = dict(DEFAULT_JOB)
     if args.job_file:
@@ -404,13 +404,13 @@ def cmd_router(args) -> int:
 
     z = zenoh_settings(args)
     if z.mode != "router":
-        from common.settings import ZenohSettings
+        from islandgp.common.settings import ZenohSettings
 
         z = ZenohSettings(**{**z.model_dump(), "mode": "router"})
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *a: stop.set())
     signal.signal(signal.SIGINT, lambda *a: stop.set())
-    from island.zenoh_session import open_session
+    from islandgp.wire.session import open_session
 
     with open_session(z):
         print(f"islandgp router listening on {', '.join(z.listen)}", flush=True)
@@ -421,7 +421,7 @@ def cmd_router(args) -> int:
 def cmd_experiment(args) -> int:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from islandgp.experiment import SCALES, STUDIES, run_study, write_report
+    from islandgp.experiments import SCALES, STUDIES, run_study, write_report
 
     if args.study not in STUDIES:
         raise SettingsError(f"unknown study {args.study!r}; known: {', '.join(STUDIES)}")
@@ -459,10 +459,10 @@ def cmd_experiment(args) -> int:
 def cmd_evolve(args) -> int:
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from common.evolution import Evolution
-    from common.jit import set_threads
-    from common.settings import RunSettings, parse_settings
-    from islandgp import run_folder
+    from islandgp.common.evolution import Evolution
+    from islandgp.common.jit import set_threads
+    from islandgp.common.settings import RunSettings, parse_settings
+    from islandgp.island import run_folder
 
     if args.threads:
         set_threads(args.threads)
@@ -514,7 +514,7 @@ def cmd_evolve(args) -> int:
             )
     run_folder.write_history(out, history)
     (out / "checkpoint.bin").write_bytes(engine.checkpoint(state))
-    from common.render import render_convergence
+    from islandgp.common.render import render_convergence
 
     render_convergence(
         history,
@@ -537,8 +537,8 @@ def cmd_evolve(args) -> int:
 
 
 def _evolve_islands(args, settings, out: Path) -> int:
-    from common.settings import JobSpec, parse_settings
-    from island.archipelago import run_local
+    from islandgp.common.settings import JobSpec, parse_settings
+    from islandgp.island.archipelago import run_local
 
     migration = {
         "interval": args.interval,
@@ -581,8 +581,8 @@ def _evolve_islands(args, settings, out: Path) -> int:
 
 
 def _read_programs(args) -> list[tuple[str, object]]:
-    from common.errors import ProgramError
-    from common.program import parse
+    from islandgp.common.errors import ProgramError
+    from islandgp.common.program import parse
 
     texts: list[tuple[str, str]] = []
     for text in args.program or []:
@@ -608,8 +608,8 @@ def _read_programs(args) -> list[tuple[str, object]]:
 
 
 def cmd_eval(args) -> int:
-    from common.evaluator import Evaluator
-    from islandgp.run_folder import program_results
+    from islandgp.common.evaluator import Evaluator
+    from islandgp.island.run_folder import program_results
 
     behaviour = _canonical_behaviour(args.behaviour)
     world, grids = _load_grids(args.rooms, behaviour, _world(args))
@@ -627,10 +627,10 @@ def cmd_eval(args) -> int:
 
 
 def cmd_render(args) -> int:
-    from common.errors import ProgramError
-    from common.evaluator import Evaluator
-    from common.program import parse
-    from common.render import render_trace
+    from islandgp.common.errors import ProgramError
+    from islandgp.common.evaluator import Evaluator
+    from islandgp.common.program import parse
+    from islandgp.common.render import render_trace
 
     behaviour = _canonical_behaviour(args.behaviour)
     world, grids = _load_grids(args.room, behaviour, _world(args))
@@ -652,9 +652,16 @@ def cmd_render(args) -> int:
 
 
 def cmd_rooms(args) -> int:
-    from common.behaviours import behaviour_names
-    from common.room import build_grid, load_room
-    from common.roomsets import expand, read_set, resolve_rooms, room_names, rooms_dir, set_names
+    from islandgp.common.behaviours import behaviour_names
+    from islandgp.common.room import build_grid, load_room
+    from islandgp.common.roomsets import (
+        expand,
+        read_set,
+        resolve_rooms,
+        room_names,
+        rooms_dir,
+        set_names,
+    )
 
     base = rooms_dir()
     if args.action == "list":
@@ -689,7 +696,7 @@ def cmd_rooms(args) -> int:
         print(f"{len(names) - failures} ok, {failures} failed")
         return 1 if failures else 0
     if args.action == "show":
-        from common.render import render_room
+        from islandgp.common.render import render_room
 
         if not args.names:
             raise SettingsError("rooms show needs a room name")
@@ -713,7 +720,7 @@ def cmd_rooms(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from islandgp import __version__
+    from islandgp.common.version import __version__
 
     parser = argparse.ArgumentParser(
         prog="islandgp", description="island-model genetic programming of robot controllers"

@@ -7,11 +7,11 @@ import json
 import platform
 from pathlib import Path
 
-from common.evaluator import Evaluator
-from common.program import to_text
-from common.room import RoomGrid
-from common.settings import RunSettings
-from islandgp import __version__
+from islandgp.common.evaluator import Evaluator
+from islandgp.common.program import to_text
+from islandgp.common.room import RoomGrid
+from islandgp.common.settings import RunSettings
+from islandgp.common.version import __version__
 
 HISTORY_FIELDS = [
     "generation",
@@ -102,7 +102,7 @@ def write_best(
     out: Path, evaluator: Evaluator, program, settings: RunSettings, extra: dict | None = None
 ) -> list[Path]:
     """best.txt, best.json and a path picture per room; returns the picture paths."""
-    from common.render import render_trace
+    from islandgp.common.render import render_trace
 
     (out / "best.txt").write_text(to_text(program) + "\n")
     (doc,) = program_results(evaluator, [program])

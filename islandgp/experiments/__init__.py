@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from islandgp import __version__
+from islandgp.common.version import __version__
 
 STUDIES = ("depth", "memory", "islands", "generalisation")
 
@@ -70,7 +70,7 @@ class Run:
 
 def plan(study: str, scale: str, repetitions: int | None) -> list[Run]:
     """Every run of a study at a scale (deterministic: seeds come from the repetition)."""
-    from common.roomsets import read_set
+    from islandgp.common.roomsets import read_set
 
     sc = SCALES[scale]
     reps = repetitions or sc["repetitions"]
@@ -145,10 +145,10 @@ def plan(study: str, scale: str, repetitions: int | None) -> list[Run]:
 
 def _local_single(run_json: str) -> dict:
     """One single-population run in this (spawned, single-threaded) process."""
-    from common.evolution import Evolution
-    from common.jit import set_threads
-    from common.settings import JobSpec
-    from island.process import load_grids
+    from islandgp.common.evolution import Evolution
+    from islandgp.common.jit import set_threads
+    from islandgp.common.settings import JobSpec
+    from islandgp.island.process import load_grids
 
     set_threads(1)
     run = Run(**json.loads(run_json))
@@ -161,7 +161,7 @@ def _local_single(run_json: str) -> dict:
         state, rep = engine.step(state)
         history.append(rep.to_dict())
     i = state.best_index()
-    from common.program import to_text
+    from islandgp.common.program import to_text
 
     return _result(
         run,
@@ -175,8 +175,8 @@ def _local_single(run_json: str) -> dict:
 
 
 def _local_islands(run: Run, out: Path) -> dict:
-    from common.settings import JobSpec
-    from island.archipelago import run_local
+    from islandgp.common.settings import JobSpec
+    from islandgp.island.archipelago import run_local
 
     spec = JobSpec.model_validate(run.spec)
     t0 = time.perf_counter()
@@ -267,12 +267,12 @@ def _unseen(run: Run, program: str) -> dict:
     measure), and on every pool room it did not learn on (a steadier measure: one drawn
     room says as much about the room as about the program). The drawn room is one of
     those, so one compiled batch over them gives both."""
-    from common.evaluator import Evaluator
-    from common.program import parse
-    from common.room import build_grid
-    from common.roomsets import read_set, resolve_rooms
-    from common.settings import JobSpec
-    from islandgp.run_folder import program_results
+    from islandgp.common.evaluator import Evaluator
+    from islandgp.common.program import parse
+    from islandgp.common.room import build_grid
+    from islandgp.common.roomsets import read_set, resolve_rooms
+    from islandgp.common.settings import JobSpec
+    from islandgp.island.run_folder import program_results
 
     spec = JobSpec.model_validate(run.spec)
     others = [r for r in read_set("pool") if r not in spec.rooms]
@@ -349,8 +349,8 @@ def run_study(
 
 def write_report(study: str, scale: str, results: list[dict], out: Path) -> Path:
     """report.md (the table laid out like the study's, with p-values), figures, settings."""
-    from islandgp.render_study import render_curves, render_unseen
-    from islandgp.stats import mann_whitney, summary
+    from islandgp.experiments.render_study import render_curves, render_unseen
+    from islandgp.experiments.stats import mann_whitney, summary
 
     configs = list(dict.fromkeys(r["config"] for r in results))
     by = {c: [r for r in results if r["config"] == c] for c in configs}

@@ -17,9 +17,8 @@ import time
 from pathlib import Path
 
 import httpx
-
-from island.archipelago import free_ports
-from island.process import stop_processes
+from islandgp.island.archipelago import free_ports
+from islandgp.island.process import stop_processes
 
 DEFAULT_JOB = {
     "name": "make run",
