@@ -8,10 +8,11 @@ export PYTHONUNBUFFERED := 1
 
 .PHONY: install run test verify bench lint format rooms clean browser wrk wheels base-image image up down logs e2e
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml tests/plugin/pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev]'
+	$(PY) -m pip install --quiet -e tests/plugin
 	@touch $(STAMP)
 
 install: $(STAMP)
@@ -50,10 +51,12 @@ bench: $(STAMP) wrk
 	$(PY) -m benchmarks.islands
 	$(PY) -m benchmarks.coordinator
 
-## lint: ruff
+## lint: ruff (style, complexity, no print outside the CLI), mypy, and the layer contracts
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	$(BIN)/mypy
+	$(BIN)/lint-imports
 
 format: $(STAMP)
 	$(BIN)/ruff format .

@@ -23,6 +23,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 from cluster import Cluster, small_job  # noqa: E402
+
 from islandgp.coordinator.store import Store  # noqa: E402
 from islandgp.wire.messages import GenerationMessage  # noqa: E402
 
@@ -70,8 +71,7 @@ def ingest_in_process(tmp: Path, n: int) -> float:
 
 
 def ingest_over_zenoh(c: Cluster, job: str, n: int) -> float:
-    from islandgp.common.settings import ZenohSettings
-    from islandgp.wire.session import open_session
+    from islandgp.wire.session import ZenohSettings, open_session
 
     with open_session(ZenohSettings(mode="client", connect=[c.router])) as s:
         import zenoh

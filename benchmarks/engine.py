@@ -69,12 +69,13 @@ def mark(ok: bool) -> str:
 
 
 def main() -> int:
+    from rich.console import Console
+
     from islandgp.common.evaluator import Evaluator
     from islandgp.common.jit import set_threads
     from islandgp.common.program import to_text
     from islandgp.common.room import build_grid
     from islandgp.common.roomsets import resolve_rooms
-    from rich.console import Console
 
     console = Console(width=160)
     console.print(

@@ -15,6 +15,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+
 from islandgp.common.settings import JobSpec
 from islandgp.island.archipelago import Archipelago
 

@@ -1,7 +1,8 @@
 """Behaviours: which cells of a room are targets. A registry, so adding one is one function.
 
 A behaviour is a function `RoomGrid -> bool mask over cells`; the engine intersects it
-with the reachable cells and never needs to change. Example of adding one:
+with the reachable cells and never needs to change. `behaviours` is a public registry
+that plugins add to (see `islandgp.common.registry`). Example of adding one:
 
     @register("goal", aliases=("reach-goal",))
     def goal_area(grid):
@@ -16,6 +17,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from islandgp.common.registry import Registry
+
 if TYPE_CHECKING:
     from islandgp.common.room import RoomGrid
 
@@ -27,19 +30,15 @@ class Behaviour:
     description: str
 
 
-_REGISTRY: dict[str, Behaviour] = {}
-_ALIASES: dict[str, str] = {}
+behaviours: Registry[Behaviour] = Registry("behaviour")
 
 
 def register(name: str, aliases: tuple[str, ...] = ()):
     """Decorator: register `fn(grid) -> mask` as behaviour `name` (and its aliases)."""
 
     def decorate(fn: Callable[[RoomGrid], np.ndarray]) -> Callable[[RoomGrid], np.ndarray]:
-        if name in _ALIASES:
-            raise ValueError(f"behaviour {name!r} is already registered")
-        _REGISTRY[name] = Behaviour(name, fn, (fn.__doc__ or "").strip().splitlines()[0])
-        for alias in (name, *aliases):
-            _ALIASES[alias] = name
+        doc = (fn.__doc__ or "").strip().splitlines()
+        behaviours.register(name, Behaviour(name, fn, doc[0] if doc else ""), aliases=aliases)
         return fn
 
     return decorate
@@ -47,20 +46,15 @@ def register(name: str, aliases: tuple[str, ...] = ()):
 
 def canonical_behaviour(name: str) -> str:
     """The registered name for `name` or one of its aliases; KeyError if unknown."""
-    return _ALIASES[name]
+    return behaviours.canonical(name)
 
 
 def get_behaviour(name: str) -> Behaviour:
-    try:
-        return _REGISTRY[_ALIASES[name]]
-    except KeyError:
-        raise KeyError(
-            f"unknown behaviour {name!r}; known: {', '.join(behaviour_names())}"
-        ) from None
+    return behaviours.get(name)
 
 
 def behaviour_names() -> list[str]:
-    return sorted(_REGISTRY)
+    return behaviours.names()
 
 
 @register("wall", aliases=("wall-following", "wall_following"))

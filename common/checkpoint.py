@@ -6,6 +6,7 @@ import json
 from typing import Any
 
 import numpy as np
+
 from islandgp.common.codec import MessageError, decode, encode, require
 from islandgp.common.program import from_key
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import Any
 
 import msgpack
+
 from islandgp.common.errors import IslandGPError
 
 SCHEMA_VERSION = 1

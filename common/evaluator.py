@@ -19,9 +19,11 @@ import math
 import threading
 import time
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
+from typing import NamedTuple
 
 import numpy as np
+
 from islandgp.common.geometry import DIRECTIONS, HEADINGS, point_wall_distance
 from islandgp.common.jit import jit, parallel_jit, prange
 from islandgp.common.program import (
@@ -36,6 +38,7 @@ from islandgp.common.program import (
     TR,
     check_program,
     subtree_ends,
+    to_text,
 )
 from islandgp.common.program import key as program_key
 from islandgp.common.room import RoomGrid
@@ -51,8 +54,79 @@ _ACTION_BIT = np.zeros(32, dtype=np.uint8)
 _ACTION_BIT[MF], _ACTION_BIT[MB], _ACTION_BIT[TL], _ACTION_BIT[TR] = 1, 2, 4, 8
 
 
+class RoomArrays(NamedTuple):
+    """One room as the kernel reads it (numba takes a NamedTuple as one argument)."""
+
+    walls: np.ndarray  # (W, 4) float64
+    dens: np.ndarray  # (W, 12) cross(d(h), e) per wall and direction, in the spec's order
+    wbox: np.ndarray  # (W, 4) xmin, xmax, ymin, ymax of each wall
+    targets: np.ndarray  # (cells,) bool
+    xmin: float
+    ymin: float
+    ncols: int
+    nrows: int
+    sx: float  # start
+    sy: float
+    sh: int
+    ntargets: int
+
+
+class PackedRooms(NamedTuple):
+    """Many rooms flattened: room q owns walls woff[q]:woff[q+1] and cells coff[q]:coff[q+1]."""
+
+    walls: np.ndarray
+    dens: np.ndarray
+    wbox: np.ndarray
+    woff: np.ndarray
+    targets: np.ndarray
+    coff: np.ndarray
+    xmin: np.ndarray
+    ymin: np.ndarray
+    ncols: np.ndarray
+    nrows: np.ndarray
+    sx: np.ndarray
+    sy: np.ndarray
+    sh: np.ndarray
+    ntargets: np.ndarray
+
+
+class WorldConstants(NamedTuple):
+    """The world settings as plain numbers, for the kernel."""
+
+    r: float
+    step: float
+    g: float
+    budget: int
+    nohit: float
+    near: float
+    memoff: float
+
+
 @jit
-def _sense(x, y, walls, dens, wbox, dist, hit, mark, xmin, ymin, g, ncols, nrows, nohit, memoff):
+def _room(rooms, q):
+    """Room q of a PackedRooms, as RoomArrays (views, no copies)."""
+    w0 = rooms.woff[q]
+    w1 = rooms.woff[q + 1]
+    c0 = rooms.coff[q]
+    c1 = rooms.coff[q + 1]
+    return RoomArrays(
+        rooms.walls[w0:w1],
+        rooms.dens[w0:w1],
+        rooms.wbox[w0:w1],
+        rooms.targets[c0:c1],
+        rooms.xmin[q],
+        rooms.ymin[q],
+        rooms.ncols[q],
+        rooms.nrows[q],
+        rooms.sx[q],
+        rooms.sy[q],
+        rooms.sh[q],
+        rooms.ntargets[q],
+    )
+
+
+@jit
+def _sense(x, y, walls, dens, dist, hit, mark, xmin, ymin, g, ncols, nrows, nohit, memoff):
     """Cast the 12 rays from (x, y): dist/hit per absolute direction, and IMEM1 cells."""
     for k in range(HEADINGS):
         dist[k] = nohit
@@ -116,39 +190,28 @@ def _min3(a, b, c):
 
 
 @jit
-def _run_room(
-    code,
-    ends,
-    root,
-    walls,
-    dens,
-    wbox,
-    targets,
-    xmin,
-    ymin,
-    ncols,
-    nrows,
-    sx,
-    sy,
-    sh,
-    ntargets,
-    r,
-    step,
-    g,
-    budget,
-    nohit,
-    near,
-    memoff,
-    visit_out,
-    record_visits,
-    path,
-    record_path,
-):
+def _run_room(code, ends, root, room, world, visit_out, record_visits, path, record_path):
     """One program in one room. Returns (targets visited, steps, node evaluations).
 
     `code`/`ends` may hold many programs; the tree starts at `root`, and `ends[i]` is the
     global index one past node i's subtree. `path` gets (x, y, h) after every action.
     """
+    walls = room.walls
+    dens = room.dens
+    wbox = room.wbox
+    targets = room.targets
+    xmin = room.xmin
+    ymin = room.ymin
+    ncols = room.ncols
+    nrows = room.nrows
+    ntargets = room.ntargets
+    r = world.r
+    step = world.step
+    g = world.g
+    budget = world.budget
+    nohit = world.nohit
+    near = world.near
+    memoff = world.memoff
     ncells = ncols * nrows
     visited = np.zeros(ncells, dtype=np.bool_)
     wallmem = np.zeros(ncells, dtype=np.bool_)
@@ -161,11 +224,11 @@ def _run_room(
     st_phase = np.empty(n + 1, dtype=np.int8)
     st_val = np.empty(n + 1)
 
-    x = sx
-    y = sy
-    h = sh
+    x = room.sx
+    y = room.sy
+    h = room.sh
     cell = math.floor((y - ymin) / g) * ncols + math.floor((x - xmin) / g)
-    _sense(x, y, walls, dens, wbox, dist, hit, mark, xmin, ymin, g, ncols, nrows, nohit, memoff)
+    _sense(x, y, walls, dens, dist, hit, mark, xmin, ymin, g, ncols, nrows, nohit, memoff)
     nvisited = 0
     if targets[cell]:
         nvisited = 1
@@ -239,7 +302,6 @@ def _run_room(
                             y,
                             walls,
                             dens,
-                            wbox,
                             dist,
                             hit,
                             mark,
@@ -295,37 +357,9 @@ def _run_room(
 
 
 @parallel_jit
-def _evaluate_batch(
-    code,
-    ends,
-    offs,
-    walls,
-    dens,
-    wbox,
-    woff,
-    targets,
-    coff,
-    xmin,
-    ymin,
-    ncols,
-    nrows,
-    sx,
-    sy,
-    sh,
-    ntargets,
-    r,
-    step,
-    g,
-    budget,
-    nohit,
-    near,
-    memoff,
-    record_visits,
-    visits,
-    vstride,
-):
+def _evaluate_batch(code, ends, offs, rooms, world, record_visits, visits, vstride):
     nprog = offs.shape[0] - 1
-    nroom = woff.shape[0] - 1
+    nroom = rooms.woff.shape[0] - 1
     out_visited = np.zeros((nprog, nroom), dtype=np.int64)
     out_steps = np.zeros((nprog, nroom), dtype=np.int64)
     out_nodes = np.zeros((nprog, nroom), dtype=np.int64)
@@ -333,41 +367,14 @@ def _evaluate_batch(
     for item in prange(nprog * nroom):
         p = item // nroom
         q = item % nroom
-        w0 = woff[q]
-        w1 = woff[q + 1]
-        c0 = coff[q]
-        c1 = coff[q + 1]
+        c0 = rooms.coff[q]
+        c1 = rooms.coff[q + 1]
         if record_visits:
             vout = visits[p * vstride + c0 : p * vstride + c1]
         else:
             vout = visits[0:0]
         v, s, nd = _run_room(
-            code,
-            ends,
-            offs[p],
-            walls[w0:w1],
-            dens[w0:w1],
-            wbox[w0:w1],
-            targets[c0:c1],
-            xmin[q],
-            ymin[q],
-            ncols[q],
-            nrows[q],
-            sx[q],
-            sy[q],
-            sh[q],
-            ntargets[q],
-            r,
-            step,
-            g,
-            budget,
-            nohit,
-            near,
-            memoff,
-            vout,
-            record_visits,
-            nopath,
-            False,
+            code, ends, offs[p], _room(rooms, q), world, vout, record_visits, nopath, False
         )
         out_visited[p, q] = v
         out_steps[p, q] = s
@@ -404,75 +411,60 @@ class Trace:
     nodes: int
 
 
-class _PackedRooms:
+def pack_rooms(grids: list[RoomGrid], behaviour: str, world: WorldSettings) -> PackedRooms:
     """Rooms flattened into the arrays the kernels take."""
+    if not grids:
+        raise ValueError("at least one room is needed")
+    for grid in grids:
+        if grid.world != world:
+            raise ValueError(f"room {grid.room.name} was gridded with other world settings")
+    walls_each = [np.ascontiguousarray(gr.room.walls, dtype=np.float64) for gr in grids]
+    walls = np.concatenate(walls_each)
+    ex = walls[:, 2] - walls[:, 0]
+    ey = walls[:, 3] - walls[:, 1]
+    # den = cross(d, e) for every wall and direction, exactly as the spec orders it
+    dens = DIRECTIONS[None, :, 0] * ey[:, None] - DIRECTIONS[None, :, 1] * ex[:, None]
+    wbox = np.stack(
+        [
+            np.minimum(walls[:, 0], walls[:, 2]),
+            np.maximum(walls[:, 0], walls[:, 2]),
+            np.minimum(walls[:, 1], walls[:, 3]),
+            np.maximum(walls[:, 1], walls[:, 3]),
+        ],
+        axis=1,
+    )
+    masks = [gr.targets(behaviour) for gr in grids]
 
-    def __init__(self, grids: list[RoomGrid], behaviour: str, world: WorldSettings):
-        if not grids:
-            raise ValueError("at least one room is needed")
-        for grid in grids:
-            if grid.world != world:
-                raise ValueError(f"room {grid.room.name} was gridded with other world settings")
-        self.grids = grids
-        walls = [np.ascontiguousarray(gr.room.walls, dtype=np.float64) for gr in grids]
-        self.walls = np.concatenate(walls)
-        ex = self.walls[:, 2] - self.walls[:, 0]
-        ey = self.walls[:, 3] - self.walls[:, 1]
-        # den = cross(d, e) for every wall and direction, exactly as the spec orders it
-        self.dens = DIRECTIONS[None, :, 0] * ey[:, None] - DIRECTIONS[None, :, 1] * ex[:, None]
-        self.dens = np.ascontiguousarray(self.dens)
-        self.wbox = np.ascontiguousarray(
-            np.stack(
-                [
-                    np.minimum(self.walls[:, 0], self.walls[:, 2]),
-                    np.maximum(self.walls[:, 0], self.walls[:, 2]),
-                    np.minimum(self.walls[:, 1], self.walls[:, 3]),
-                    np.maximum(self.walls[:, 1], self.walls[:, 3]),
-                ],
-                axis=1,
-            )
-        )
-        self.woff = np.concatenate([[0], np.cumsum([w.shape[0] for w in walls])]).astype(np.int64)
-        masks = [gr.targets(behaviour) for gr in grids]
-        self.targets = np.concatenate(masks).astype(np.bool_)
-        self.coff = np.concatenate([[0], np.cumsum([m.shape[0] for m in masks])]).astype(np.int64)
-        self.ntargets = np.array([int(m.sum()) for m in masks], dtype=np.int64)
-        self.xmin = np.array([gr.xmin for gr in grids], dtype=np.float64)
-        self.ymin = np.array([gr.ymin for gr in grids], dtype=np.float64)
-        self.ncols = np.array([gr.ncols for gr in grids], dtype=np.int64)
-        self.nrows = np.array([gr.nrows for gr in grids], dtype=np.int64)
-        self.sx = np.array([gr.room.start_x for gr in grids], dtype=np.float64)
-        self.sy = np.array([gr.room.start_y for gr in grids], dtype=np.float64)
-        self.sh = np.array([gr.room.start_heading for gr in grids], dtype=np.int64)
+    def offsets(sizes: list[int]) -> np.ndarray:
+        return np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
 
-    def room_args(self, q: int) -> tuple:
-        w0, w1 = self.woff[q], self.woff[q + 1]
-        c0, c1 = self.coff[q], self.coff[q + 1]
-        return (
-            self.walls[w0:w1],
-            self.dens[w0:w1],
-            self.wbox[w0:w1],
-            self.targets[c0:c1],
-            self.xmin[q],
-            self.ymin[q],
-            self.ncols[q],
-            self.nrows[q],
-            self.sx[q],
-            self.sy[q],
-            self.sh[q],
-            self.ntargets[q],
-        )
+    return PackedRooms(
+        walls=walls,
+        dens=np.ascontiguousarray(dens),
+        wbox=np.ascontiguousarray(wbox),
+        woff=offsets([w.shape[0] for w in walls_each]),
+        targets=np.concatenate(masks).astype(np.bool_),
+        coff=offsets([m.shape[0] for m in masks]),
+        xmin=np.array([gr.xmin for gr in grids], dtype=np.float64),
+        ymin=np.array([gr.ymin for gr in grids], dtype=np.float64),
+        ncols=np.array([gr.ncols for gr in grids], dtype=np.int64),
+        nrows=np.array([gr.nrows for gr in grids], dtype=np.int64),
+        sx=np.array([gr.room.start_x for gr in grids], dtype=np.float64),
+        sy=np.array([gr.room.start_y for gr in grids], dtype=np.float64),
+        sh=np.array([gr.room.start_heading for gr in grids], dtype=np.int64),
+        ntargets=np.array([int(m.sum()) for m in masks], dtype=np.int64),
+    )
 
 
-def _world_args(world: WorldSettings) -> tuple:
-    return (
-        world.radius,
-        world.step_length,
-        world.cell_size,
-        world.budget,
-        world.no_hit_reading,
-        world.near_wall,
-        world.memory_offset,
+def world_constants(world: WorldSettings) -> WorldConstants:
+    return WorldConstants(
+        r=world.radius,
+        step=world.step_length,
+        g=world.cell_size,
+        budget=world.budget,
+        nohit=world.no_hit_reading,
+        near=world.near_wall,
+        memoff=world.memory_offset,
     )
 
 
@@ -488,6 +480,36 @@ def pack_programs(programs: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, n
     return code, ends, offs
 
 
+@dataclass(frozen=True)
+class RoomResult:
+    """One program in one room."""
+
+    room: str
+    score: float
+    steps: int
+    visited: int
+    targets: int
+    node_evaluations: int
+
+
+@dataclass(frozen=True)
+class ProgramResult:
+    """One program over a set of rooms: the figures `islandgp eval --json` prints."""
+
+    program: str
+    score: float
+    steps: int
+    visited: int
+    targets: int
+    node_evaluations: int
+    rooms: tuple[RoomResult, ...]
+
+    def to_json(self) -> dict:
+        doc = asdict(self)
+        doc["rooms"] = [asdict(r) for r in self.rooms]
+        return doc
+
+
 class Evaluator:
     """Scores programs on a fixed set of rooms, with a cache keyed by program encoding."""
 
@@ -500,14 +522,12 @@ class Evaluator:
     ):
         self.world = world or grids[0].world
         self.behaviour = behaviour
-        self.rooms = _PackedRooms(grids, behaviour, self.world)
+        self.grids = list(grids)
+        self.rooms = pack_rooms(self.grids, behaviour, self.world)
+        self.constants = world_constants(self.world)
         self.total_targets = int(self.rooms.ntargets.sum())
         self.cache: OrderedDict[bytes, tuple[float, int]] = OrderedDict()
         self.cache_size = cache_size
-
-    @property
-    def grids(self) -> list[RoomGrid]:
-        return self.rooms.grids
 
     def evaluate(
         self, programs: list[np.ndarray], record_visits: bool = False, validate: bool = True
@@ -521,34 +541,14 @@ class Evaluator:
         visits = np.zeros(len(programs) * vstride if record_visits else 0, dtype=np.bool_)
         with _BATCH_LOCK:
             visited, steps, nodes = _evaluate_batch(
-                code,
-                ends,
-                offs,
-                rm.walls,
-                rm.dens,
-                rm.wbox,
-                rm.woff,
-                rm.targets,
-                rm.coff,
-                rm.xmin,
-                rm.ymin,
-                rm.ncols,
-                rm.nrows,
-                rm.sx,
-                rm.sy,
-                rm.sh,
-                rm.ntargets,
-                *_world_args(self.world),
-                record_visits,
-                visits,
-                vstride,
+                code, ends, offs, rm, self.constants, record_visits, visits, vstride
             )
         score = 100.0 * visited.sum(axis=1) / self.total_targets
         masks = None
         if record_visits:
             per = visits.reshape(len(programs), vstride) if programs else visits.reshape(0, 0)
             masks = [
-                [per[p, rm.coff[q] : rm.coff[q + 1]].copy() for q in range(len(rm.grids))]
+                [per[p, rm.coff[q] : rm.coff[q + 1]].copy() for q in range(len(self.grids))]
                 for p in range(len(programs))
             ]
         return BatchResult(
@@ -560,6 +560,35 @@ class Evaluator:
             targets=rm.ntargets.copy(),
             visit_masks=masks,
         )
+
+    def results(self, programs: list[np.ndarray]) -> list[ProgramResult]:
+        """Score, steps and per-room figures of each program, in one compiled batch."""
+        res = self.evaluate(programs)
+        out = []
+        for k, program in enumerate(programs):
+            rooms = tuple(
+                RoomResult(
+                    room=grid.room.name,
+                    score=100.0 * int(res.visited[k, q]) / int(res.targets[q]),
+                    steps=int(res.room_steps[k, q]),
+                    visited=int(res.visited[k, q]),
+                    targets=int(res.targets[q]),
+                    node_evaluations=int(res.nodes[k, q]),
+                )
+                for q, grid in enumerate(self.grids)
+            )
+            out.append(
+                ProgramResult(
+                    program=to_text(program),
+                    score=float(res.score[k]),
+                    steps=int(res.steps[k]),
+                    visited=int(res.visited[k].sum()),
+                    targets=int(res.targets.sum()),
+                    node_evaluations=int(res.nodes[k].sum()),
+                    rooms=rooms,
+                )
+            )
+        return out
 
     def fitness(self, programs: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, dict]:
         """(scores, steps, counts) for a population: each distinct program is run once,
@@ -594,20 +623,11 @@ class Evaluator:
         """Record the path of one program in one room (same kernel as the batch)."""
         program = check_program(program)
         code, ends, offs = pack_programs([program])
-        rm = self.rooms
-        grid = rm.grids[room_index]
+        grid = self.grids[room_index]
         path = np.zeros((self.world.budget + 1, 3))
         vout = np.zeros(grid.cells, dtype=np.bool_)
         v, s, nd = _run_room(
-            code,
-            ends,
-            0,
-            *rm.room_args(room_index),
-            *_world_args(self.world),
-            vout,
-            True,
-            path,
-            True,
+            code, ends, 0, _room(self.rooms, room_index), self.constants, vout, True, path, True
         )
         return Trace(
             room=grid.room.name,
@@ -617,12 +637,7 @@ class Evaluator:
             visited_mask=vout,
             targets_mask=grid.targets(self.behaviour).copy(),
             visited=int(v),
-            targets=int(rm.ntargets[room_index]),
+            targets=int(self.rooms.ntargets[room_index]),
             steps=int(s),
             nodes=int(nd),
         )
-
-
-def rank_order(scores: np.ndarray, steps: np.ndarray) -> np.ndarray:
-    """Indexes from best to worst: higher score first, then fewer steps (stable)."""
-    return np.lexsort((steps, -scores))

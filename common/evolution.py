@@ -15,15 +15,18 @@ G bred generations after it, so G + 1 reports.
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import numpy as np
+
 from islandgp.common import operators
 from islandgp.common.checkpoint import decode_checkpoint, encode_checkpoint
 from islandgp.common.codec import MessageError
-from islandgp.common.evaluator import Evaluator, rank_order
-from islandgp.common.migration import REPLACEMENTS, SELECTIONS, migration_rng
+from islandgp.common.evaluator import Evaluator
+from islandgp.common.migration import migration_rng, replacements, selections
 from islandgp.common.program import check_program, to_text
+from islandgp.common.ranking import rank_order
+from islandgp.common.report import GenerationReport
 from islandgp.common.room import RoomGrid
 from islandgp.common.settings import RunSettings
 
@@ -54,24 +57,6 @@ class IslandState:
 
     def best_index(self) -> int:
         return int(rank_order(self.scores, self.steps)[0])
-
-
-@dataclass(frozen=True)
-class GenerationReport:
-    generation: int
-    best_score: float
-    mean_score: float
-    median_score: float
-    best_steps: int
-    mean_size: float
-    max_size: int
-    distinct: int
-    evaluations: int
-    seconds: float
-    best_program: str
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 class Evolution:
@@ -156,7 +141,13 @@ class Evolution:
         """k programs chosen by an emigrant selection policy, with their scores and steps."""
         k = max(0, min(k, len(state.population)))
         rng = migration_rng(state.seed, state.island, state.generation, 1)
-        idx = SELECTIONS[selection](rng, state.scores, state.steps, k, self.settings.gp.tournament)
+        policy = selections.get(selection)
+        idx = _checked_indexes(
+            f"emigrant selection {selection!r}",
+            policy(rng, state.scores, state.steps, k, self.settings.gp.tournament),
+            k,
+            len(state.population),
+        )
         return [
             (state.population[i].copy(), float(state.scores[i]), int(state.steps[i])) for i in idx
         ]
@@ -183,14 +174,23 @@ class Evolution:
             return state
         evaluated = 0
         if scores is None or steps is None:
-            scores_in, steps_in, counts = self.evaluator.fitness(programs[:k])
+            s_arr, st_arr, counts = self.evaluator.fitness(programs[:k])
+            scores_in, steps_in = s_arr.tolist(), st_arr.tolist()
             evaluated = counts["evaluated"]
         else:
             scores_in, steps_in = list(scores[:k]), list(steps[:k])
         rng = migration_rng(state.seed, state.island, state.generation, 2)
-        slots = REPLACEMENTS[replacement](
-            rng, state.scores, state.steps, k, gp.elitism, gp.tournament
+        slots = _checked_indexes(
+            f"immigrant replacement {replacement!r}",
+            replacements.get(replacement)(
+                rng, state.scores, state.steps, k, gp.elitism, gp.tournament
+            ),
+            k,
+            n,
         )
+        elites = set(rank_order(state.scores, state.steps)[: gp.elitism].tolist())
+        if elites & set(slots.tolist()):
+            raise ValueError(f"immigrant replacement {replacement!r} chose an elite to replace")
         population = list(state.population)
         new_scores = state.scores.copy()
         new_steps = state.steps.copy()
@@ -217,7 +217,7 @@ class Evolution:
             population=state.population,
             scores=state.scores,
             steps=state.steps,
-            rng_state=state.rng.bit_generator.state,
+            rng_state=dict(state.rng.bit_generator.state),
             evaluations=state.evaluations,
             settings=self.settings.model_dump(mode="json"),
             seed=state.seed,
@@ -248,3 +248,14 @@ class Evolution:
             data["seed"],
             data["island"],
         )
+
+
+def _checked_indexes(policy: str, indexes: object, k: int, n: int) -> np.ndarray:
+    """A policy's answer, checked: k distinct indexes of the population (the error names
+    the policy, which may come from a plugin)."""
+    idx = np.asarray(indexes)
+    if idx.ndim != 1 or idx.shape[0] != k or not np.issubdtype(idx.dtype, np.integer):
+        raise ValueError(f"{policy} must return {k} integer indexes, got {idx!r:.80}")
+    if k and (idx.min() < 0 or idx.max() >= n or len(set(idx.tolist())) != k):
+        raise ValueError(f"{policy} must return {k} distinct indexes in 0..{n - 1}")
+    return idx.astype(np.int64)

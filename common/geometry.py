@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
 from islandgp.common.jit import jit
 
 # Direction table d(h) for h = 0..11 (30 degrees each, counter-clockwise from +x).

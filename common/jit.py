@@ -9,7 +9,7 @@ from __future__ import annotations
 import numba
 
 # No fastmath: the spec fixes IEEE float64 results, so no reassociation and no FMA.
-FLAGS = {"cache": True, "fastmath": False, "nogil": True, "error_model": "numpy"}
+FLAGS: dict = {"cache": True, "fastmath": False, "nogil": True, "error_model": "numpy"}
 
 
 def jit(fn=None, **overrides):
@@ -30,6 +30,6 @@ prange = numba.prange
 
 def set_threads(count: int | None) -> int:
     """Use `count` threads for parallel kernels (None: all cores); returns the count used."""
-    limit = numba.config.NUMBA_NUM_THREADS
+    limit = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
     numba.set_num_threads(limit if count is None else max(1, min(count, limit)))
     return numba.get_num_threads()

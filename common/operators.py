@@ -10,6 +10,7 @@ in Koza's subtree crossover).
 from __future__ import annotations
 
 import numpy as np
+
 from islandgp.common.program import (
     ARITY,
     FUNCTION_SETS,

@@ -8,6 +8,7 @@ checks (arity, depth, IMEM2's motor argument) used everywhere a program enters.
 from __future__ import annotations
 
 import numpy as np
+
 from islandgp.common.errors import ProgramError
 from islandgp.common.jit import jit
 
@@ -127,16 +128,7 @@ def check_program(
     Raises ProgramError whose offset is the index of the first offending node.
     Returns the array as contiguous int8.
     """
-    code = np.ascontiguousarray(code)
-    if code.ndim != 1 or code.shape[0] == 0:
-        raise ProgramError(0, "a program must be a non-empty 1-D opcode array")
-    if code.dtype != np.int8:
-        if not np.issubdtype(code.dtype, np.integer):
-            raise ProgramError(0, f"opcodes must be integers, got {code.dtype}")
-        if code.min() < 0 or code.max() >= N_OPCODES:
-            bad = int(np.flatnonzero((code < 0) | (code >= N_OPCODES))[0])
-            raise ProgramError(bad, f"unknown opcode {int(code[bad])}")
-        code = code.astype(np.int8)
+    code = _as_opcodes(np.ascontiguousarray(code))
     if max_nodes is not None and code.shape[0] > max_nodes:
         raise ProgramError(max_nodes, f"program has {code.shape[0]} nodes, more than {max_nodes}")
     bad = _check_prefix(code, N_OPCODES)
@@ -146,8 +138,27 @@ def check_program(
         if not 0 <= int(code[bad]) < N_OPCODES:
             raise ProgramError(bad, f"unknown opcode {int(code[bad])}")
         raise ProgramError(bad, "extra nodes after a complete tree")
-    imem2 = np.flatnonzero(code == IMEM2)
-    for i in imem2:
+    _check_typing(code, functions, max_depth)
+    return code
+
+
+def _as_opcodes(code: np.ndarray) -> np.ndarray:
+    """A non-empty 1-D int8 array of known opcodes (ProgramError otherwise)."""
+    if code.ndim != 1 or code.shape[0] == 0:
+        raise ProgramError(0, "a program must be a non-empty 1-D opcode array")
+    if code.dtype == np.int8:
+        return code
+    if not np.issubdtype(code.dtype, np.integer):
+        raise ProgramError(0, f"opcodes must be integers, got {code.dtype}")
+    if code.min() < 0 or code.max() >= N_OPCODES:
+        bad = int(np.flatnonzero((code < 0) | (code >= N_OPCODES))[0])
+        raise ProgramError(bad, f"unknown opcode {int(code[bad])}")
+    return code.astype(np.int8)
+
+
+def _check_typing(code: np.ndarray, functions: str | None, max_depth: int | None) -> None:
+    """IMEM2's first argument is a motor; functions are in the set; depth is in bounds."""
+    for i in np.flatnonzero(code == IMEM2):
         if int(code[i + 1]) not in MOTORS:
             raise ProgramError(int(i) + 1, "the first argument of IMEM2 must be MF, MB, TL or TR")
     if functions is not None:
@@ -159,7 +170,6 @@ def check_program(
         depth = int(tree_depth(code))
         if depth > max_depth:
             raise ProgramError(0, f"depth {depth} exceeds the maximum {max_depth}")
-    return code
 
 
 # --- text form -----------------------------------------------------------------------------
@@ -192,32 +202,58 @@ def parse(text: str) -> np.ndarray:
         raise ProgramError(0, "program text must be a string")
     if len(text) > MAX_TEXT:
         raise ProgramError(MAX_TEXT, f"program text longer than {MAX_TEXT} characters")
-    tokens = list(_tokens(text))
-    out: list[int] = []
-    pos = 0
+    parser = _Parser(text)
+    try:
+        parser.node()
+    except RecursionError:
+        raise ProgramError(0, "program nested too deeply to parse") from None
+    if parser.pos < len(parser.tokens):
+        raise ProgramError(
+            parser.tokens[parser.pos][0], "unexpected text after the end of the program"
+        )
+    return np.array(parser.out, dtype=np.int8)
 
-    def node() -> None:
-        nonlocal pos
-        if pos >= len(tokens):
-            raise ProgramError(len(text), "unexpected end of text: a program was expected")
-        off, tok = tokens[pos]
+
+class _Parser:
+    """Recursive descent over the tokens; `out` collects the opcodes in prefix order."""
+
+    def __init__(self, text: str):
+        self.text = text
+        self.tokens = list(_tokens(text))
+        self.out: list[int] = []
+        self.pos = 0
+
+    def _end(self, what: str) -> ProgramError:
+        return ProgramError(len(self.text), f"unexpected end of text: {what} was expected")
+
+    def node(self) -> None:
+        if self.pos >= len(self.tokens):
+            raise self._end("a program")
+        off, tok = self.tokens[self.pos]
         if tok == ")":
             raise ProgramError(off, "unexpected ')': a program was expected")
-        if tok != "(":
-            op = OPCODE.get(tok)
-            if op is None:
-                raise ProgramError(off, f"unknown name {tok!r}")
-            if ARITY[op] > 0:
-                raise ProgramError(
-                    off, f"{tok} takes {ARITY[op]} arguments and must be written ({tok} ...)"
-                )
-            out.append(op)
-            pos += 1
-            return
-        pos += 1
-        if pos >= len(tokens):
-            raise ProgramError(len(text), "unexpected end of text: a function name was expected")
-        noff, name = tokens[pos]
+        if tok == "(":
+            self.pos += 1
+            self._function()
+        else:
+            self._terminal(off, tok)
+
+    def _terminal(self, off: int, tok: str) -> None:
+        op = OPCODE.get(tok)
+        if op is None:
+            raise ProgramError(off, f"unknown name {tok!r}")
+        if ARITY[op] > 0:
+            raise ProgramError(
+                off, f"{tok} takes {ARITY[op]} arguments and must be written ({tok} ...)"
+            )
+        self.out.append(op)
+        self.pos += 1
+
+    def _function(self) -> None:
+        """After '(': a function name, its arguments, then ')'."""
+        if self.pos >= len(self.tokens):
+            raise self._end("a function name")
+        noff, name = self.tokens[self.pos]
         if name in "()":
             raise ProgramError(noff, f"a function name was expected after '(', got {name!r}")
         op = OPCODE.get(name)
@@ -228,33 +264,24 @@ def parse(text: str) -> np.ndarray:
             raise ProgramError(
                 noff, f"terminal {name} takes no arguments and cannot be written ({name})"
             )
-        out.append(op)
-        pos += 1
+        self.out.append(op)
+        self.pos += 1
         for k in range(arity):
-            if pos < len(tokens) and tokens[pos][1] == ")":
-                raise ProgramError(tokens[pos][0], f"{name} takes {arity} arguments, got {k}")
-            if op == IMEM2 and k == 0:
-                if pos < len(tokens):
-                    aoff, arg = tokens[pos]
-                    if OPCODE.get(arg) not in MOTORS:
-                        raise ProgramError(
-                            aoff, "the first argument of IMEM2 must be MF, MB, TL or TR"
-                        )
-            node()
-        if pos >= len(tokens):
-            raise ProgramError(len(text), f"missing ')' to close {name}")
-        eoff, end = tokens[pos]
+            if self.pos < len(self.tokens) and self.tokens[self.pos][1] == ")":
+                raise ProgramError(
+                    self.tokens[self.pos][0], f"{name} takes {arity} arguments, got {k}"
+                )
+            if op == IMEM2 and k == 0 and self.pos < len(self.tokens):
+                aoff, arg = self.tokens[self.pos]
+                if OPCODE.get(arg) not in MOTORS:
+                    raise ProgramError(aoff, "the first argument of IMEM2 must be MF, MB, TL or TR")
+            self.node()
+        if self.pos >= len(self.tokens):
+            raise ProgramError(len(self.text), f"missing ')' to close {name}")
+        eoff, end = self.tokens[self.pos]
         if end != ")":
             raise ProgramError(eoff, f"{name} takes {arity} arguments, got more")
-        pos += 1
-
-    try:
-        node()
-    except RecursionError:
-        raise ProgramError(0, "program nested too deeply to parse") from None
-    if pos < len(tokens):
-        raise ProgramError(tokens[pos][0], "unexpected text after the end of the program")
-    return np.array(out, dtype=np.int8)
+        self.pos += 1
 
 
 def to_text(code: np.ndarray) -> str:

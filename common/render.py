@@ -13,9 +13,10 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.patches import Rectangle  # noqa: E402
+
 from islandgp.common.evaluator import Trace  # noqa: E402
 from islandgp.common.room import RoomGrid  # noqa: E402
-from matplotlib.patches import Rectangle  # noqa: E402
 
 
 def _draw_room(ax, grid: RoomGrid, targets: np.ndarray | None, visited: np.ndarray | None):

@@ -15,6 +15,7 @@ from importlib.resources.abc import Traversable
 from pathlib import Path
 
 import numpy as np
+
 from islandgp.common.errors import RoomError
 from islandgp.common.geometry import (
     DIRECTIONS,
@@ -70,22 +71,16 @@ def _is_number(value: object) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
-def parse_room(data: object, source: str = "<memory>") -> Room:
-    """Check a decoded room file's structure and build a `Room` (no world checks yet)."""
-    if not isinstance(data, dict):
-        raise RoomError(source, "a room must be a JSON object")
-    missing = ROOM_KEYS - data.keys()
+def _check_keys(data: dict, want: set[str], source: str, where: str = "") -> None:
+    missing = want - data.keys()
     if missing:
-        raise RoomError(source, f"missing key {sorted(missing)[0]!r}")
-    unknown = data.keys() - ROOM_KEYS
+        raise RoomError(source, f"{where}missing key {sorted(missing)[0]!r}")
+    unknown = data.keys() - want
     if unknown:
-        raise RoomError(source, f"unknown key {sorted(unknown)[0]!r}")
-    name = data["name"]
-    if not isinstance(name, str):
-        raise RoomError(source, f"name must be a string, got {type(name).__name__}")
-    if not name.strip():
-        raise RoomError(source, "name must not be empty")
-    walls = data["walls"]
+        raise RoomError(source, f"{where}unknown key {sorted(unknown)[0]!r}")
+
+
+def _parse_walls(walls: object, source: str) -> np.ndarray:
     if not isinstance(walls, list):
         raise RoomError(source, "walls must be a list of [x1, y1, x2, y2]")
     if not walls:
@@ -97,15 +92,13 @@ def parse_room(data: object, source: str = "<memory>") -> Room:
             raise RoomError(source, f"wall {k} has a coordinate that is not finite")
         if wall[0] == wall[2] and wall[1] == wall[3]:
             raise RoomError(source, f"wall {k} is degenerate (zero length)")
-    start = data["start"]
+    return np.array(walls, dtype=np.float64).reshape(-1, 4)
+
+
+def _parse_start(start: object, source: str) -> tuple[float, float, int]:
     if not isinstance(start, dict):
         raise RoomError(source, "start must be an object with x, y and heading")
-    missing = START_KEYS - start.keys()
-    if missing:
-        raise RoomError(source, f"start: missing key {sorted(missing)[0]!r}")
-    unknown = start.keys() - START_KEYS
-    if unknown:
-        raise RoomError(source, f"start: unknown key {sorted(unknown)[0]!r}")
+    _check_keys(start, START_KEYS, source, "start: ")
     for key in ("x", "y"):
         if not _is_number(start[key]) or not math.isfinite(start[key]):
             raise RoomError(source, f"start.{key} must be a finite number")
@@ -114,14 +107,22 @@ def parse_room(data: object, source: str = "<memory>") -> Room:
         raise RoomError(source, "start.heading must be an integer 0..11 (no fraction or exponent)")
     if not 0 <= heading < HEADINGS:
         raise RoomError(source, f"start.heading must be in 0..11, got {heading}")
-    return Room(
-        name=name,
-        walls=np.array(walls, dtype=np.float64).reshape(-1, 4),
-        start_x=float(start["x"]),
-        start_y=float(start["y"]),
-        start_heading=heading,
-        source=source,
-    )
+    return float(start["x"]), float(start["y"]), heading
+
+
+def parse_room(data: object, source: str = "<memory>") -> Room:
+    """Check a decoded room file's structure and build a `Room` (no world checks yet)."""
+    if not isinstance(data, dict):
+        raise RoomError(source, "a room must be a JSON object")
+    _check_keys(data, ROOM_KEYS, source)
+    name = data["name"]
+    if not isinstance(name, str):
+        raise RoomError(source, f"name must be a string, got {type(name).__name__}")
+    if not name.strip():
+        raise RoomError(source, "name must not be empty")
+    walls = _parse_walls(data["walls"], source)
+    x, y, heading = _parse_start(data["start"], source)
+    return Room(name=name, walls=walls, start_x=x, start_y=y, start_heading=heading, source=source)
 
 
 def load_room(path: str | Path | Traversable) -> Room:

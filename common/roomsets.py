@@ -18,7 +18,8 @@ from importlib.resources.abc import Traversable
 from pathlib import Path
 
 from islandgp.common.errors import RoomSetError
-from islandgp.common.room import Room, load_room
+from islandgp.common.room import Room, RoomGrid, build_grid, load_room
+from islandgp.common.settings import RunSettings
 
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$")
 
@@ -87,6 +88,13 @@ def expand(
     return out
 
 
+def resolve_item(item: str, base: Traversable | None = None) -> list[Room]:
+    """The rooms of one item that `expand` returned: a room name or a path."""
+    base = base or rooms_dir()
+    path = Path(item) if _looks_like_path(item) else base / f"{item}.json"
+    return [load_room(path)]
+
+
 def resolve_rooms(
     spec: str | list[str], *, allow_paths: bool = True, base: Traversable | None = None
 ) -> list[Room]:
@@ -94,6 +102,17 @@ def resolve_rooms(
     base = base or rooms_dir()
     rooms = []
     for item in expand(spec, allow_paths=allow_paths, base=base):
-        path = Path(item) if _looks_like_path(item) else base / f"{item}.json"
-        rooms.append(load_room(path))
+        rooms.extend(resolve_item(item, base))
     return rooms
+
+
+def grids_for(settings: RunSettings, *, allow_paths: bool = True) -> list[RoomGrid]:
+    """The rooms a run names, gridded with its world settings and checked to have
+    targets for its behaviour (RoomSetError or RoomError on any fault)."""
+    grids = [
+        build_grid(r, settings.world)
+        for r in resolve_rooms(settings.rooms, allow_paths=allow_paths)
+    ]
+    for g in grids:
+        g.targets(settings.behaviour)
+    return grids

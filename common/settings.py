@@ -8,10 +8,14 @@ from __future__ import annotations
 
 import hashlib
 import json
-from typing import Literal
+from typing import TYPE_CHECKING, Any, Literal, TypeVar
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from islandgp.common.errors import SettingsError
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+if TYPE_CHECKING:
+    from islandgp.common.registry import Registry
 
 FunctionSetName = Literal["MEM0", "MEM1", "MEM2", "MEM3"]
 
@@ -96,8 +100,9 @@ class RunSettings(FrozenModel):
 
     behaviour: str = Field(
         "wall",
-        description="a registered behaviour: wall or coverage",
-        json_schema_extra={"enum": ["wall", "coverage"]},
+        max_length=100,
+        description="a registered behaviour: wall, coverage or a plugin's",
+        json_schema_extra={"examples": ["wall", "coverage"]},
     )
     rooms: str | list[str] = Field(
         "learning",
@@ -157,7 +162,10 @@ def one_line(error: ValidationError) -> str:
     return "; ".join(parts)
 
 
-def parse_settings(model: type[FrozenModel], data: dict) -> FrozenModel:
+M = TypeVar("M", bound=BaseModel)
+
+
+def parse_settings(model: type[M], data: dict) -> M:
     """Validate `data` as `model`, raising SettingsError with a one-line message."""
     try:
         return model.model_validate(data)
@@ -167,9 +175,21 @@ def parse_settings(model: type[FrozenModel], data: dict) -> FrozenModel:
 
 # --- islands and jobs -----------------------------------------------------------------------
 
-TopologyName = Literal["fully_connected", "ring", "random_k"]
-SelectionName = Literal["best", "tournament", "random"]
-ReplacementName = Literal["worst", "random", "tournament_worst"]
+
+def _registered(kind: str, value: str) -> str:
+    """The canonical name of a migration policy (ValueError naming the known ones)."""
+    from islandgp.common import migration
+
+    by_kind: dict[str, Registry[Any]] = {
+        "topology": migration.topologies,
+        "selection": migration.selections,
+        "replacement": migration.replacements,
+    }
+    registry = by_kind[kind]
+    try:
+        return registry.canonical(value)
+    except KeyError as exc:
+        raise ValueError(str(exc.args[0])) from None
 
 
 class MigrationSettings(FrozenModel):
@@ -180,10 +200,27 @@ class MigrationSettings(FrozenModel):
     count: int | None = Field(
         None, ge=1, description="number of emigrants (overrides fraction when set)"
     )
-    topology: TopologyName = Field("fully_connected", description="who accepts whose migrants")
+    topology: str = Field(
+        "fully_connected",
+        max_length=100,
+        description="who accepts whose migrants: fully_connected, ring, random_k or a "
+        "plugin's (see islandgp.common.registry)",
+        json_schema_extra={"examples": ["fully_connected", "ring", "random_k"]},
+    )
     k: int = Field(2, ge=1, description="random_k: senders each island accepts")
-    selection: SelectionName = Field("best", description="which programs emigrate")
-    replacement: ReplacementName = Field("worst", description="which programs immigrants replace")
+    selection: str = Field(
+        "best",
+        max_length=100,
+        description="which programs emigrate: best, tournament, random or a plugin's",
+        json_schema_extra={"examples": ["best", "tournament", "random"]},
+    )
+    replacement: str = Field(
+        "worst",
+        max_length=100,
+        description="which programs immigrants replace: worst, random, tournament_worst or "
+        "a plugin's",
+        json_schema_extra={"examples": ["worst", "random", "tournament_worst"]},
+    )
     mode: Literal["async", "sync"] = Field(
         "async", description="async never waits; sync waits for every neighbour's batch"
     )
@@ -191,6 +228,11 @@ class MigrationSettings(FrozenModel):
     start_timeout: float = Field(
         30.0, ge=0, description="seconds an island waits at start for the others to be present"
     )
+
+    @field_validator("topology", "selection", "replacement")
+    @classmethod
+    def _policy(cls, value: str, info) -> str:
+        return _registered(info.field_name, value)
 
     def emigrant_count(self, population: int) -> int:
         if self.count is not None:
@@ -218,42 +260,3 @@ class JobSpec(RunSettings):
         """A stable id derived from the spec: islands started from one file agree on it."""
         blob = json.dumps(self.model_dump(mode="json"), sort_keys=True)
         return "j" + hashlib.sha256(blob.encode()).hexdigest()[:12]
-
-
-class ZenohSettings(FrozenModel):
-    """How a process joins the Zenoh network (one helper turns this into a zenoh.Config)."""
-
-    mode: Literal["peer", "client", "router"] = Field("peer")
-    connect: list[str] = Field(default_factory=list, description="endpoints to connect to")
-    listen: list[str] = Field(default_factory=list, description="endpoints to listen on")
-    multicast: bool = Field(False, description="multicast scouting (off unless asked for)")
-    tls_root_ca: str | None = Field(None, description="CA certificate file (TLS)")
-    tls_certificate: str | None = Field(None, description="own certificate (TLS listen / mTLS)")
-    tls_private_key: str | None = Field(None, description="own private key (TLS listen / mTLS)")
-    tls_mtls: bool = Field(False, description="require client certificates (mTLS)")
-    user: str | None = Field(None, description="user/password authentication: user")
-    password: str | None = Field(None, description="user/password authentication: password")
-    credentials_file: str | None = Field(
-        None, description="router side: file of user:password lines"
-    )
-    lease_ms: int = Field(3000, ge=500, description="link lease: how fast a frozen peer is lost")
-    connect_timeout_ms: int = Field(
-        10000, ge=0, description="client: how long to keep trying to reach the router at start"
-    )
-
-    @field_validator("connect", "listen")
-    @classmethod
-    def _endpoints(cls, value: list[str]) -> list[str]:
-        for ep in value:
-            proto, sep, rest = ep.partition("/")
-            if not sep or proto not in ("tcp", "udp", "tls", "quic", "unixsock-stream", "ws"):
-                raise ValueError(f"endpoint {ep!r} must look like tcp/HOST:PORT or tls/HOST:PORT")
-        return value
-
-    @model_validator(mode="after")
-    def _auth_pairs(self) -> ZenohSettings:
-        if (self.user is None) != (self.password is None):
-            raise ValueError("user and password must be given together")
-        if self.mode == "client" and not self.connect:
-            raise ValueError("client mode needs at least one connect endpoint")
-        return self

@@ -9,6 +9,7 @@ from importlib.resources import files
 from fastapi import FastAPI
 from fastapi.responses import Response
 from fastapi.staticfiles import StaticFiles
+
 from islandgp.common.version import __version__
 from islandgp.coordinator.api.routes import jobs, system
 from islandgp.coordinator.service import Coordinator
@@ -19,9 +20,12 @@ DASHBOARD = files("islandgp.dashboards")
 
 
 def create_app(settings: CoordinatorSettings) -> FastAPI:
+    """The app; its store is opened here (a bad database file is a one-line StoreError
+    before any server starts), its Zenoh session when the server starts."""
+    store = Store(settings.db)
+
     @asynccontextmanager
     async def lifespan(app: FastAPI):
-        store = Store(settings.db)
         coordinator = Coordinator(settings, store)
         coordinator.start()
         app.state.coordinator = coordinator
@@ -81,4 +85,4 @@ def _declare_closed_reads(app: FastAPI) -> None:
             app.openapi_schema = doc
         return app.openapi_schema
 
-    app.openapi = openapi
+    app.openapi = openapi  # type: ignore[method-assign]

@@ -1,9 +1,12 @@
-"""`islandgp run`: the whole service on this machine, for `make run`.
+"""The whole service on this machine: a coordinator and workers as local processes.
 
-Starts a coordinator on loopback (SQLite file in the run folder, a fresh token), N
-local workers, submits a job, prints the dashboard URL, shows live progress from the
-SSE stream and ends with the best program and the pictures of its path. Ctrl-C (or
-any error) stops every process it started.
+    with LocalService("runs/demo", workers=3) as service:
+        job = service.client.submit(JobSpec(islands=3, population=40, generations=5))
+        service.client.wait(job["id"])
+
+`islandgp run` (and `make run`) is `run_service`: it starts a `LocalService`, submits a
+job, shows live progress, and ends with the best program and the pictures of its path.
+Ctrl-C (or any error) stops every process it started.
 """
 
 from __future__ import annotations
@@ -14,11 +17,14 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
-import httpx
-from islandgp.island.archipelago import free_ports
-from islandgp.island.process import stop_processes
+from islandgp.common.errors import IslandGPError
+from islandgp.coordinator.client import Client, ClientError
+from islandgp.island.processes import free_ports, stop_processes
+
+Watch = Callable[[str, str, str | None], int]
 
 DEFAULT_JOB = {
     "name": "make run",
@@ -31,84 +37,112 @@ DEFAULT_JOB = {
 }
 
 
+class ServiceError(IslandGPError):
+    """The local coordinator did not come up (its log says why)."""
+
+
+class LocalService:
+    """A coordinator on loopback (its SQLite file and logs in `out`, a fresh token) and
+    `workers` worker processes; a context manager that stops them all."""
+
+    def __init__(self, out: str | Path, workers: int = 2, start_timeout: float = 60.0):
+        self.out = Path(out)
+        self.n_workers = workers
+        self.start_timeout = start_timeout
+        self.token = secrets.token_urlsafe(18)
+        http_port, zenoh_port = free_ports(2)
+        self.url = f"http://127.0.0.1:{http_port}"
+        self.router = f"tcp/127.0.0.1:{zenoh_port}"
+        self.http_port = http_port
+        self.procs: list[subprocess.Popen] = []
+        self.client = Client(self.url, self.token, timeout=60)
+
+    def _spawn(self, args: list[str], name: str) -> subprocess.Popen:
+        logs = self.out / "logs"
+        logs.mkdir(parents=True, exist_ok=True)
+        with open(logs / f"{name}.log", "w") as fh:
+            p = subprocess.Popen(
+                [sys.executable, "-m", "islandgp", *args], stdout=fh, stderr=subprocess.STDOUT
+            )
+        self.procs.append(p)
+        return p
+
+    def start(self) -> LocalService:
+        self.out.mkdir(parents=True, exist_ok=True)
+        coord = self._spawn(
+            [
+                "coordinator",
+                "--port",
+                str(self.http_port),
+                "--db",
+                str(self.out / "islandgp.db"),
+                "--token",
+                self.token,
+                "--zenoh-listen",
+                self.router,
+            ],
+            "coordinator",
+        )
+        deadline = time.monotonic() + self.start_timeout
+        while True:
+            try:
+                self.client.health()
+                break
+            except ClientError:
+                pass
+            if coord.poll() is not None or time.monotonic() > deadline:
+                log = (self.out / "logs" / "coordinator.log").read_text()
+                self.close()
+                raise ServiceError(f"the coordinator did not start: {log.strip()[-500:]}")
+            time.sleep(0.1)
+        for i in range(self.n_workers):
+            self._spawn(["worker", "--connect", self.router], f"worker-{i}")
+        return self
+
+    def close(self) -> None:
+        self.client.close()
+        stop_processes(list(reversed(self.procs)))  # workers first, the coordinator last
+        self.procs = []
+
+    def __enter__(self) -> LocalService:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
 def _interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
-def run_service(out: Path, workers: int, job: dict, watch) -> int:
+def run_service(out: Path, workers: int, job: dict, watch: Watch) -> int:
+    """Run the coordinator, `workers` workers and `job`; `watch(job_id, url, token)`
+    shows its progress and returns the exit status."""
     # Ctrl-C and SIGTERM both stop everything this started (even when started in the
     # background, where a shell may have set SIGINT to be ignored)
     signal.signal(signal.SIGINT, _interrupt)
     signal.signal(signal.SIGTERM, _interrupt)
-    out.mkdir(parents=True, exist_ok=True)
-    token = secrets.token_urlsafe(18)
-    http_port, zenoh_port = free_ports(2)
-    url = f"http://127.0.0.1:{http_port}"
-    router = f"tcp/127.0.0.1:{zenoh_port}"
-    exe = [sys.executable, "-m", "islandgp"]
-    procs: list[subprocess.Popen] = []
-    logs = out / "logs"
-    logs.mkdir(exist_ok=True)
-
-    def spawn(args, name):
-        fh = open(logs / f"{name}.log", "w")  # noqa: SIM115
-        p = subprocess.Popen(exe + args, stdout=fh, stderr=subprocess.STDOUT)
-        fh.close()
-        procs.append(p)
-        return p
-
+    service = LocalService(out, workers)
     try:
-        coord = spawn(
-            [
-                "coordinator",
-                "--port",
-                str(http_port),
-                "--db",
-                str(out / "islandgp.db"),
-                "--token",
-                token,
-                "--zenoh-listen",
-                router,
-            ],
-            "coordinator",
-        )
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                if httpx.get(url + "/health", timeout=1).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                pass
-            if coord.poll() is not None or time.monotonic() > deadline:
-                print((logs / "coordinator.log").read_text(), file=sys.stderr)
-                return 1
-            time.sleep(0.1)
-        for i in range(workers):
-            spawn(["worker", "--connect", router], f"worker-{i}")
+        service.start()
+        client = service.client
         job = {**job, "islands": min(job.get("islands", workers), workers)}
-        r = httpx.post(
-            url + "/api/v1/jobs", json=job, timeout=30, headers={"Authorization": f"Bearer {token}"}
-        )
-        r.raise_for_status()
-        job_id = r.json()["id"]
+        job_id = client.submit(job)["id"]
         (out / "job.json").write_text(json.dumps(job, indent=2) + "\n")
-        print(f"dashboard: {url}/   (token for submitting: {token})")
+        print(f"dashboard: {service.url}/   (token for submitting: {service.token})")
         print(
             f"job {job_id}: {job['islands']} islands x {job['population']}, "
             f"{job['generations']} generations; Ctrl-C stops everything"
         )
-        rc = watch(job_id, url, token)
-        best = httpx.get(f"{url}/api/v1/jobs/{job_id}/best", timeout=60).json()
+        rc = watch(job_id, service.url, service.token)
+        best = client.best(job_id)
         (out / "best.txt").write_text(best["program"] + "\n")
         (out / "best.json").write_text(json.dumps(best, indent=2) + "\n")
         pictures = []
         for room in [r["room"] for r in best["rooms"]]:
-            png = httpx.get(
-                f"{url}/api/v1/jobs/{job_id}/best/render", params={"room": room}, timeout=60
-            )
             path = out / "paths" / f"{room}.png"
             path.parent.mkdir(exist_ok=True)
-            path.write_bytes(png.content)
+            path.write_bytes(client.render(job_id, room))
             pictures.append(path)
         print(
             f"best program (score {best['score']:.2f}, {best['steps']} steps, island "
@@ -120,4 +154,4 @@ def run_service(out: Path, workers: int, job: dict, watch) -> int:
         print("\nstopping...", file=sys.stderr)
         return 130
     finally:
-        stop_processes(list(reversed(procs)))  # workers first, the coordinator last
+        service.close()

@@ -6,16 +6,16 @@ import functools
 
 from islandgp.common.evaluator import Evaluator
 from islandgp.common.program import parse
+from islandgp.common.ranking import rank_key
+from islandgp.common.roomsets import grids_for
 from islandgp.common.settings import JobSpec
 from islandgp.coordinator.store import Store
-from islandgp.island.process import load_grids
-from islandgp.island.run_folder import program_results
 
 
 @functools.lru_cache(maxsize=32)
 def _evaluator(spec_json: str) -> Evaluator:
     spec = JobSpec.model_validate_json(spec_json)
-    return Evaluator(load_grids(spec, allow_paths=False), spec.behaviour, spec.world)
+    return Evaluator(grids_for(spec, allow_paths=False), spec.behaviour, spec.world)
 
 
 def evaluator_for(spec: JobSpec) -> Evaluator:
@@ -28,7 +28,7 @@ def best_so_far(islands: list) -> dict | None:
     rows = [r for r in islands if r["best_program"]]
     if not rows:
         return None
-    r = min(rows, key=lambda r: (-r["best_score"], r["best_steps"], r["island"]))
+    r = min(rows, key=lambda r: rank_key(r["best_score"], r["best_steps"], r["island"]))
     return {
         "program": r["best_program"],
         "score": r["best_score"],
@@ -42,7 +42,8 @@ def job_best(store: Store, job_id: str, spec: JobSpec) -> dict | None:
     best = best_so_far(store.islands(job_id))
     if best is None:
         return None
-    (doc,) = program_results(evaluator_for(spec), [parse(best["program"])])
+    (result,) = evaluator_for(spec).results([parse(best["program"])])
+    doc = result.to_json()
     return {
         **best,
         "rooms": doc["rooms"],

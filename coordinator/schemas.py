@@ -5,10 +5,11 @@ from __future__ import annotations
 import json
 from typing import Any
 
-from islandgp.common.settings import JobSpec
 from pydantic import BaseModel, ConfigDict, Field
 
-EXAMPLE_JOB = {
+from islandgp.common.settings import JobSpec
+
+EXAMPLE_JOB: dict[str, Any] = {
     "name": "demo",
     "behaviour": "wall",
     "rooms": "learning",
@@ -40,7 +41,7 @@ class IslandPublic(BaseModel):
     error: str | None = None
 
 
-EXAMPLE_PUBLIC = {
+EXAMPLE_PUBLIC: dict[str, Any] = {
     "id": "j3f9c2a1b7e04",
     "name": "demo",
     "status": "running",

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import ipaddress
 
-from islandgp.common.settings import FrozenModel, ZenohSettings
 from pydantic import Field, model_validator
+
+from islandgp.common.settings import FrozenModel
+from islandgp.wire.session import ZenohSettings
 
 WEAK_TOKENS = {"changeme", "token", "secret", "password", "islandgp"}
 
@@ -30,13 +32,35 @@ class CoordinatorSettings(FrozenModel):
         default_factory=lambda: ZenohSettings(mode="router", listen=["tcp/127.0.0.1:7447"])
     )
     limits: Limits = Field(default_factory=Limits)
-    schedule_interval: float = Field(0.3, gt=0)
-    assign_timeout: float = Field(5.0, gt=0)
+    schedule_interval: float = Field(
+        0.3, gt=0, description="seconds between scheduling rounds when nothing wakes them"
+    )
+    assign_timeout: float = Field(
+        5.0, gt=0, description="seconds a worker has to answer an assignment query"
+    )
     audit_interval: float = Field(
         5.0, gt=0, description="seconds between checks of quiet running jobs (backfill)"
     )
     lost_grace: float = Field(
-        3.0, ge=0, description="seconds after start before a missing worker's island counts as lost"
+        3.0,
+        ge=0,
+        description="seconds after the coordinator starts before an island whose worker is "
+        "not (yet) seen counts as lost (workers reconnect after a coordinator restart)",
+    )
+    idle_holder_timeout: float = Field(
+        3.0,
+        gt=0,
+        description="seconds a worker may say it is idle while it holds an island before "
+        "the island counts as lost (its island ended without a status that reached us)",
+    )
+    assignment_grace: float = Field(
+        5.0,
+        gt=0,
+        description="seconds after an assignment during which the worker's idle state (sent "
+        "before it took the island) does not count against it",
+    )
+    max_island_failures: int = Field(
+        3, ge=1, description="an island that fails this many times fails its job"
     )
 
     @model_validator(mode="after")

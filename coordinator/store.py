@@ -16,7 +16,29 @@ import time
 from collections.abc import Iterable
 from pathlib import Path
 
+from islandgp.common.errors import IslandGPError
+from islandgp.wire.status import (
+    ISLAND_HELD,
+    JOB_TERMINAL,
+    IslandStatus,
+    JobStatus,
+    WorkerState,
+)
+
+
+def _sql(*values: str) -> str:
+    """A SQL list of status literals, e.g. ('assigned', 'running'), from the enums."""
+    return "(" + ", ".join(f"'{v}'" for v in sorted(values)) + ")"
+
+
+HELD = _sql(*ISLAND_HELD)
+
 SCHEMA_VERSION = 1
+
+
+class StoreError(IslandGPError):
+    """The database file cannot be used (not a database, too new, unreadable)."""
+
 
 MIGRATIONS: dict[int, str] = {
     1: """
@@ -75,10 +97,13 @@ class Store:
         self._local = threading.local()
         self._readers: list[sqlite3.Connection] = []
         self.writes = 0  # committed write transactions so far, in this process
-        self._db = self._connect()
-        self._db.execute("PRAGMA journal_mode=WAL")
-        self._db.execute("PRAGMA synchronous=NORMAL")
-        self._migrate()
+        try:
+            self._db = self._connect()
+            self._db.execute("PRAGMA journal_mode=WAL")
+            self._db.execute("PRAGMA synchronous=NORMAL")
+            self._migrate()
+        except sqlite3.Error as exc:
+            raise StoreError(f"{self.path}: cannot be used as the store: {exc}") from None
 
     def _connect(self) -> sqlite3.Connection:
         db = sqlite3.connect(self.path, check_same_thread=False, timeout=30, isolation_level=None)
@@ -92,7 +117,7 @@ class Store:
             row = self._db.execute("SELECT version FROM schema_version").fetchone()
             current = row[0] if row else 0
             if current > SCHEMA_VERSION:
-                raise RuntimeError(
+                raise StoreError(
                     f"{self.path}: schema version {current} is newer than "
                     f"this islandgp ({SCHEMA_VERSION})"
                 )
@@ -147,7 +172,7 @@ class Store:
             "INSERT INTO events (job, kind, data, at) VALUES (?, ?, ?, ?)",
             (job, kind, json.dumps(data), time.time()),
         )
-        return int(cur.lastrowid)
+        return int(cur.lastrowid or 0)
 
     # --- jobs --------------------------------------------------------------------------------
 
@@ -156,14 +181,14 @@ class Store:
             seq = db.execute("SELECT COALESCE(MAX(seq), 0) + 1 FROM jobs").fetchone()[0]
             db.execute(
                 "INSERT INTO jobs (id, name, spec, status, created_at, seq) "
-                "VALUES (?, ?, ?, 'queued', ?, ?)",
-                (job_id, name, json.dumps(spec), time.time(), seq),
+                "VALUES (?, ?, ?, ?, ?, ?)",
+                (job_id, name, json.dumps(spec), JobStatus.QUEUED, time.time(), seq),
             )
             db.executemany(
-                "INSERT INTO islands (job, island, status) VALUES (?, ?, 'queued')",
-                [(job_id, i) for i in range(islands)],
+                "INSERT INTO islands (job, island, status) VALUES (?, ?, ?)",
+                [(job_id, i, IslandStatus.QUEUED) for i in range(islands)],
             )
-            self.event(db, job_id, "status", {"job": job_id, "status": "queued"})
+            self.event(db, job_id, "status", {"job": job_id, "status": JobStatus.QUEUED})
 
         self.write(fn)
 
@@ -179,6 +204,10 @@ class Store:
         )
         return rows, total
 
+    def jobs_with_status(self, status: str) -> list[sqlite3.Row]:
+        """Jobs of one status, oldest first."""
+        return self.read("SELECT * FROM jobs WHERE status = ? ORDER BY seq", (status,))
+
     def count_jobs(self, status: str) -> int:
         return self.read("SELECT COUNT(*) AS n FROM jobs WHERE status = ?", (status,))[0]["n"]
 
@@ -188,10 +217,10 @@ class Store:
         now = time.time()
 
         def fn(db):
-            cols = {"status": status}
-            if status == "running":
+            cols: dict[str, object] = {"status": status}
+            if status == JobStatus.RUNNING:
                 cols["started_at"] = now
-            if status in ("finished", "failed", "cancelled"):
+            if status in JOB_TERMINAL:
                 cols["finished_at"] = now
             if error is not None:
                 cols["error"] = error
@@ -280,7 +309,7 @@ class Store:
                     "SELECT status, worker FROM islands WHERE job = ? AND island = ?",
                     (s["job"], s["island"]),
                 ).fetchone()
-                if cur is None or cur["status"] in ("cancelled", s["state"]):
+                if cur is None or cur["status"] in (IslandStatus.CANCELLED, s["state"]):
                     continue  # unknown, cancelled by the user, or no change
                 if cur["worker"] and s.get("worker") and s["worker"] != cur["worker"]:
                     continue  # a late word from a worker the island was taken from
@@ -289,7 +318,7 @@ class Store:
                     "WHERE job = ? AND island = ?",
                     (s["state"], s.get("error"), time.time(), s["job"], s["island"]),
                 )
-                if s["state"] == "finished" and s.get("best_program"):
+                if s["state"] == IslandStatus.FINISHED and s.get("best_program"):
                     db.execute(
                         "UPDATE islands SET best_program = ?, best_score = ?, "
                         "best_steps = ? WHERE job = ? AND island = ?",
@@ -365,12 +394,12 @@ class Store:
         def fn(db):
             db.execute(
                 "INSERT INTO workers (id, alive, state, first_seen, last_seen) "
-                "VALUES (?, ?, 'idle', ?, ?) ON CONFLICT (id) DO UPDATE SET "
+                "VALUES (?, ?, ?, ?, ?) ON CONFLICT (id) DO UPDATE SET "
                 "alive = excluded.alive, last_seen = excluded.last_seen",
-                (worker, int(alive), now, now),
+                (worker, int(alive), WorkerState.IDLE, now, now),
             )
             if not alive:
-                db.execute("UPDATE workers SET state = 'gone' WHERE id = ?", (worker,))
+                db.execute("UPDATE workers SET state = ? WHERE id = ?", (WorkerState.GONE, worker))
 
         self.write(fn)
 
@@ -393,13 +422,13 @@ class Store:
                 (job_id, island, worker, time.time(), from_generation),
             )
             db.execute(
-                "UPDATE islands SET status = 'assigned', worker = ?, updated_at = ? "
+                "UPDATE islands SET status = ?, worker = ?, updated_at = ? "
                 "WHERE job = ? AND island = ?",
-                (worker, time.time(), job_id, island),
+                (IslandStatus.ASSIGNED, worker, time.time(), job_id, island),
             )
             db.execute(
-                "UPDATE workers SET state = 'busy', job = ?, island = ? WHERE id = ?",
-                (job_id, island, worker),
+                "UPDATE workers SET state = ?, job = ?, island = ? WHERE id = ?",
+                (WorkerState.BUSY, job_id, island, worker),
             )
             self.event(
                 db,
@@ -426,6 +455,70 @@ class Store:
 
     def assignments(self, job_id: str) -> list[sqlite3.Row]:
         return self.read("SELECT * FROM assignments WHERE job = ? ORDER BY id", (job_id,))
+
+    def last_assigned_at(self, job_id: str, island: int) -> float | None:
+        rows = self.read(
+            "SELECT MAX(assigned_at) AS t FROM assignments WHERE job = ? AND island = ?",
+            (job_id, island),
+        )
+        return rows[0]["t"]
+
+    def workers_holding_islands(self) -> set[str]:
+        """Workers that hold an island of a running job."""
+        rows = self.read(
+            "SELECT i.worker FROM islands i JOIN jobs j ON j.id = i.job "
+            f"WHERE j.status = ? AND i.status IN {HELD}",
+            (JobStatus.RUNNING,),
+        )
+        return {r["worker"] for r in rows}
+
+    def lose_island(self, job_id: str, island: int, worker: str, reason: str) -> None:
+        """The island's worker is gone: end its assignment and mark the island lost."""
+        now = time.time()
+
+        def fn(db):
+            db.execute(
+                "UPDATE assignments SET ended_at = ?, reason = ? WHERE job = ? AND island = ? "
+                "AND worker = ? AND ended_at IS NULL",
+                (now, reason, job_id, island, worker),
+            )
+            db.execute(
+                "UPDATE islands SET status = ?, updated_at = ? WHERE job = ? AND island = ?",
+                (IslandStatus.LOST, now, job_id, island),
+            )
+            self.event(
+                db,
+                job_id,
+                "island",
+                {"job": job_id, "island": island, "state": IslandStatus.LOST, "worker": worker},
+            )
+
+        self.write(fn)
+
+    def cancel_job(self, job_id: str) -> None:
+        """The job and its unfinished islands become cancelled, in one transaction."""
+        now = time.time()
+
+        def fn(db):
+            db.execute(
+                "UPDATE jobs SET status = ?, finished_at = ? WHERE id = ?",
+                (JobStatus.CANCELLED, now, job_id),
+            )
+            db.execute(
+                "UPDATE islands SET status = ? WHERE job = ? AND status != ?",
+                (IslandStatus.CANCELLED, job_id, IslandStatus.FINISHED),
+            )
+            self.event(db, job_id, "status", {"job": job_id, "status": JobStatus.CANCELLED})
+
+        self.write(fn)
+
+    def check(self) -> bool:
+        """The store answers a read."""
+        try:
+            self.read("SELECT 1")
+            return True
+        except sqlite3.Error:
+            return False
 
     # --- figures for /metrics ------------------------------------------------------------
 

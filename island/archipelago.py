@@ -1,6 +1,6 @@
 """A local archipelago: N island processes on this machine talking over Zenoh on loopback.
 
-The launcher opens its own peer session, starts one `python -m island` process per
+The launcher opens its own peer session, starts one `islandgp island` process per
 island (peers with explicit loopback endpoints, a full mesh, multicast off), listens to
 their stats, status and checkpoints, shows one combined progress view, and at the end
 writes the run folder: the same files as a single population, plus per-island
@@ -11,36 +11,58 @@ from __future__ import annotations
 
 import json
 import queue
-import socket
 import subprocess
 import sys
 import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
-from islandgp.common.settings import JobSpec, ZenohSettings
+import zenoh
+
+from islandgp.common.evaluator import Evaluator
+from islandgp.common.program import parse
+from islandgp.common.ranking import best_of
+from islandgp.common.report import BestProgram, GenerationReport
+from islandgp.common.room import RoomGrid
+from islandgp.common.roomsets import grids_for
+from islandgp.common.settings import JobSpec
+from islandgp.island.processes import free_ports, stop_processes
+from islandgp.island.run_folder import RunFolder
+from islandgp.wire import keys
+from islandgp.wire.keys import island_key
 from islandgp.wire.messages import (
     CheckpointMessage,
     GenerationMessage,
-    IslandStatus,
     MessageError,
     MigrantBatch,
+    StatusMessage,
 )
-from islandgp.wire.session import key, open_session
+from islandgp.wire.session import ZenohSettings, open_session
+from islandgp.wire.status import ISLAND_DONE, IslandStatus
 
-DONE = ("finished", "failed", "cancelled")
+
+class ArchipelagoReport(GenerationReport):
+    """One generation over all the islands that reported it: the best program's figures,
+    the mean of the islands' means, sums of counts."""
+
+    islands: int
+    best_island: int
 
 
-def free_ports(count: int) -> list[int]:
-    """Distinct loopback ports that are free right now."""
-    socks, ports = [], []
-    for _ in range(count):
-        s = socket.socket()
-        s.bind(("127.0.0.1", 0))
-        socks.append(s)
-        ports.append(s.getsockname()[1])
-    for s in socks:
-        s.close()
-    return ports
+@dataclass
+class ArchipelagoResult:
+    """How a local archipelago ended."""
+
+    job: str
+    best: BestProgram | None
+    statuses: dict[int, str]
+    folder: RunFolder
+    pictures: list[Path] = field(default_factory=list)
+
+    @property
+    def finished(self) -> bool:
+        return all(st == IslandStatus.FINISHED for st in self.statuses.values())
 
 
 class Archipelago:
@@ -49,7 +71,7 @@ class Archipelago:
     def __init__(
         self,
         spec: JobSpec,
-        out: Path,
+        out: str | Path,
         job: str | None = None,
         python: str = sys.executable,
         env: dict | None = None,
@@ -65,10 +87,10 @@ class Archipelago:
         self.env = env
         self.procs: list[subprocess.Popen] = []
         self.reports: dict[int, dict[int, GenerationMessage]] = {i: {} for i in range(spec.islands)}
-        self.status: dict[int, IslandStatus] = {}
+        self.status: dict[int, StatusMessage] = {}
         self.checkpoints: dict[int, CheckpointMessage] = {}
         self.inbox: queue.Queue = queue.Queue()
-        self.session = None
+        self.session: zenoh.Session | None = None
         self.subs: list = []
         self.started_at = 0.0
         self.connect = list(connect or [])
@@ -86,15 +108,12 @@ class Archipelago:
         self.session = open_session(
             ZenohSettings(mode="peer", listen=[ep[0]], connect=self.connect)
         )
-        kinds = ["stats", "status", "checkpoints"] + (["migrants"] if self.watch_migrants else [])
+        kinds = [keys.STATS, keys.STATUS, keys.CHECKPOINTS]
+        if self.watch_migrants:
+            kinds.append(keys.MIGRANTS)
         for kind in kinds:
             self.subs.append(
-                self.session.declare_subscriber(
-                    key(self.job, kind, "*"),
-                    lambda sample, kind=kind: self.inbox.put(
-                        (kind, sample.payload.to_bytes(), time.time())
-                    ),
-                )
+                self.session.declare_subscriber(island_key(self.job, kind), self._queue(kind))
             )
         self.out.mkdir(parents=True, exist_ok=True)
         (self.out / "logs").mkdir(exist_ok=True)
@@ -105,7 +124,8 @@ class Archipelago:
             args = [
                 self.python,
                 "-m",
-                "islandgp.island",
+                "islandgp",
+                "island",
                 "--job-file",
                 str(spec_file),
                 "--island",
@@ -138,8 +158,6 @@ class Archipelago:
                     p.wait(timeout=max(0.1, deadline - time.monotonic()))
                 except subprocess.TimeoutExpired:
                     pass
-        from islandgp.island.process import stop_processes
-
         stop_processes(self.procs)
         for s in self.subs:
             s.undeclare()
@@ -149,6 +167,9 @@ class Archipelago:
             self.session = None
 
     # --- watching --------------------------------------------------------------------------
+
+    def _queue(self, kind: str) -> Callable[[zenoh.Sample], None]:
+        return lambda sample: self.inbox.put((kind, sample.payload.to_bytes(), time.time()))
 
     def poll(self, timeout: float = 0.1) -> None:
         """Take in every message that has arrived (waiting up to `timeout` for the first)."""
@@ -165,15 +186,15 @@ class Archipelago:
 
     def _take(self, kind: str, blob: bytes, arrived: float) -> None:
         try:
-            if kind == "stats":
+            if kind == keys.STATS:
                 m = GenerationMessage.decode(blob)
                 if m.job == self.job and m.island in self.reports:
                     self.reports[m.island][m.generation] = m  # a replayed generation replaces
-            elif kind == "status":
-                st = IslandStatus.decode(blob)
+            elif kind == keys.STATUS:
+                st = StatusMessage.decode(blob)
                 if st.job == self.job:
                     self.status[st.island] = st
-            elif kind == "checkpoints":
+            elif kind == keys.CHECKPOINTS:
                 cp = CheckpointMessage.decode(blob)
                 if cp.job == self.job:
                     self.checkpoints[cp.island] = cp
@@ -188,7 +209,7 @@ class Archipelago:
 
     def island_done(self, i: int) -> bool:
         st = self.status.get(i)
-        return (st is not None and st.state in DONE) or self.procs[i].poll() is not None
+        return (st is not None and st.state in ISLAND_DONE) or self.procs[i].poll() is not None
 
     def done(self) -> bool:
         return all(self.island_done(i) for i in range(self.spec.islands))
@@ -219,27 +240,39 @@ class Archipelago:
         """The final status is in, and a finished island's last report too (stats and
         status arrive on separate subscriber threads, in either order)."""
         st = self.status.get(i)
-        if st is None or st.state not in DONE:
+        if st is None or st.state not in ISLAND_DONE:
             return self.procs[i].poll() is not None and not self.procs[i].returncode == 0
-        return st.state != "finished" or st.generation in self.reports[i]
+        return st.state != IslandStatus.FINISHED or st.generation in self.reports[i]
 
     # --- results ---------------------------------------------------------------------------
 
-    def best(self) -> tuple[int, str, float, int] | None:
-        """(island, program, score, steps) of the best over all islands (ties: fewer steps)."""
+    def best(self) -> BestProgram | None:
+        """The best over all islands (ties: fewer steps, then the lower island): a
+        finished island's final best, else its latest report's."""
         cands = []
         for i in range(self.spec.islands):
             st = self.status.get(i)
-            if st is not None and st.state == "finished" and st.best_program:
-                cands.append((-st.best_score, st.best_steps, i, st.best_program))
-                continue
-            last = self.latest(i)
-            if last is not None:
-                cands.append((-last.best_score, last.best_steps, i, last.best_program))
-        if not cands:
-            return None
-        s, steps, i, prog = min(cands)
-        return i, prog, -s, steps
+            if st is not None and st.state == IslandStatus.FINISHED and st.best_program:
+                cands.append(
+                    BestProgram(
+                        program=st.best_program,
+                        score=st.best_score or 0.0,
+                        steps=st.best_steps or 0,
+                        island=i,
+                        generation=st.generation,
+                    )
+                )
+            elif (last := self.latest(i)) is not None:
+                cands.append(
+                    BestProgram(
+                        program=last.best_program,
+                        score=last.best_score,
+                        steps=last.best_steps,
+                        island=i,
+                        generation=last.generation,
+                    )
+                )
+        return best_of(cands)
 
     def migrations(self) -> list[dict]:
         rows = []
@@ -252,7 +285,7 @@ class Archipelago:
         )
         return rows
 
-    def combined_history(self) -> list[dict]:
+    def combined_history(self) -> list[ArchipelagoReport]:
         """Per generation over the islands that reported it: the best program's figures,
         the mean of the islands' means, sums of counts."""
         gens = sorted(set().union(*[set(r) for r in self.reports.values()]))
@@ -261,129 +294,98 @@ class Archipelago:
             reps = [r[g] for r in self.reports.values() if g in r]
             best = min(reps, key=lambda m: (-m.best_score, m.best_steps, m.island))
             rows.append(
-                {
-                    "generation": g,
-                    "best_score": best.best_score,
-                    "mean_score": sum(m.mean_score for m in reps) / len(reps),
-                    "median_score": sorted(m.median_score for m in reps)[len(reps) // 2],
-                    "best_steps": best.best_steps,
-                    "mean_size": sum(m.mean_size for m in reps) / len(reps),
-                    "max_size": max(m.max_size for m in reps),
-                    "distinct": sum(m.distinct for m in reps),
-                    "evaluations": sum(m.evaluations for m in reps),
-                    "seconds": max(m.seconds for m in reps),
-                    "islands": len(reps),
-                    "best_island": best.island,
-                    "best_program": best.best_program,
-                }
+                ArchipelagoReport(
+                    generation=g,
+                    best_score=best.best_score,
+                    mean_score=sum(m.mean_score for m in reps) / len(reps),
+                    median_score=sorted(m.median_score for m in reps)[len(reps) // 2],
+                    best_steps=best.best_steps,
+                    mean_size=sum(m.mean_size for m in reps) / len(reps),
+                    max_size=max(m.max_size for m in reps),
+                    distinct=sum(m.distinct for m in reps),
+                    evaluations=sum(m.evaluations for m in reps),
+                    seconds=max(m.seconds for m in reps),
+                    best_program=best.best_program,
+                    islands=len(reps),
+                    best_island=best.island,
+                )
             )
         return rows
 
     def island_history(self, i: int) -> list[dict]:
         return [m.model_dump(exclude={"applied"}) for _, m in sorted(self.reports[i].items())]
 
-
-def write_run_folder(arch: Archipelago, grids) -> dict:
-    """The run folder of a local archipelago; returns a summary for printing."""
-    from islandgp.common.evaluator import Evaluator
-    from islandgp.common.program import parse
-    from islandgp.common.render import render_convergence, render_islands
-    from islandgp.island import run_folder
-
-    out = arch.out
-    spec = arch.spec
-    history = arch.combined_history()
-    run_folder.write_settings(
-        out,
-        spec.run_settings(),
-        grids,
-        {
-            "command": "evolve",
-            "job": arch.job,
-            "islands": spec.islands,
-            "migration": spec.migration.model_dump(mode="json"),
-            "job_spec": spec.model_dump(mode="json"),
-        },
-    )
-    run_folder.write_history(out, history)
-    (out / "islands").mkdir(exist_ok=True)
-    for i in range(spec.islands):
-        run_folder.write_history(out / "islands", arch.island_history(i), f"island-{i}")
-    with (out / "migrations.jsonl").open("w") as fh:
-        for row in arch.migrations():
-            fh.write(
-                json.dumps(
-                    {
-                        k: row[k]
-                        for k in (
-                            "generation",
-                            "source",
-                            "destination",
-                            "count",
-                            "sent_at",
-                            "applied_at",
-                            "applied_generation",
-                        )
-                    }
-                )
-                + "\n"
-            )
-    (out / "checkpoints").mkdir(exist_ok=True)
-    for i, cp in arch.checkpoints.items():
-        (out / "checkpoints" / f"island-{i}.bin").write_bytes(cp.state)
-    statuses = {
-        i: (arch.status[i].state if i in arch.status else "lost") for i in range(spec.islands)
-    }
-    (out / "islands.json").write_text(
-        json.dumps(
-            {
-                "job": arch.job,
-                "islands": [
-                    {
-                        "island": i,
-                        "state": statuses[i],
-                        "error": arch.status[i].error if i in arch.status else "no final status",
-                        "generations": len(arch.reports[i]),
-                        "exit_code": arch.procs[i].returncode,
-                    }
-                    for i in range(spec.islands)
-                ],
-            },
-            indent=2,
-        )
-        + "\n"
-    )
-    if history:
-        render_convergence(
-            history,
-            out / "convergence.png",
-            f"{spec.behaviour}, {spec.islands} islands x {spec.population}",
-        )
-        render_islands(
-            {i: arch.island_history(i) for i in range(spec.islands)}, out / "islands.png"
-        )
-    best = arch.best()
-    pictures = []
-    if best is not None:
-        island, text, score, steps = best
-        evaluator = Evaluator(grids, spec.behaviour, spec.world)
-        pictures = run_folder.write_best(
-            out,
-            evaluator,
-            parse(text),
+    def write_folder(self, grids: list[RoomGrid]) -> ArchipelagoResult:
+        """The run folder of this archipelago (see README: Islands over Zenoh)."""
+        folder = RunFolder(self.out)
+        spec = self.spec
+        history = self.combined_history()
+        folder.write_settings(
             spec.run_settings(),
-            {"island": island, "generation": history[-1]["generation"]},
+            grids,
+            {
+                "command": "evolve",
+                "job": self.job,
+                "islands": spec.islands,
+                "migration": spec.migration.model_dump(mode="json"),
+                "job_spec": spec.model_dump(mode="json"),
+            },
         )
-    return {"best": best, "pictures": pictures, "statuses": statuses}
+        folder.write_history(history)
+        for i in range(spec.islands):
+            folder.write_history(self.island_history(i), f"islands/island-{i}")
+        lines = [json.dumps(row) + "\n" for row in self.migrations()]
+        folder.write_file("migrations.jsonl", "".join(lines))
+        for i, cp in self.checkpoints.items():
+            folder.write_checkpoint(cp.state, f"checkpoints/island-{i}.bin")
+        statuses = {
+            i: (self.status[i].state if i in self.status else "lost") for i in range(spec.islands)
+        }
+        islands = [
+            {
+                "island": i,
+                "state": statuses[i],
+                "error": self.status[i].error if i in self.status else "no final status",
+                "generations": len(self.reports[i]),
+                "exit_code": self.procs[i].returncode,
+            }
+            for i in range(spec.islands)
+        ]
+        folder.write_file(
+            "islands.json", json.dumps({"job": self.job, "islands": islands}, indent=2)
+        )
+        if history:
+            from islandgp.common.render import render_islands
+
+            folder.write_convergence(
+                history, f"{spec.behaviour}, {spec.islands} islands x {spec.population}"
+            )
+            render_islands(
+                {i: self.island_history(i) for i in range(spec.islands)},
+                self.out / "islands.png",
+            )
+        best = self.best()
+        pictures: list[Path] = []
+        if best is not None:
+            evaluator = Evaluator(grids, spec.behaviour, spec.world)
+            pictures = folder.write_best(
+                evaluator,
+                parse(best.program),
+                spec.run_settings(),
+                {"island": best.island, "generation": history[-1].generation},
+            )
+        return ArchipelagoResult(self.job, best, statuses, folder, pictures)
 
 
-def run_local(spec: JobSpec, out: Path, *, quiet: bool = False, job: str | None = None) -> dict:
-    """Run a whole job locally with a combined live view; returns the run summary."""
-    from islandgp.island.process import load_grids
+def run_local(
+    spec: JobSpec, out: str | Path, *, quiet: bool = False, job: str | None = None
+) -> ArchipelagoResult:
+    """Run a whole job as local island processes, with a combined live view (unless
+    `quiet`), and write its run folder."""
     from rich.live import Live
     from rich.table import Table
 
-    grids = load_grids(spec)
+    grids = grids_for(spec)
 
     def table(arch: Archipelago) -> Table:
         t = Table(
@@ -396,7 +398,7 @@ def run_local(spec: JobSpec, out: Path, *, quiet: bool = False, job: str | None 
             last = arch.latest(i)
             st = arch.status.get(i)
             state = st.state if st else "starting"
-            if arch.procs[i].poll() not in (None, 0) and state not in DONE:
+            if arch.procs[i].poll() not in (None, 0) and state not in ISLAND_DONE:
                 state = f"exited {arch.procs[i].returncode}"
             if last is None:
                 t.add_row(str(i), state, "-", "-", "-", "-", "-", "-")
@@ -424,6 +426,4 @@ def run_local(spec: JobSpec, out: Path, *, quiet: bool = False, job: str | None 
             live.console.print()
     finally:
         arch.close()
-    summary = write_run_folder(arch, grids)
-    summary["job"] = arch.job
-    return summary
+    return arch.write_folder(grids)

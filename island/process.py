@@ -8,46 +8,14 @@ on exit.
 from __future__ import annotations
 
 import json
-import signal
 import threading
 from pathlib import Path
 
-from islandgp.common.room import build_grid
-from islandgp.common.roomsets import resolve_rooms
-from islandgp.common.settings import JobSpec, ZenohSettings
-from islandgp.island.runner import IslandRunner
-from islandgp.wire.session import open_session
-
-
-def stop_processes(procs, timeout: float = 20.0) -> None:
-    """SIGTERM every process still running (they stop cleanly), then SIGKILL any that
-    has not exited within `timeout` seconds."""
-    import subprocess
-
-    for p in procs:
-        if p.poll() is None:
-            p.terminate()
-    for p in procs:
-        try:
-            p.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
-
-
-def load_grids(spec: JobSpec, allow_paths: bool = True):
-    grids = [build_grid(r, spec.world) for r in resolve_rooms(spec.rooms, allow_paths=allow_paths)]
-    for g in grids:
-        g.targets(spec.behaviour)
-    return grids
-
-
-def install_stop_handlers(stop: threading.Event) -> None:
-    def handler(signum, frame):
-        stop.set()
-
-    signal.signal(signal.SIGTERM, handler)
-    signal.signal(signal.SIGINT, handler)
+from islandgp.common.roomsets import grids_for
+from islandgp.common.settings import JobSpec
+from islandgp.island.processes import stop_on_signals
+from islandgp.island.runner import IslandRunner, IslandSummary
+from islandgp.wire.session import ZenohSettings, open_session
 
 
 def run_island_process(
@@ -58,10 +26,10 @@ def run_island_process(
     resume: bytes | None = None,
     out: Path | None = None,
     worker: str | None = None,
-) -> dict:
+) -> IslandSummary:
     stop = threading.Event()
-    install_stop_handlers(stop)
-    grids = load_grids(spec)
+    stop_on_signals(stop)
+    grids = grids_for(spec)
     job = job or spec.job_id()
     with open_session(zenoh) as session:
         runner = IslandRunner(
@@ -70,8 +38,9 @@ def run_island_process(
         summary = runner.run()
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        (out / f"island-{island}.history.json").write_text(json.dumps(runner.history, indent=1))
+        history = [m.model_dump(mode="json") for m in runner.history]
+        (out / f"island-{island}.history.json").write_text(json.dumps(history, indent=1))
         (out / f"island-{island}.checkpoint.bin").write_bytes(
-            runner.engine.checkpoint(summary["final_state"])
+            runner.engine.checkpoint(summary.final_state)
         )
     return summary

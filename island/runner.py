@@ -18,23 +18,27 @@ import time
 from collections import Counter
 from dataclasses import dataclass, field
 
-import msgpack
 import zenoh
+
 from islandgp.common.errors import ProgramError
-from islandgp.common.evolution import Evolution, GenerationReport, IslandState
+from islandgp.common.evolution import Evolution, IslandState
 from islandgp.common.migration import receivers, senders
-from islandgp.common.program import check_program, from_key
+from islandgp.common.program import check_program, from_key, to_text
+from islandgp.common.report import BestProgram, GenerationReport
 from islandgp.common.room import RoomGrid
 from islandgp.common.settings import JobSpec, evaluation_hash
+from islandgp.wire import keys
+from islandgp.wire.keys import island_key
 from islandgp.wire.messages import (
     CheckpointMessage,
+    ControlMessage,
     GenerationMessage,
-    IslandStatus,
     MessageError,
     MigrantBatch,
     MigrationRecord,
+    StatusMessage,
 )
-from islandgp.wire.session import key
+from islandgp.wire.status import IslandStatus
 
 MAX_BATCH_BYTES = 8 * 1024 * 1024
 MAX_PROGRAM_NODES = 100_000
@@ -53,6 +57,21 @@ def _reason(exc: MessageError) -> str:
     if "not msgpack" in text or "must be a map" in text or "must be bytes" in text:
         return "garbage"
     return "schema"
+
+
+@dataclass(frozen=True)
+class IslandSummary:
+    """How an island's run ended."""
+
+    state: IslandStatus
+    island: int
+    generation: int
+    best: BestProgram
+    final_state: IslandState = field(repr=False)
+    migrants_in: int
+    migrants_out: int
+    rejected: dict[str, int]
+    dropped: int
 
 
 @dataclass
@@ -108,7 +127,7 @@ class IslandRunner:
         self.migrants_in = 0
         self.migrants_out = 0
         self.sync_timeouts = 0
-        self.history: list[dict] = []
+        self.history: list[GenerationMessage] = []
         self.on_publish = on_publish  # called with (kind, encoded message) for each publish
 
     # --- zenoh plumbing --------------------------------------------------------------------
@@ -117,27 +136,36 @@ class IslandRunner:
         s = self.session
         block = zenoh.CongestionControl.BLOCK
         mig_cc = block if self.spec.migration.mode == "sync" else zenoh.CongestionControl.DROP
+        job, me = self.job, self.island
         self.pub_migrants = s.declare_publisher(
-            key(self.job, "migrants", self.island), congestion_control=mig_cc
+            island_key(job, keys.MIGRANTS, me), congestion_control=mig_cc
         )
         self.pub_stats = s.declare_publisher(
-            key(self.job, "stats", self.island), congestion_control=block
+            island_key(job, keys.STATS, me), congestion_control=block
         )
         self.pub_status = s.declare_publisher(
-            key(self.job, "status", self.island), congestion_control=block
+            island_key(job, keys.STATUS, me), congestion_control=block
         )
         self.pub_checkpoint = s.declare_publisher(
-            key(self.job, "checkpoints", self.island), congestion_control=block
+            island_key(job, keys.CHECKPOINTS, me), congestion_control=block
         )
         self.sub = s.declare_subscriber(
-            key(self.job, "migrants", "*"), zenoh.handlers.RingChannel(self.ring_size)
+            island_key(job, keys.MIGRANTS), zenoh.handlers.RingChannel(self.ring_size)
         )
         self.control = s.declare_subscriber(
-            f"islandgp/{self.job}/control", zenoh.handlers.RingChannel(8)
+            island_key(job, keys.CONTROL, me), zenoh.handlers.RingChannel(8)
         )
 
     def _undeclare(self) -> None:
-        for name in ("token", "sub", "pub_migrants", "pub_stats", "pub_status", "pub_checkpoint"):
+        for name in (
+            "token",
+            "sub",
+            "control",
+            "pub_migrants",
+            "pub_stats",
+            "pub_status",
+            "pub_checkpoint",
+        ):
             obj = getattr(self, name, None)
             if obj is not None:
                 try:
@@ -151,19 +179,20 @@ class IslandRunner:
             self.on_publish(kind, blob)
 
     def _cancel_requested(self) -> bool:
-        """A `{"cancel": true}` on islandgp/J/control stops the island (user cancel)."""
+        """A cancel on islandgp/J/control/<i> stops the island (user cancel)."""
         while (sample := self.control.try_recv()) is not None:
             try:
-                msg = msgpack.unpackb(sample.payload.to_bytes(), raw=False)
-            except Exception:
+                msg = ControlMessage.decode(sample.payload.to_bytes())
+            except MessageError:
+                self.inbox.rejected["control"] += 1
                 continue
-            if isinstance(msg, dict) and msg.get("cancel") is True:
+            if msg.job == self.job and msg.cancel:
                 self.stop.set()
         return self.stop.is_set()
 
     def _status(
         self,
-        state: str,
+        state: IslandStatus,
         generation: int = -1,
         error: str | None = None,
         best: IslandState | None = None,
@@ -171,14 +200,12 @@ class IslandRunner:
         extra = {}
         if best is not None:
             i = best.best_index()
-            from islandgp.common.program import to_text
-
             extra = {
                 "best_program": to_text(best.population[i]),
                 "best_score": float(best.scores[i]),
                 "best_steps": int(best.steps[i]),
             }
-        msg = IslandStatus(
+        msg = StatusMessage(
             job=self.job,
             island=self.island,
             state=state,
@@ -188,7 +215,7 @@ class IslandRunner:
             at=self.clock(),
             **extra,
         )
-        self._put("status", self.pub_status, msg.encode())
+        self._put(keys.STATUS, self.pub_status, msg.encode())
 
     def _report(
         self,
@@ -196,8 +223,8 @@ class IslandRunner:
         applied: list[MigrationRecord],
         migration_seconds: float = 0.0,
     ) -> None:
-        d = report.to_dict()
-        msg = GenerationMessage(
+        msg = GenerationMessage.of(
+            report,
             job=self.job,
             island=self.island,
             migrants_in=self.migrants_in,
@@ -209,17 +236,16 @@ class IslandRunner:
             worker=self.worker,
             sent_at=self.clock(),
             migration_seconds=migration_seconds,
-            **d,
         )
-        self.history.append(msg.model_dump())
-        self._put("stats", self.pub_stats, msg.encode())
+        self.history.append(msg)
+        self._put(keys.STATS, self.pub_stats, msg.encode())
 
     def _checkpoint(self, state: IslandState) -> None:
         blob = self.engine.checkpoint(state)
         msg = CheckpointMessage(
             job=self.job, island=self.island, generation=state.generation, state=blob
         )
-        self._put("checkpoints", self.pub_checkpoint, msg.encode())
+        self._put(keys.CHECKPOINTS, self.pub_checkpoint, msg.encode())
 
     # --- incoming batches ------------------------------------------------------------------
 
@@ -238,7 +264,7 @@ class IslandRunner:
         if batch.job != self.job:
             inbox.rejected["job"] += 1
             return
-        if str(sample.key_expr).rsplit("/", 1)[-1] != str(batch.source) or not (
+        if keys.last_part(sample.key_expr) != str(batch.source) or not (
             0 <= batch.source < self.spec.islands
         ):
             inbox.rejected["source"] += 1
@@ -363,10 +389,10 @@ class IslandRunner:
         """Start when every island has been present (or after start_timeout), so that
         early batches are not published to nobody. An island that came and already
         finished counts as present: the liveliness subscriber keeps what it saw."""
-        want = {key(self.job, "islands", i) for i in range(self.spec.islands)}
+        want = {island_key(self.job, keys.PRESENCE, i) for i in range(self.spec.islands)}
         seen: set[str] = set()
         sub = self.session.liveliness().declare_subscriber(
-            key(self.job, "islands", "*"), zenoh.handlers.RingChannel(1024), history=True
+            island_key(self.job, keys.PRESENCE), zenoh.handlers.RingChannel(1024), history=True
         )
         try:
             deadline = time.monotonic() + self.spec.migration.start_timeout
@@ -380,11 +406,11 @@ class IslandRunner:
         finally:
             sub.undeclare()
 
-    def run(self) -> dict:
+    def run(self) -> IslandSummary:
         self._declare()
         state = None
         try:
-            self._status("starting")
+            self._status(IslandStatus.STARTING)
             if self.resume is not None:
                 state = self.engine.restore(self.resume)
                 if state.island != self.island:
@@ -394,11 +420,11 @@ class IslandRunner:
                 state, report = self.engine.init(self.spec.seed, self.island)
             # present from here on: initialised (or restored) and about to evolve
             self.token = self.session.liveliness().declare_token(
-                key(self.job, "islands", self.island)
+                island_key(self.job, keys.PRESENCE, self.island)
             )
             if self.spec.islands > 1:
                 self._wait_for_peers()
-            self._status("running", state.generation)
+            self._status(IslandStatus.RUNNING, state.generation)
             if report is not None:
                 self._report(report, [])
                 if (
@@ -409,8 +435,8 @@ class IslandRunner:
             interval = self.spec.migration.interval
             while state.generation < self.spec.generations:
                 if self._cancel_requested():
-                    self._status("cancelled", state.generation, best=state)
-                    return self._summary("cancelled", state)
+                    self._status(IslandStatus.CANCELLED, state.generation, best=state)
+                    return self._summary(IslandStatus.CANCELLED, state)
                 state, report = self.engine.step(state)
                 applied: list[MigrationRecord] = []
                 t0 = time.perf_counter()
@@ -421,12 +447,12 @@ class IslandRunner:
                 if g % self.spec.checkpoint_every == 0 or g == self.spec.generations:
                     self._checkpoint(state)
             self._drain()
-            self._status("finished", state.generation, best=state)
-            return self._summary("finished", state)
+            self._status(IslandStatus.FINISHED, state.generation, best=state)
+            return self._summary(IslandStatus.FINISHED, state)
         except BaseException as exc:
             try:
                 self._status(
-                    "failed",
+                    IslandStatus.FAILED,
                     state.generation if state else -1,
                     error=f"{type(exc).__name__}: {exc}",
                 )
@@ -436,18 +462,22 @@ class IslandRunner:
         finally:
             self._undeclare()
 
-    def _summary(self, how: str, state: IslandState) -> dict:
+    def _summary(self, how: IslandStatus, state: IslandState) -> IslandSummary:
         i = state.best_index()
-        return {
-            "state": how,
-            "island": self.island,
-            "generation": state.generation,
-            "best": state.population[i],
-            "best_score": float(state.scores[i]),
-            "best_steps": int(state.steps[i]),
-            "final_state": state,
-            "migrants_in": self.migrants_in,
-            "migrants_out": self.migrants_out,
-            "rejected": dict(self.inbox.rejected),
-            "dropped": self.inbox.dropped,
-        }
+        return IslandSummary(
+            state=how,
+            island=self.island,
+            generation=state.generation,
+            best=BestProgram(
+                program=to_text(state.population[i]),
+                score=float(state.scores[i]),
+                steps=int(state.steps[i]),
+                island=self.island,
+                generation=state.generation,
+            ),
+            final_state=state,
+            migrants_in=self.migrants_in,
+            migrants_out=self.migrants_out,
+            rejected=dict(self.inbox.rejected),
+            dropped=self.inbox.dropped,
+        )

@@ -14,6 +14,7 @@ after its current generation and exits.
 
 from __future__ import annotations
 
+import logging
 import os
 import queue
 import signal
@@ -22,21 +23,48 @@ import threading
 import time
 import uuid
 from collections import OrderedDict
+from dataclasses import dataclass, field
 
-import msgpack
 import zenoh
-from islandgp.common.errors import IslandGPError
-from islandgp.common.settings import JobSpec, ZenohSettings
-from islandgp.island.process import load_grids
-from islandgp.island.runner import IslandRunner
-from islandgp.wire.messages import Assignment, MessageError
-from islandgp.wire.session import open_session
 
-KEEP_HISTORIES = 32
+from islandgp.common.errors import IslandGPError
+from islandgp.common.roomsets import grids_for
+from islandgp.common.settings import JobSpec
+from islandgp.island.runner import IslandRunner
+from islandgp.wire import keys
+from islandgp.wire.keys import island_key, worker_assign_key, worker_key, worker_state_key
+from islandgp.wire.messages import (
+    Assignment,
+    GenerationMessage,
+    HistoryMessage,
+    MessageError,
+    WorkerStateMessage,
+)
+from islandgp.wire.session import ZenohSettings, open_session
+from islandgp.wire.status import WorkerState
+
+log = logging.getLogger(__name__)
+
+KEEP_HISTORIES = 32  # islands whose history a worker keeps for backfills
+ACCEPTED = b"accepted"
 
 
 def worker_id() -> str:
     return f"w-{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:6]}"
+
+
+@dataclass
+class IslandHistory:
+    """What this worker published for one island, as the encoded messages."""
+
+    reports: dict[int, bytes] = field(default_factory=dict)
+    status: bytes | None = None
+    checkpoint: bytes | None = None
+
+    def message(self) -> HistoryMessage:
+        return HistoryMessage(
+            reports=list(self.reports.values()), status=self.status, checkpoint=self.checkpoint
+        )
 
 
 class Worker:
@@ -52,7 +80,7 @@ class Worker:
         self.island_stop = threading.Event()
         self.assignments: queue.Queue[Assignment] = queue.Queue(maxsize=1)
         self.busy = threading.Event()
-        self.histories: OrderedDict[tuple[str, int], dict] = OrderedDict()
+        self.histories: OrderedDict[tuple[str, int], IslandHistory] = OrderedDict()
         self.lock = threading.Lock()
         self.max_islands = max_islands
         self.done = 0
@@ -79,95 +107,84 @@ class Worker:
                 query.reply_err(b"busy")
                 return
             self.busy.set()
-            query.reply(str(query.key_expr), b"accepted")
+            query.reply(str(query.key_expr), ACCEPTED)
 
     def _on_history(self, query) -> None:
         with query:
             with self.lock:
-                items = list(self.histories.items())
-            for (job, island), h in items:
-                k = f"islandgp/{job}/history/{island}"
+                items = [(k, h.message().encode()) for k, h in self.histories.items()]
+            for (job, island), blob in items:
+                k = island_key(job, keys.HISTORY, island)
                 if zenoh.KeyExpr(k).intersects(query.key_expr):
-                    blob = msgpack.packb(
-                        {
-                            "reports": list(h["reports"].values()),
-                            "status": h.get("status"),
-                            "checkpoint": h.get("checkpoint"),
-                        },
-                        use_bin_type=True,
-                    )
                     query.reply(k, blob)
 
     def _record(self, job: str, island: int):
         with self.lock:
-            self.histories[(job, island)] = h = {"reports": {}, "status": None, "checkpoint": None}
+            self.histories[(job, island)] = h = IslandHistory()
             while len(self.histories) > KEEP_HISTORIES:
                 self.histories.popitem(last=False)
 
         def on_publish(kind: str, blob: bytes) -> None:
             with self.lock:
-                if kind == "stats":
-                    gen = msgpack.unpackb(blob, raw=False)["generation"]
-                    h["reports"][gen] = blob
-                elif kind == "status":
-                    h["status"] = blob
+                if kind == keys.STATS:
+                    h.reports[GenerationMessage.decode(blob).generation] = blob
+                elif kind == keys.STATUS:
+                    h.status = blob
                 else:
-                    h["checkpoint"] = blob
+                    h.checkpoint = blob
 
         return on_publish
 
     # --- the loop --------------------------------------------------------------------------
 
-    def _state(self, pub, state: str, a: Assignment | None = None) -> None:
-        pub.put(
-            msgpack.packb(
-                {
-                    "v": 1,
-                    "type": "worker-state",
-                    "worker": self.id,
-                    "state": state,
-                    "job": a.job if a else None,
-                    "island": a.island if a else None,
-                    "at": time.time(),
-                }
-            )
+    def _state(self, pub, state: WorkerState, a: Assignment | None = None) -> None:
+        msg = WorkerStateMessage(
+            worker=self.id,
+            state=state,
+            job=a.job if a else None,
+            island=a.island if a else None,
+            at=time.time(),
         )
+        pub.put(msg.encode())
 
-    def run(self, log=print) -> int:
+    def run(self) -> int:
         with open_session(self.settings) as session:
-            token = session.liveliness().declare_token(f"islandgp/workers/{self.id}")
+            token = session.liveliness().declare_token(worker_key(self.id))
             state_pub = session.declare_publisher(
-                f"islandgp/workers/{self.id}/state",
-                congestion_control=zenoh.CongestionControl.BLOCK,
+                worker_state_key(self.id), congestion_control=zenoh.CongestionControl.BLOCK
             )
             assign_q = session.declare_queryable(
-                f"islandgp/workers/{self.id}/assign", self._on_assign, complete=True
+                worker_assign_key(self.id), self._on_assign, complete=True
             )
-            history_q = session.declare_queryable("islandgp/*/history/*", self._on_history)
+            history_q = session.declare_queryable(
+                island_key(keys.ANY, keys.HISTORY), self._on_history
+            )
             try:
-                log(f"worker {self.id} ready")
-                self._state(state_pub, "idle")
+                log.info("worker %s ready", self.id)
+                self._state(state_pub, WorkerState.IDLE)
                 while not self.stop.is_set():
                     try:
                         a = self.assignments.get(timeout=0.2)
                     except queue.Empty:
                         continue
-                    self._state(state_pub, "busy", a)
-                    log(
-                        f"worker {self.id}: job {a.job} island {a.island}"
-                        + (" (resuming)" if a.checkpoint else "")
+                    self._state(state_pub, WorkerState.BUSY, a)
+                    log.info(
+                        "job %s island %d: assigned%s",
+                        a.job,
+                        a.island,
+                        " (resuming)" if a.checkpoint else "",
                     )
                     try:
                         self._run_island(session, a)
                     except IslandGPError as exc:
-                        log(f"worker {self.id}: island failed: {exc}")
+                        log.error("job %s island %d failed: %s", a.job, a.island, exc)
                     except Exception as exc:  # reported as the island's failed status
-                        log(f"worker {self.id}: island failed: {type(exc).__name__}: {exc}")
+                        log.exception("job %s island %d failed: %s", a.job, a.island, exc)
                     self.done += 1
                     self.busy.clear()
                     if self.stop.is_set():
                         break
-                    self._state(state_pub, "idle")
+                    self._state(state_pub, WorkerState.IDLE)
                     if self.max_islands is not None and self.done >= self.max_islands:
                         break
             finally:
@@ -180,7 +197,7 @@ class Worker:
 
     def _run_island(self, session, a: Assignment) -> None:
         spec = JobSpec.model_validate_json(a.spec)
-        grids = load_grids(spec, allow_paths=False)
+        grids = grids_for(spec, allow_paths=False)
         runner = IslandRunner(
             spec,
             a.island,
@@ -194,9 +211,12 @@ class Worker:
         )
         self.island_stop.clear()
         summary = runner.run()
-        print(
-            f"worker {self.id}: job {a.job} island {a.island} {summary['state']} at "
-            f"generation {summary['generation']}"
+        log.info(
+            "job %s island %d: %s at generation %d",
+            a.job,
+            a.island,
+            summary.state,
+            summary.generation,
         )
 
 

@@ -50,6 +50,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
 from islandgp.common.errors import RoomError
 from islandgp.common.room import build_grid, parse_room
 from islandgp.common.settings import WorldSettings

@@ -12,8 +12,8 @@ import time
 from pathlib import Path
 
 import httpx
-from islandgp.island.archipelago import free_ports
-from islandgp.island.process import stop_processes
+
+from islandgp.island.processes import free_ports, stop_processes
 
 ISLANDGP = shutil.which("islandgp", path=str(Path(sys.executable).parent))
 TOKEN = "test-token-0123456789"

@@ -6,6 +6,7 @@ Lets the hand-worked spec cases of test_oracle_spec.py run unchanged against the
 from __future__ import annotations
 
 import numpy as np
+
 from islandgp.common.evaluator import Evaluator
 from islandgp.common.program import parse
 from islandgp.common.room import build_grid, parse_room

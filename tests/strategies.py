@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 from hypothesis import strategies as st
+
 from islandgp.common.program import FUNCTION_SETS, MOTORS, NAMES, TERMINALS
 
 FUNCTION_SET_NAMES = sorted(FUNCTION_SETS)

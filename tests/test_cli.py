@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
+
 from islandgp.common.roomsets import read_set
 
 ISLANDGP = shutil.which("islandgp", path=str(Path(sys.executable).parent))
@@ -135,6 +136,7 @@ def test_eval_json_lines_in_input_order(tmp_path):
 def test_eval_agrees_with_the_oracle():
     """The command's figures equal the plain-Python oracle's for a program on a room."""
     import oracle
+
     from islandgp.common.roomsets import rooms_dir
 
     text = "(IFLTE S00 S03 (PROGN2 MF TL) (IMEM2 MF TR MF))"

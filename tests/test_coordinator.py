@@ -10,6 +10,7 @@ import time
 import httpx
 import pytest
 from cluster import TOKEN, Cluster, small_job
+from httpx_sse import connect_sse
 
 EXAMPLE = {
     "name": "demo",
@@ -35,24 +36,22 @@ def api(tmp_path_factory):
 
 
 def sse_events(cluster: Cluster, job: str, last_id: str | None = None, limit: int = 10_000):
+    """The job's events as {"id", "event", "data"} dicts, read with a kept SSE client
+    (keep-alive comments are not events)."""
     headers = {"Last-Event-ID": last_id} if last_id else {}
     out = []
-    with httpx.stream(
-        "GET", f"{cluster.url}/api/v1/jobs/{job}/events", headers=headers, timeout=120
-    ) as r:
-        assert r.status_code == 200
-        assert r.headers["content-type"].startswith("text/event-stream")
-        ev = {}
-        for line in r.iter_lines():
-            if not line:
-                if ev:
-                    out.append(ev)
-                    ev = {}
-                    if len(out) >= limit:
-                        break
-                continue
-            field, _, value = line.partition(":")
-            ev[field] = value.strip()
+    with (
+        httpx.Client(timeout=120) as client,
+        connect_sse(
+            client, "GET", f"{cluster.url}/api/v1/jobs/{job}/events", headers=headers
+        ) as source,
+    ):
+        assert source.response.status_code == 200
+        assert source.response.headers["content-type"].startswith("text/event-stream")
+        for sse in source.iter_sse():
+            out.append({"id": sse.id, "event": sse.event, "data": sse.data})
+            if len(out) >= limit:
+                break
     return out
 
 

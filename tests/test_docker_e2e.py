@@ -19,7 +19,8 @@ from pathlib import Path
 
 import httpx
 import pytest
-from islandgp.island.archipelago import free_ports
+
+from islandgp.island.processes import free_ports
 
 ROOT = Path(__file__).resolve().parent.parent
 pytestmark = pytest.mark.docker

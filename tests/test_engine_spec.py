@@ -63,13 +63,14 @@ def test_engine_sensor_readings_in_square_room():
     direction 0, 3, 6, 9: 2.75, 2.25, 1.25, 1.75; diagonals 2.75/c, 2.25/c, 1.25/c; and
     the IMEM1 cell of direction 6 is (0, 3), just short of the wall x = 0."""
     import numpy as np
-    from islandgp.common.evaluator import _PackedRooms, _sense
+
+    from islandgp.common.evaluator import _sense, pack_rooms
     from islandgp.common.geometry import C
     from islandgp.common.room import build_grid, parse_room
     from islandgp.common.settings import WorldSettings
 
     grid = build_grid(parse_room(spec.square()))
-    packed = _PackedRooms([grid], "wall", WorldSettings())
+    packed = pack_rooms([grid], "wall", WorldSettings())
     dist = np.empty(12)
     hit = np.zeros(12, dtype=np.bool_)
     mark = np.empty(12, dtype=np.int64)
@@ -78,7 +79,6 @@ def test_engine_sensor_readings_in_square_room():
         1.75,
         packed.walls,
         packed.dens,
-        packed.wbox,
         dist,
         hit,
         mark,

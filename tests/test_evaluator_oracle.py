@@ -16,6 +16,7 @@ from multiprocessing import get_context
 import numpy as np
 import oracle
 import pytest
+
 from islandgp.common import operators
 from islandgp.common.evaluator import Evaluator
 from islandgp.common.evolution import Evolution

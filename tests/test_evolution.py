@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from islandgp.common.codec import MessageError
 from islandgp.common.evolution import Evolution
 from islandgp.common.program import to_text
@@ -33,7 +34,7 @@ def run(engine: Evolution, generations: int):
 
 
 def strip_time(reports, drop=("seconds",)):
-    return [{k: v for k, v in r.to_dict().items() if k not in drop} for r in reports]
+    return [{k: v for k, v in r.model_dump().items() if k not in drop} for r in reports]
 
 
 def test_report_fields(grids):

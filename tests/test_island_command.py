@@ -10,10 +10,10 @@ import subprocess
 import sys
 from pathlib import Path
 
-from islandgp.common.settings import ZenohSettings
-from islandgp.island.archipelago import free_ports
+from islandgp.island.processes import free_ports
+from islandgp.wire.keys import key
 from islandgp.wire.messages import CheckpointMessage, GenerationMessage
-from islandgp.wire.session import key, open_session
+from islandgp.wire.session import ZenohSettings, open_session
 
 ISLANDGP = shutil.which("islandgp", path=str(Path(sys.executable).parent))
 

@@ -10,10 +10,13 @@ import time
 import msgpack
 import numpy as np
 import zenoh
+
 from islandgp.common.program import parse
-from islandgp.common.settings import JobSpec, ZenohSettings
-from islandgp.island.archipelago import Archipelago, free_ports
-from islandgp.wire.session import key, open_session
+from islandgp.common.settings import JobSpec
+from islandgp.island.archipelago import Archipelago
+from islandgp.island.processes import free_ports
+from islandgp.wire.keys import key
+from islandgp.wire.session import ZenohSettings, open_session
 
 ROOMS = "rect-01,doors-04"
 
@@ -153,7 +156,7 @@ def test_killed_island_does_not_stop_the_others(tmp_path):
         assert sorted(arch.reports[i]) == list(range(31))
     assert arch.procs[1].returncode == -signal.SIGKILL
     best = arch.best()
-    assert best is not None and best[0] in (0, 1, 2)
+    assert best is not None and best.island in (0, 1, 2)
 
 
 def test_liveliness_token_vanishes_soon_after_sigkill(tmp_path):

@@ -14,18 +14,20 @@ import time
 
 import numpy as np
 import pytest
+
 from islandgp.common.evolution import Evolution
-from islandgp.common.migration import REPLACEMENTS, SELECTIONS, TOPOLOGIES, senders
+from islandgp.common.migration import replacements, selections, senders, topologies
 from islandgp.common.program import parse, to_text
-from islandgp.common.settings import JobSpec, ZenohSettings
-from islandgp.island.process import load_grids
-from islandgp.island.runner import IslandRunner, settings_hash
+from islandgp.common.roomsets import grids_for
+from islandgp.common.settings import JobSpec
+from islandgp.island.runner import IslandRunner, IslandSummary, settings_hash
+from islandgp.wire.keys import key
 from islandgp.wire.messages import MigrantBatch
-from islandgp.wire.session import key, open_session
+from islandgp.wire.session import ZenohSettings, open_session
 
 COMBOS = list(
     itertools.product(
-        sorted(TOPOLOGIES), sorted(SELECTIONS), sorted(REPLACEMENTS), ("async", "sync")
+        topologies.names(), selections.names(), replacements.names(), ("async", "sync")
     )
 )
 
@@ -38,7 +40,7 @@ def session():
 
 @pytest.fixture(scope="module")
 def grids():
-    return load_grids(JobSpec(rooms="rect-01"))
+    return grids_for(JobSpec(rooms="rect-01"))
 
 
 def run_threads(spec: JobSpec, session, grids, job: str) -> list[IslandRunner]:
@@ -58,15 +60,16 @@ def run_threads(spec: JobSpec, session, grids, job: str) -> list[IslandRunner]:
         t.join(timeout=120)
     for r in runners:
         res = results.get(r.island)
-        assert isinstance(res, dict) and res["state"] == "finished", res
+        assert isinstance(res, IslandSummary) and res.state == "finished", res
         r.summary = res
     return runners
 
 
 def test_every_combination_keeps_its_invariants(session, grids):
-    """54 combinations: sizes stay, stored scores are true scores, and the migration log
-    only holds batches from accepted senders, at migration points, of the right size."""
-    assert len(COMBOS) == 3 * 3 * 3 * 2
+    """Every combination (54 built in, more with plugins): sizes stay, stored scores are
+    true scores, and the migration log only holds batches from accepted senders, at
+    migration points, of the right size."""
+    assert len(COMBOS) >= 3 * 3 * 3 * 2
     applied_async = 0
     for topology, selection, replacement, mode in COMBOS:
         spec = JobSpec(
@@ -91,7 +94,7 @@ def test_every_combination_keeps_its_invariants(session, grids):
         applied_async += mode == "async" and any(r.migrants_in for r in runners)
         k = spec.migration.emigrant_count(spec.population)
         for r in runners:
-            state = r.summary["final_state"]
+            state = r.summary.final_state
             assert len(state.population) == spec.population, job
             assert state.generation == spec.generations
             scores, steps, _ = Evolution(spec.run_settings(), grids).evaluator.fitness(
@@ -100,7 +103,7 @@ def test_every_combination_keeps_its_invariants(session, grids):
             assert np.array_equal(scores, state.scores), job
             assert np.array_equal(steps, state.steps), job
             accepted = senders(topology, r.island, 3, 1, spec.seed)
-            recs = [a for h in r.history for a in h["applied"]]
+            recs = [a.model_dump() for h in r.history for a in h.applied]
             for rec in recs:
                 assert rec["destination"] == r.island
                 assert rec["source"] in accepted, (job, rec)
@@ -114,7 +117,7 @@ def test_every_combination_keeps_its_invariants(session, grids):
                     )
                     assert got == sorted(accepted), (job, point, got)
                     assert all(rec["generation"] == rec["applied_generation"] for rec in recs)
-            assert r.summary["rejected"] == {}, job
+            assert r.summary.rejected == {}, job
             assert sum(rec["count"] for rec in recs) == r.migrants_in
     assert applied_async >= 5, "async runs should usually see some migrants"
 
@@ -161,7 +164,7 @@ def test_scores_from_another_world_are_not_trusted(session, grids):
         t.start()
         runner = IslandRunner(spec, 0, session, job, grids)
         out = {}
-        island0 = threading.Thread(target=lambda r=runner, o=out: o.update(r.run()))
+        island0 = threading.Thread(target=lambda r=runner, o=out: o.update(summary=r.run()))
         try:
             island0.start()
             time.sleep(0.3)  # island 0 is subscribed and waits for island 1 to be present
@@ -172,8 +175,7 @@ def test_scores_from_another_world_are_not_trusted(session, grids):
             stop.set()
             t.join()
             pub.undeclare()
-        summary = out
-        state = summary["final_state"]
+        state = out["summary"].final_state
         idx = [i for i, p in enumerate(state.population) if to_text(p) == texts[name]]
         assert idx, f"{name}: the immigrant is not in the population"
         found[name] = float(state.scores[idx[0]])

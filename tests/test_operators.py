@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from strategies import function_sets, rng_from, seeds
+
 from islandgp.common import operators
 from islandgp.common.program import (
     ARITY,
@@ -16,7 +18,6 @@ from islandgp.common.program import (
     tree_depth,
 )
 from islandgp.common.settings import GPSettings
-from strategies import function_sets, rng_from, seeds
 
 
 def assert_valid(code, gp: GPSettings):

@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from hypothesis import given, settings
+from strategies import function_sets, program_texts
+
 from islandgp.common.errors import ProgramError
 from islandgp.common.program import (
     FUNCTION_SETS,
@@ -18,7 +20,6 @@ from islandgp.common.program import (
     to_text,
     tree_depth,
 )
-from strategies import function_sets, program_texts
 
 
 @given(program_texts(max_depth=6))

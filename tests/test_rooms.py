@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+
 from islandgp.common.errors import RoomError, RoomSetError
 from islandgp.common.room import build_grid, load_room, parse_room
 from islandgp.common.roomsets import expand, read_set, resolve_rooms, room_names, rooms_dir
@@ -91,15 +92,15 @@ def test_room_without_targets_is_refused(monkeypatch):
     """A room with no targets for the behaviour asked for is an error naming the room."""
     from islandgp.common import behaviours
 
-    monkeypatch.setitem(
-        behaviours._REGISTRY,
-        "nothing",
-        behaviours.Behaviour("nothing", lambda g: g.reachable & False, "none"),
+    behaviours.behaviours.register(
+        "nothing", behaviours.Behaviour("nothing", lambda g: g.reachable & False, "none")
     )
-    monkeypatch.setitem(behaviours._ALIASES, "nothing", "nothing")
-    grid = build_grid(parse_room(room(), "r.json"))
-    with pytest.raises(RoomError, match="r.json: no targets for behaviour 'nothing'"):
-        grid.targets("nothing")
+    try:
+        grid = build_grid(parse_room(room(), "r.json"))
+        with pytest.raises(RoomError, match="r.json: no targets for behaviour 'nothing'"):
+            grid.targets("nothing")
+    finally:
+        behaviours.behaviours.unregister("nothing")
 
 
 def test_a_new_behaviour_is_one_function_and_a_registry_entry(monkeypatch):
@@ -108,18 +109,18 @@ def test_a_new_behaviour_is_one_function_and_a_registry_entry(monkeypatch):
     from islandgp.common.evaluator import Evaluator
     from islandgp.common.program import parse
 
-    monkeypatch.setattr(behaviours, "_REGISTRY", dict(behaviours._REGISTRY))
-    monkeypatch.setattr(behaviours, "_ALIASES", dict(behaviours._ALIASES))
-
     @behaviours.register("east-goal")
     def east_goal(grid):
         """Cells in the eastmost metre."""
         return grid.centre_x > grid.centre_x.max() - 1.0
 
-    grid = build_grid(parse_room(room()))
-    assert int(grid.targets("east-goal").sum()) == 16
-    res = Evaluator([grid], "east-goal").evaluate([parse("MF")])
-    assert res.targets.tolist() == [16] and 0 < res.visited[0, 0] < 16
+    try:
+        grid = build_grid(parse_room(room()))
+        assert int(grid.targets("east-goal").sum()) == 16
+        res = Evaluator([grid], "east-goal").evaluate([parse("MF")])
+        assert res.targets.tolist() == [16] and 0 < res.visited[0, 0] < 16
+    finally:
+        behaviours.behaviours.unregister("east-goal")
 
 
 def test_square_room_grid_and_targets():

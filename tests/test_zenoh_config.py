@@ -8,10 +8,11 @@ import time
 
 import pytest
 import zenoh
+
 from islandgp.common.errors import SettingsError
-from islandgp.common.settings import ZenohSettings, parse_settings
-from islandgp.island.archipelago import free_ports
-from islandgp.wire.session import make_config, open_session
+from islandgp.common.settings import parse_settings
+from islandgp.island.processes import free_ports
+from islandgp.wire.session import ZenohError, ZenohSettings, make_config, open_session
 
 
 def round_trip(server: ZenohSettings, client: ZenohSettings) -> bytes:
@@ -48,7 +49,7 @@ def test_user_password_authentication(tmp_path):
     bad = ZenohSettings(
         mode="client", connect=[ep], user="island", password="wrong", connect_timeout_ms=500
     )
-    with open_session(router), pytest.raises(zenoh.ZError):
+    with open_session(router), pytest.raises(ZenohError, match=ep):
         with open_session(bad):
             pass
 
@@ -122,7 +123,7 @@ def test_tls_between_router_and_client(tmp_path):
     client = ZenohSettings(mode="client", connect=[f"tls/localhost:{port}"], tls_root_ca=str(ca))
     assert round_trip(router, client) == b"hello"
     plain = ZenohSettings(mode="client", connect=[f"tcp/127.0.0.1:{port}"], connect_timeout_ms=500)
-    with open_session(router), pytest.raises(zenoh.ZError):
+    with open_session(router), pytest.raises(ZenohError, match=f"tcp/127.0.0.1:{port}"):
         with open_session(plain):
             pass
 

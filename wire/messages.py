@@ -7,36 +7,58 @@ checked by `islandgp.common.program.check_program` before anything uses them.
 
 from __future__ import annotations
 
-from typing import ClassVar, Literal
+from typing import Any, ClassVar, Self
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from islandgp.common.codec import MAX_MESSAGE_BYTES, MessageError, decode, encode
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from islandgp.common.report import GenerationReport
+from islandgp.wire.status import ISLAND_REPORTED, IslandStatus, WorkerState
 
-__all__ = ["MessageError"]
+__all__ = [
+    "Assignment",
+    "CheckpointMessage",
+    "ControlMessage",
+    "GenerationMessage",
+    "HistoryMessage",
+    "MessageError",
+    "MigrantBatch",
+    "MigrationRecord",
+    "StatusMessage",
+    "WorkerStateMessage",
+]
 
 
 # --- island-model messages ------------------------------------------------------------------
 
 
-class Message(BaseModel):
-    """Base of wire messages: strict types, no unknown fields, immutable."""
+STRICT = ConfigDict(frozen=True, extra="forbid", strict=True)
 
-    model_config = ConfigDict(frozen=True, extra="forbid", strict=True)
+
+class Wire:
+    """What makes a model a wire message: its `TYPE` and msgpack encode / decode."""
+
     TYPE: ClassVar[str] = ""
 
     def encode(self) -> bytes:
-        return encode(self.TYPE, self.model_dump())
+        return encode(self.TYPE, self.model_dump(mode="python"))  # type: ignore[attr-defined]
 
     @classmethod
-    def decode(cls, blob: bytes, max_bytes: int = MAX_MESSAGE_BYTES):
+    def decode(cls, blob: bytes, max_bytes: int = MAX_MESSAGE_BYTES) -> Self:
         msg = decode(blob, cls.TYPE, max_bytes)
         body = {k: v for k, v in msg.items() if k not in ("v", "type")}
         try:
-            return cls.model_validate(body)
+            return cls.model_validate(body)  # type: ignore[attr-defined,no-any-return]
         except ValidationError as exc:
             first = exc.errors()[0]
             loc = ".".join(str(p) for p in first["loc"]) or cls.TYPE
             raise MessageError(f"{cls.TYPE}: {loc}: {first['msg']}") from None
+
+
+class Message(Wire, BaseModel):
+    """Base of wire messages: strict types, no unknown fields, immutable."""
+
+    model_config = STRICT
 
 
 class MigrantBatch(Message):
@@ -66,23 +88,14 @@ class MigrationRecord(Message):
     applied_generation: int
 
 
-class GenerationMessage(Message):
-    """One island's generation report, with its migration counters."""
+class GenerationMessage(Wire, GenerationReport):
+    """One island's generation report (the engine's record), with who sent it and the
+    island's migration counters."""
 
+    model_config = STRICT
     TYPE: ClassVar[str] = "generation"
     job: str
     island: int
-    generation: int
-    best_score: float
-    mean_score: float
-    median_score: float
-    best_steps: int
-    mean_size: float
-    max_size: int
-    distinct: int
-    evaluations: int
-    seconds: float
-    best_program: str
     migrants_in: int = 0
     migrants_out: int = 0
     batches_in: int = 0
@@ -93,14 +106,22 @@ class GenerationMessage(Message):
     sent_at: float = 0.0
     migration_seconds: float = 0.0
 
+    @classmethod
+    def of(cls, report: GenerationReport, **fields: Any) -> GenerationMessage:
+        return cls(**report.model_dump(), **fields)
 
-class IslandStatus(Message):
-    """An island's state, published on every change."""
+    def report(self) -> GenerationReport:
+        """The engine's record inside this message."""
+        return GenerationReport(**{k: getattr(self, k) for k in GenerationReport.model_fields})
+
+
+class StatusMessage(Message):
+    """An island's status, published on every change."""
 
     TYPE: ClassVar[str] = "status"
     job: str
     island: int
-    state: Literal["starting", "running", "finished", "failed", "cancelled"]
+    state: IslandStatus = Field(strict=False)
     generation: int = -1
     error: str | None = None
     best_program: str | None = None
@@ -108,6 +129,13 @@ class IslandStatus(Message):
     best_steps: int | None = None
     worker: str | None = None
     at: float = 0.0
+
+    @field_validator("state")
+    @classmethod
+    def _island_says(cls, value: IslandStatus) -> IslandStatus:
+        if value not in ISLAND_REPORTED:
+            raise ValueError(f"an island does not report {value.value!r}")
+        return value
 
 
 class CheckpointMessage(Message):
@@ -129,3 +157,32 @@ class Assignment(Message):
     spec: str  # the JobSpec as JSON
     worker: str
     checkpoint: bytes | None = None
+
+
+class WorkerStateMessage(Message):
+    """A worker's state, published on every change."""
+
+    TYPE: ClassVar[str] = "worker-state"
+    worker: str
+    state: WorkerState = Field(strict=False)
+    job: str | None = None
+    island: int | None = None
+    at: float = 0.0
+
+
+class HistoryMessage(Message):
+    """A worker's answer to a history query: what it kept of one island, as the
+    encoded messages it published (reports, the last status, the last checkpoint)."""
+
+    TYPE: ClassVar[str] = "history"
+    reports: list[bytes] = Field(default_factory=list)
+    status: bytes | None = None
+    checkpoint: bytes | None = None
+
+
+class ControlMessage(Message):
+    """The coordinator's order to the islands of a job."""
+
+    TYPE: ClassVar[str] = "control"
+    job: str
+    cancel: bool = True

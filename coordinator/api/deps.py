@@ -7,6 +7,7 @@ from typing import Annotated
 
 from fastapi import Depends, HTTPException, Request, status
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+
 from islandgp.coordinator.service import Coordinator
 
 bearer = HTTPBearer(auto_error=False)

@@ -21,8 +21,8 @@ def summary(values: Sequence[float]) -> dict:
 
 def mann_whitney(a: Sequence[float], b: Sequence[float]) -> dict:
     """Two-sided Mann-Whitney U test; p = 1 when both samples are constant and equal."""
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    if np.all(a == a[0]) and np.all(b == a[0]):
-        return {"u": float(a.size * b.size / 2), "p": 1.0}
-    res = mannwhitneyu(a, b, alternative="two-sided")
+    x, y = np.asarray(a, float), np.asarray(b, float)
+    if np.all(x == x[0]) and np.all(y == x[0]):
+        return {"u": float(x.size * y.size / 2), "p": 1.0}
+    res = mannwhitneyu(x, y, alternative="two-sided")
     return {"u": float(res.statistic), "p": float(res.pvalue)}

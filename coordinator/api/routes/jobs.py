@@ -4,22 +4,23 @@ from __future__ import annotations
 
 import asyncio
 import json
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, Header, HTTPException, Query, Response, status
 from fastapi.sse import EventSourceResponse, ServerSentEvent
+
 from islandgp.common.errors import IslandGPError
+from islandgp.common.roomsets import grids_for
 from islandgp.common.settings import JobSpec
 from islandgp.coordinator.api.deps import CoordinatorDep, require_reader, require_writer
 from islandgp.coordinator.results import best_path, best_render, best_so_far, job_best
 from islandgp.coordinator.schemas import JobCreate, JobPublic, JobsPublic, Message
 from islandgp.coordinator.service import new_job_id
-from islandgp.island.process import load_grids
+from islandgp.wire.status import JOB_TERMINAL, JobStatus
 
 router = APIRouter(prefix="/api/v1/jobs", tags=["jobs"])
-TERMINAL = ("finished", "failed", "cancelled")
-JobStatus = Literal["queued", "running", "finished", "failed", "cancelled"]
-NOT_FOUND = {404: {"model": Message, "description": "no such job"}}
+TERMINAL = JOB_TERMINAL
+NOT_FOUND: dict[int | str, dict[str, Any]] = {404: {"model": Message, "description": "no such job"}}
 
 
 def _job_or_404(coordinator, job_id: str):
@@ -83,13 +84,13 @@ def submit_job(spec: JobCreate, coordinator: CoordinatorDep) -> JobPublic:
                 ],
             )
     try:
-        load_grids(JobSpec(**spec.model_dump()), allow_paths=False)
+        grids_for(JobSpec(**spec.model_dump()), allow_paths=False)
     except IslandGPError as exc:
         raise HTTPException(
             status.HTTP_422_UNPROCESSABLE_CONTENT,
             [{"loc": ["body", "rooms"], "type": "rooms", "msg": str(exc)}],
         ) from None
-    if coordinator.store.count_jobs("queued") >= limits.max_queued_jobs:
+    if coordinator.store.count_jobs(JobStatus.QUEUED) >= limits.max_queued_jobs:
         raise HTTPException(
             status.HTTP_429_TOO_MANY_REQUESTS,
             f"{limits.max_queued_jobs} jobs are already queued; try later",

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, Depends, Response
-from islandgp.coordinator.api.deps import CoordinatorDep, require_reader
-from islandgp.coordinator.schemas import Health, WorkerPublic, WorkersPublic
 from prometheus_client import CollectorRegistry, Gauge, generate_latest
 from prometheus_client.exposition import CONTENT_TYPE_LATEST
+
+from islandgp.coordinator.api.deps import CoordinatorDep, require_reader
+from islandgp.coordinator.schemas import Health, WorkerPublic, WorkersPublic
+from islandgp.wire.status import JobStatus, WorkerState
 
 router = APIRouter(tags=["system"])
 
@@ -50,7 +52,7 @@ def metrics(coordinator: CoordinatorDep) -> Response:
     counts = coordinator.store.counts()
     reg = CollectorRegistry()
     jobs = Gauge("islandgp_jobs", "jobs by status", ["status"], registry=reg)
-    for st in ("queued", "running", "finished", "failed", "cancelled"):
+    for st in JobStatus:
         jobs.labels(st).set(counts["jobs"].get(st, 0))
     Gauge("islandgp_generation_reports", "generation reports stored", registry=reg).set(
         counts["generations"]
@@ -65,6 +67,6 @@ def metrics(coordinator: CoordinatorDep) -> Response:
     cache.labels("hit").set(coordinator.reads.hits)
     cache.labels("miss").set(coordinator.reads.misses)
     workers = Gauge("islandgp_workers", "connected workers by state", ["state"], registry=reg)
-    for st in ("idle", "busy"):
-        workers.labels(st).set(counts["workers"].get(st, 0))
+    for ws in (WorkerState.IDLE, WorkerState.BUSY):
+        workers.labels(ws).set(counts["workers"].get(ws, 0))
     return Response(generate_latest(reg), media_type=CONTENT_TYPE_LATEST)

@@ -1,0 +1,160 @@
+"""One population evolved on this machine, with a run folder that survives interruption.
+
+    result = evolve(RunSettings(rooms="learning", population=200, generations=50))
+    result.best.program, result.best.score
+
+With `out`, the run folder (see `islandgp.island.run_folder`) is kept up to date: a
+checkpoint every `checkpoint_every` generations, and when `stop` is set (SIGTERM or
+Ctrl-C in the CLI) the generation in progress ends, then the checkpoint and a complete
+run folder for the generations done are written. `resume(folder)` continues such a run
+bit-identically: it ends with the same best program, score and history as a run that
+was never interrupted (only the `evaluations` and `seconds` of each report, which are
+speed figures, differ).
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from islandgp.common.errors import SettingsError
+from islandgp.common.evolution import Evolution, IslandState
+from islandgp.common.program import to_text
+from islandgp.common.report import BestProgram, GenerationReport
+from islandgp.common.room import RoomGrid
+from islandgp.common.roomsets import grids_for
+from islandgp.common.settings import RunSettings
+from islandgp.island.run_folder import RunFolder
+
+OnGeneration = Callable[[GenerationReport], None]
+
+
+@dataclass
+class EvolveResult:
+    """How a run ended: its best program, every generation's report, the final state."""
+
+    best: BestProgram
+    history: list[GenerationReport]
+    state: IslandState = field(repr=False)
+    settings: RunSettings
+    folder: RunFolder | None = None
+    interrupted: bool = False  # stopped before its last generation (resumable)
+    pictures: list[Path] = field(default_factory=list)
+
+    @property
+    def finished(self) -> bool:
+        return not self.interrupted
+
+
+def _best(state: IslandState) -> BestProgram:
+    i = state.best_index()
+    return BestProgram(
+        program=to_text(state.population[i]),
+        score=float(state.scores[i]),
+        steps=int(state.steps[i]),
+        generation=state.generation,
+    )
+
+
+def evolve(
+    settings: RunSettings,
+    *,
+    out: str | Path | None = None,
+    grids: list[RoomGrid] | None = None,
+    checkpoint_every: int = 10,
+    stop: threading.Event | None = None,
+    on_generation: OnGeneration | None = None,
+    pictures: bool = True,
+) -> EvolveResult:
+    """Evolve one population from generation 0 (see the module docstring)."""
+    grids = grids if grids is not None else grids_for(settings)
+    engine = Evolution(settings, grids)
+    folder = RunFolder(out) if out is not None else None
+    if folder is not None:
+        folder.path.mkdir(parents=True, exist_ok=True)
+        folder.write_settings(settings, grids, {"command": "evolve"})
+    state, report = engine.init()
+    return _continue(
+        engine, state, [report], folder, checkpoint_every, stop, on_generation, pictures
+    )
+
+
+def resume(
+    out: str | Path,
+    *,
+    checkpoint_every: int = 10,
+    stop: threading.Event | None = None,
+    on_generation: OnGeneration | None = None,
+    pictures: bool = True,
+) -> EvolveResult:
+    """Continue the run in folder `out` from its checkpoint, to its last generation."""
+    folder = RunFolder(out)
+    try:
+        settings = RunSettings.model_validate(folder.settings["settings"])
+        blob = folder.checkpoint
+        history = [GenerationReport.model_validate(h) for h in folder.history]
+    except FileNotFoundError as exc:
+        raise SettingsError(
+            f"{out}: not a resumable run folder ({exc.filename} is missing)"
+        ) from None
+    except (KeyError, ValueError, json.JSONDecodeError) as exc:
+        raise SettingsError(f"{out}: unreadable run folder: {exc}") from None
+    engine = Evolution(settings, grids_for(settings))
+    state = engine.restore(blob)
+    history = [h for h in history if h.generation <= state.generation]
+    if [h.generation for h in history] != list(range(state.generation + 1)):
+        raise SettingsError(f"{out}: history.json does not cover generations 0..{state.generation}")
+    return _continue(
+        engine, state, history, folder, checkpoint_every, stop, on_generation, pictures
+    )
+
+
+def _continue(
+    engine: Evolution,
+    state: IslandState,
+    history: list[GenerationReport],
+    folder: RunFolder | None,
+    checkpoint_every: int,
+    stop: threading.Event | None,
+    on_generation: OnGeneration | None,
+    pictures: bool,
+) -> EvolveResult:
+    settings = engine.settings
+    if on_generation is not None:
+        for report in history:
+            on_generation(report)
+    while state.generation < settings.generations and not (stop and stop.is_set()):
+        state, report = engine.step(state)
+        history.append(report)
+        if on_generation is not None:
+            on_generation(report)
+        if folder is not None and checkpoint_every and state.generation % checkpoint_every == 0:
+            folder.write_checkpoint(engine.checkpoint(state))
+            folder.write_history(history)
+    result = EvolveResult(
+        best=_best(state),
+        history=history,
+        state=state,
+        settings=settings,
+        folder=folder,
+        interrupted=state.generation < settings.generations,
+    )
+    if folder is not None:
+        folder.write_checkpoint(engine.checkpoint(state))
+        folder.write_history(history)
+        folder.write_convergence(
+            history,
+            f"{settings.behaviour} on {len(engine.grids)} rooms, population {settings.population}",
+        )
+        best = state.population[state.best_index()]
+        result.pictures = folder.write_best(
+            engine.evaluator,
+            best,
+            settings,
+            {"generation": state.generation, "interrupted": result.interrupted},
+            pictures=pictures,
+        )
+    return result

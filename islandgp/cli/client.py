@@ -1,0 +1,128 @@
+"""`islandgp submit`, `jobs`, `watch` and `cancel`: the coordinator from the command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from islandgp.cli.connect import load_job_file
+from islandgp.cli.options import add, choice, count
+from islandgp.coordinator.client import Client
+from islandgp.wire.status import JOB_TERMINAL, JobStatus
+
+
+def _add_url(p: argparse.ArgumentParser) -> None:
+    add(p, "--url", default="http://127.0.0.1:8080", help="the coordinator (default %(default)s)")
+    add(p, "--token", help="the coordinator's bearer token")
+
+
+def add_parsers(sub) -> None:
+    p = sub.add_parser("submit", help="submit a job spec file; prints the job id")
+    p.add_argument("spec", help="job spec JSON file")
+    _add_url(p)
+    p.set_defaults(func=cmd_submit)
+
+    p = sub.add_parser("jobs", help="list jobs")
+    add(p, "--status", type=choice(*JobStatus), help="only jobs of this status")
+    add(p, "--limit", type=count(1, 500), default=50, help="at most this many (default 50)")
+    add(p, "--json", action="store_true", help="print the API's JSON document")
+    _add_url(p)
+    p.set_defaults(func=cmd_jobs)
+
+    p = sub.add_parser("watch", help="follow a job live")
+    p.add_argument("job", help="job id")
+    _add_url(p)
+    p.set_defaults(func=cmd_watch)
+
+    p = sub.add_parser("cancel", help="cancel a queued or running job")
+    p.add_argument("job", help="job id")
+    _add_url(p)
+    p.set_defaults(func=cmd_cancel)
+
+
+def cmd_submit(args: argparse.Namespace) -> int:
+    spec = load_job_file(args.spec)
+    with Client(args.url, args.token) as client:
+        print(client.submit(spec)["id"])
+    return 0
+
+
+def cmd_jobs(args: argparse.Namespace) -> int:
+    with Client(args.url, args.token) as client:
+        doc = client.jobs(args.status, args.limit)
+    if args.json:
+        print(json.dumps(doc))
+        return 0
+    for j in doc["data"]:
+        best = j.get("best") or {}
+        print(
+            f"{j['id']}  {j['status']:<9} {100 * j['progress']:5.1f}%  "
+            f"{len(j['islands'])} islands  best {best.get('score', float('nan')):6.2f}  "
+            f"{j['name'] or ''}"
+        )
+    print(f"{doc['count']} jobs")
+    return 0
+
+
+def cmd_cancel(args: argparse.Namespace) -> int:
+    with Client(args.url, args.token) as client:
+        job = client.cancel(args.job)
+    print(f"job {args.job} {job['status']}")
+    return 0
+
+
+def cmd_watch(args: argparse.Namespace) -> int:
+    return watch_job(args.job, args.url, args.token)
+
+
+def watch_job(job_id: str, url: str, token: str | None) -> int:
+    """Per-island progress bars from the job's event stream, then the best program."""
+    from rich.progress import BarColumn, Progress, TextColumn
+
+    with Client(url, token) as client:
+        job = client.job(job_id)
+        columns = [
+            TextColumn("island {task.fields[island]}"),
+            BarColumn(),
+            TextColumn(
+                "gen {task.completed:>4.0f}/{task.total:.0f}  best "
+                "{task.fields[best]:6.2f}  steps {task.fields[steps]:>6}  "
+                "{task.fields[state]}"
+            ),
+        ]
+        with Progress(*columns) as progress:
+            tasks = {
+                i["island"]: progress.add_task(
+                    "",
+                    total=job["spec"]["generations"],
+                    island=i["island"],
+                    best=i["best_score"] or 0.0,
+                    steps=i["best_steps"] or 0,
+                    state=i["status"],
+                    completed=max(0, i["generation"]),
+                )
+                for i in job["islands"]
+            }
+            if job["status"] not in JOB_TERMINAL:
+                for ev in client.events(job_id):
+                    data = ev.data
+                    if ev.event == "generation" and data["island"] in tasks:
+                        progress.update(
+                            tasks[data["island"]],
+                            completed=data["generation"],
+                            best=data["best_score"],
+                            steps=data["best_steps"],
+                        )
+                    elif ev.event == "island" and data.get("island") in tasks:
+                        progress.update(tasks[data["island"]], state=data["state"])
+                    elif ev.event == "status" and data["status"] in JOB_TERMINAL:
+                        break
+        job = client.job(job_id)
+    best = job.get("best") or {}
+    line = f"job {job_id} {job['status']}"
+    if best:
+        line += f": best {best['score']:.2f} ({best['steps']} steps, island {best['island']})"
+    print(line)
+    if best:
+        print(best["program"])
+    return 0 if job["status"] == "finished" else 3

@@ -1,0 +1,196 @@
+"""`islandgp eval`, `render` and `rooms`: the engine, from the command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from islandgp.cli.evolve import add_rooms_args, add_world_args, world_fields
+from islandgp.cli.options import add
+from islandgp.common.errors import IslandGPError, ProgramError, SettingsError
+
+
+def add_parsers(sub) -> None:
+    p = sub.add_parser("eval", help="score programs on rooms")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--program", action="append", help="program text (repeatable)")
+    g.add_argument("--programs", help="file with one program per line ('-' for stdin)")
+    add_rooms_args(p)
+    add(p, "--json", action="store_true", help="one JSON line per program")
+    add_world_args(p)
+    p.set_defaults(func=cmd_eval)
+
+    p = sub.add_parser("render", help="draw a program's path in a room")
+    add(p, "--program", required=True, env=False, help="program text")
+    add(p, "--room", required=True, env=False, help="room name or room file path")
+    add(p, "--behaviour", "--behavior", dest="behaviour", default="wall", help="wall or coverage")
+    add(p, "--out", required=True, env=False, help="FILE.png or FILE.svg")
+    add_world_args(p)
+    p.set_defaults(func=cmd_render)
+
+    p = sub.add_parser("rooms", help="list, check or show rooms")
+    p.add_argument("action", choices=["list", "check", "show"], help="what to do")
+    p.add_argument("names", nargs="*", help="room names, set names, room files or gen: sets")
+    add(p, "--behaviour", "--behavior", dest="behaviour", default="wall", help="wall or coverage")
+    add(p, "--out", env=False, help="show: output PNG (or folder for several rooms)")
+    p.set_defaults(func=cmd_rooms)
+
+
+def _settings(args: argparse.Namespace, rooms: str):
+    from islandgp.common.settings import RunSettings, parse_settings
+
+    return parse_settings(
+        RunSettings, {"rooms": rooms, "behaviour": args.behaviour, "world": world_fields(args)}
+    )
+
+
+def _read_programs(args: argparse.Namespace) -> list[tuple[str, np.ndarray]]:
+    from islandgp.common.program import parse
+
+    texts: list[tuple[str, str]] = [("--program", t) for t in args.program or []]
+    if args.programs:
+        try:
+            if args.programs == "-":
+                lines = sys.stdin.read().splitlines()
+            else:
+                lines = Path(args.programs).read_text(encoding="utf-8").splitlines()
+        except OSError as exc:
+            raise SettingsError(f"{args.programs}: cannot read: {exc.strerror}") from None
+        except UnicodeDecodeError:
+            raise SettingsError(f"{args.programs}: not a text file of programs") from None
+        for n, line in enumerate(lines, 1):
+            if line.strip() and not line.lstrip().startswith("#"):
+                texts.append((f"{args.programs}:{n}", line))
+    if not texts:
+        raise SettingsError("give --program TEXT or --programs FILE")
+    out = []
+    for where, text in texts:
+        try:
+            out.append((where, parse(text)))
+        except ProgramError as exc:
+            raise SettingsError(f"{where}: bad program {exc}") from None
+    return out
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    from islandgp.common.evaluator import Evaluator
+    from islandgp.common.roomsets import grids_for
+
+    settings = _settings(args, args.rooms)
+    grids = grids_for(settings)
+    programs = _read_programs(args)
+    results = Evaluator(grids, settings.behaviour, settings.world).results([p for _, p in programs])
+    for r in results:
+        if args.json:
+            print(json.dumps(r.to_json()))
+        else:
+            print(f"{r.score:7.2f}  {r.steps:>7} steps  {r.program}")
+    return 0
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    from islandgp.common.evaluator import Evaluator
+    from islandgp.common.program import parse
+    from islandgp.common.render import render_trace
+    from islandgp.common.roomsets import grids_for
+
+    settings = _settings(args, args.room)
+    grids = grids_for(settings)
+    if len(grids) != 1:
+        raise SettingsError("--room must name exactly one room")
+    try:
+        program = parse(args.program)
+    except ProgramError as exc:
+        raise SettingsError(f"--program: bad program {exc}") from None
+    if Path(args.out).suffix.lower() not in (".png", ".svg"):
+        raise SettingsError(f"--out {args.out}: must end in .png or .svg")
+    trace = Evaluator(grids, settings.behaviour, settings.world).trace(program, 0)
+    out = render_trace(trace, grids[0], args.out)
+    print(f"{out}: {trace.visited}/{trace.targets} targets visited in {trace.steps} steps")
+    return 0
+
+
+def cmd_rooms(args: argparse.Namespace) -> int:
+    return {"list": _rooms_list, "check": _rooms_check, "show": _rooms_show}[args.action](args)
+
+
+def _rooms_list(args: argparse.Namespace) -> int:
+    from islandgp.common.room import load_room
+    from islandgp.common.roomsets import read_set, resolve_rooms, room_names, rooms_dir, set_names
+
+    if args.names:
+        for room in resolve_rooms(args.names):
+            print(f"{room.name:<24} {len(room.walls):>4} walls")
+        return 0
+    base = rooms_dir()
+    membership: dict[str, list[str]] = {}
+    for s in set_names(base):
+        for name in read_set(s, base):
+            membership.setdefault(name, []).append(s)
+    for name in room_names(base):
+        room = load_room(base / f"{name}.json")
+        sets = ",".join(membership.get(name, [])) or "-"
+        print(f"{name:<24} {len(room.walls):>4} walls  sets: {sets}")
+    print(
+        f"{len(room_names(base))} rooms; sets: "
+        + ", ".join(f"{s} ({len(read_set(s, base))})" for s in set_names(base))
+    )
+    return 0
+
+
+def _rooms_check(args: argparse.Namespace) -> int:
+    from islandgp.common.behaviours import behaviour_names
+    from islandgp.common.room import build_grid
+    from islandgp.common.roomsets import expand, resolve_item, room_names
+
+    ok = failures = 0
+    for item in expand(args.names or room_names()):
+        try:
+            rooms = resolve_item(item)
+        except IslandGPError as exc:
+            failures += 1
+            print(f"FAIL  {exc}")
+            continue
+        for room in rooms:
+            try:
+                grid = build_grid(room)
+                counts = {b: int(grid.targets(b).sum()) for b in behaviour_names()}
+            except IslandGPError as exc:
+                failures += 1
+                print(f"FAIL  {exc}")
+                continue
+            ok += 1
+            print(
+                f"ok    {room.name:<24} {grid.ncols}x{grid.nrows} cells, "
+                + ", ".join(f"{b} {n}" for b, n in counts.items())
+            )
+    print(f"{ok} ok, {failures} failed")
+    return 1 if failures else 0
+
+
+def _rooms_show(args: argparse.Namespace) -> int:
+    from islandgp.common.behaviours import canonical_behaviour
+    from islandgp.common.render import render_room
+    from islandgp.common.room import build_grid
+    from islandgp.common.roomsets import resolve_rooms
+
+    if not args.names:
+        raise SettingsError("rooms show needs a room name")
+    try:
+        behaviour = canonical_behaviour(args.behaviour)
+    except KeyError as exc:
+        raise SettingsError(str(exc.args[0])) from None
+    rooms = resolve_rooms(args.names)
+    for room in rooms:
+        grid = build_grid(room)
+        if args.out and len(rooms) == 1 and Path(args.out).suffix:
+            out = Path(args.out)
+        else:
+            out = Path(args.out or ".") / f"{room.name}.png"
+        render_room(grid, behaviour, out)
+        print(f"{out}: {room.name}, {int(grid.targets(behaviour).sum())} {behaviour} targets")
+    return 0

@@ -1,0 +1,323 @@
+"""`islandgp evolve`: one population, or local islands over Zenoh, on this machine."""
+
+from __future__ import annotations
+
+import argparse
+import threading
+from pathlib import Path
+
+from islandgp.cli.connect import load_job_file
+from islandgp.cli.options import add, choice, count, depth_range, number
+from islandgp.common.errors import SettingsError
+from islandgp.common.settings import JobSpec, RunSettings, parse_settings
+
+# flag -> (section of the job spec, field); a flag left unset keeps the spec's value
+GP_FLAGS = {
+    "functions": "functions",
+    "init_depth": "init_depth",
+    "max_depth": "max_depth",
+    "tournament": "tournament",
+    "crossover_rate": "crossover_rate",
+    "internal_node_rate": "internal_node_rate",
+    "mutation_rate": "mutation_rate",
+    "mutation_depth": "mutation_depth",
+    "grow_function_rate": "grow_function_rate",
+    "elitism": "elitism",
+}
+WORLD_FLAGS = {"budget": "budget"}
+MIGRATION_FLAGS = {
+    "interval": "interval",
+    "fraction": "fraction",
+    "emigrants": "count",
+    "topology": "topology",
+    "k": "k",
+    "migration_mode": "mode",
+    "selection": "selection",
+    "replacement": "replacement",
+}
+RUN_FLAGS = ("rooms", "behaviour", "population", "generations", "seed", "islands")
+
+
+def add_rooms_args(
+    p: argparse.ArgumentParser, default: str | None = "learning", required: bool = False
+) -> None:
+    add(
+        p,
+        "--rooms",
+        default=default,
+        required=required,
+        help="room set name, comma-separated room names, room file paths, or a generated "
+        "set such as gen:indoor?count=20&seed=7 (default: learning)",
+    )
+    add(
+        p,
+        "--behaviour",
+        "--behavior",
+        dest="behaviour",
+        default="wall" if default else None,
+        help="wall (wall-following) or coverage, or a behaviour a plugin adds (default: wall)",
+    )
+
+
+def add_world_args(p: argparse.ArgumentParser) -> None:
+    add(p, "--budget", type=count(1), help="step budget per room (default 600)")
+
+
+def world_fields(args: argparse.Namespace) -> dict:
+    return {
+        field: getattr(args, flag)
+        for flag, field in WORLD_FLAGS.items()
+        if getattr(args, flag) is not None
+    }
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "evolve",
+        help="evolve one population (or --islands N over Zenoh) on this machine",
+        description="Evolve programs on this machine and write a run folder. Every flag left "
+        "unset takes the value of --config (a job spec file) or the default.",
+    )
+    add(
+        p, "--config", metavar="JOB.json", help="a job spec file (the JSON POST /api/v1/jobs takes)"
+    )
+    add(
+        p,
+        "--resume",
+        metavar="RUN_DIR",
+        help="continue an interrupted run from its folder's checkpoint (same settings)",
+    )
+    add_rooms_args(p, default=None)
+    add(
+        p,
+        "--population",
+        type=count(2),
+        help="programs (per island) (default 1000; 400 with --islands)",
+    )
+    add(p, "--generations", type=count(0), help="generations bred after generation 0 (default 500)")
+    add(p, "--seed", type=count(0), help="random seed (default 0)")
+    add(p, "--islands", type=count(1, 256), help="island processes on this machine (default 1)")
+    add(p, "--out", default="runs/evolve", help="run folder (default: runs/evolve)")
+    add(p, "--threads", type=count(1), help="evaluator threads (default: every core)")
+    add(
+        p,
+        "--checkpoint-every",
+        type=count(1),
+        default=10,
+        help="generations between checkpoints in the run folder (default 10)",
+    )
+    add(p, "--quiet", action="store_true", help="no progress display")
+    g = p.add_argument_group("genetic programming")
+    add(
+        g,
+        "--functions",
+        type=choice("MEM0", "MEM1", "MEM2", "MEM3"),
+        help="function set (default MEM3)",
+    )
+    add(
+        g,
+        "--init-depth",
+        type=depth_range,
+        metavar="LOW,HIGH",
+        help="ramped half-and-half depths (default 2,4)",
+    )
+    add(g, "--max-depth", type=count(0, 64), help="maximum tree depth in edges (default 17)")
+    add(g, "--tournament", type=count(1), help="tournament size (default 7)")
+    add(
+        g, "--crossover-rate", type=number(0, 1), help="subtree crossover probability (default 0.9)"
+    )
+    add(
+        g,
+        "--internal-node-rate",
+        type=number(0, 1),
+        help="crossover picks an internal node this often (default 0.9)",
+    )
+    add(g, "--mutation-rate", type=number(0, 1), help="subtree mutation probability (default 0.1)")
+    add(
+        g,
+        "--mutation-depth",
+        type=count(0, 17),
+        help="depth limit of a mutation's subtree (default 4)",
+    )
+    add(
+        g,
+        "--grow-function-rate",
+        type=number(0, 1),
+        help="grow: chance of a function above the limit (default 0.5)",
+    )
+    add(g, "--elitism", type=count(0), help="best programs copied unchanged (default 1)")
+    w = p.add_argument_group("world")
+    add_world_args(w)
+    m = p.add_argument_group("migration (with --islands)")
+    add(m, "--interval", type=count(1), help="generations between migrations (default 5)")
+    add(
+        m, "--fraction", type=number(0, 0.5), help="share of an island that emigrates (default 0.1)"
+    )
+    add(m, "--emigrants", type=count(1), help="number of emigrants (overrides --fraction)")
+    add(
+        m,
+        "--topology",
+        help="fully_connected, ring, random_k, or a plugin's (default fully_connected)",
+    )
+    add(m, "--k", type=count(1), help="random_k: senders per island (default 2)")
+    add(m, "--migration-mode", type=choice("async", "sync"), help="async or sync (default async)")
+    add(m, "--selection", help="emigrants: best, tournament, random, or a plugin's (default best)")
+    add(
+        m,
+        "--replacement",
+        help="immigrants replace: worst, random, tournament_worst (default worst)",
+    )
+    p.set_defaults(func=cmd_evolve)
+
+
+def job_from_args(args: argparse.Namespace) -> JobSpec:
+    """The job spec: --config (or the defaults), then every flag that was given."""
+    data: dict = (
+        load_job_file(args.config).model_dump(mode="json", exclude_unset=True)
+        if args.config
+        else {}
+    )
+    for flag in RUN_FLAGS:
+        value = getattr(args, flag)
+        if value is not None:
+            data[flag] = value
+    if "islands" not in data:
+        data["islands"] = 1
+    if data["islands"] == 1 and "population" not in data:
+        data["population"] = RunSettings.model_fields["population"].default
+    for section, fields in (
+        ("gp", GP_FLAGS),
+        ("world", WORLD_FLAGS),
+        ("migration", MIGRATION_FLAGS),
+    ):
+        for flag, field in fields.items():
+            value = getattr(args, flag)
+            if value is not None:
+                data.setdefault(section, {})[field] = (
+                    list(value) if isinstance(value, tuple) else value
+                )
+    return parse_settings(JobSpec, data)
+
+
+def cmd_evolve(args: argparse.Namespace) -> int:
+    from islandgp.common.jit import set_threads
+    from islandgp.island.processes import stop_on_signals
+
+    if args.threads:
+        set_threads(args.threads)
+    stop = threading.Event()
+    stop_on_signals(stop)
+    if args.resume:
+        return _resume(args, stop)
+    spec = job_from_args(args)
+    out = Path(args.out)
+    if spec.islands > 1:
+        return _evolve_islands(args, spec, out)
+    from islandgp.island.evolve import evolve
+
+    with _progress(args.quiet, spec.generations) as on_generation:
+        result = evolve(
+            spec.run_settings(),
+            out=out,
+            checkpoint_every=args.checkpoint_every,
+            stop=stop,
+            on_generation=on_generation,
+        )
+    return _print_result(result)
+
+
+def _resume(args: argparse.Namespace, stop: threading.Event) -> int:
+    from islandgp.island.evolve import resume
+    from islandgp.island.run_folder import RunFolder
+
+    folder = RunFolder(args.resume)
+    try:
+        generations = int(folder.settings["settings"]["generations"])
+    except (OSError, KeyError, ValueError) as exc:
+        raise SettingsError(f"--resume {args.resume}: not a run folder ({exc})") from None
+    with _progress(args.quiet, generations) as on_generation:
+        result = resume(
+            args.resume,
+            checkpoint_every=args.checkpoint_every,
+            stop=stop,
+            on_generation=on_generation,
+        )
+    return _print_result(result)
+
+
+class _progress:
+    """A rich progress bar fed with generation reports (nothing when quiet)."""
+
+    def __init__(self, quiet: bool, total: int):
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+        self.progress = Progress(
+            TextColumn("gen {task.completed:>4.0f}/{task.total:.0f}"),
+            BarColumn(),
+            TextColumn("best {task.fields[best]:6.2f}  steps {task.fields[steps]:>6}"),
+            TimeElapsedColumn(),
+            disable=quiet,
+        )
+        self.task = self.progress.add_task("evolve", total=total, best=0.0, steps=0)
+
+    def __enter__(self):
+        self.progress.start()
+
+        def update(report) -> None:
+            self.progress.update(
+                self.task,
+                completed=report.generation,
+                best=report.best_score,
+                steps=report.best_steps,
+            )
+
+        return update
+
+    def __exit__(self, *exc) -> None:
+        self.progress.stop()
+
+
+def _print_result(result) -> int:
+    best = result.best
+    state = "interrupted" if result.interrupted else "finished"
+    print(
+        f"best program ({state} at generation {best.generation}; "
+        f"score {best.score:.2f}, steps {best.steps}):"
+    )
+    print(best.program)
+    folder = result.folder.path
+    print(f"run folder: {folder}")
+    if result.pictures:
+        pics = result.pictures
+        print(f"path pictures: {pics[0].parent}/ ({len(pics)} rooms, e.g. {pics[0]})")
+    print(f"convergence plot: {folder / 'convergence.png'}")
+    if result.interrupted:
+        print(f"resume with: islandgp evolve --resume {folder}")
+        return 3
+    return 0
+
+
+def _evolve_islands(args: argparse.Namespace, spec: JobSpec, out: Path) -> int:
+    from islandgp.island.archipelago import run_local
+
+    result = run_local(spec, out, quiet=args.quiet)
+    best = result.best
+    if best is None:
+        raise SettingsError("no island reported any generation (see the logs/ folder)")
+    print(
+        f"best program over {spec.islands} islands (island {best.island}, score {best.score:.2f}, "
+        f"steps {best.steps}):"
+    )
+    print(best.program)
+    print(f"run folder: {out}  (job {result.job})")
+    if result.pictures:
+        print(
+            f"path pictures: {result.pictures[0].parent}/ ({len(result.pictures)} rooms,"
+            f" e.g. {result.pictures[0]})"
+        )
+    print(f"migration log: {out / 'migrations.jsonl'}")
+    lost = [i for i, st in result.statuses.items() if st != "finished"]
+    if lost:
+        print(f"islands that did not finish: {lost} (see {out / 'logs'})")
+        return 3
+    return 0

@@ -1,0 +1,178 @@
+"""`islandgp island`, `worker`, `router`, `coordinator` and `run`: the processes."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from islandgp.cli.connect import add_zenoh_args, load_job_file, zenoh_settings
+from islandgp.cli.options import add, choice, count
+from islandgp.common.errors import SettingsError
+
+
+def add_parsers(sub) -> None:
+    p = sub.add_parser("island", help="run one island of a job (started by hand anywhere)")
+    add(p, "--job-file", required=True, env=False, help="the job spec (JSON, as POST /api/v1/jobs)")
+    add(p, "--island", type=count(0), required=True, env=False, help="island index 0..islands-1")
+    add(p, "--job", env=False, help="job id (default: derived from the spec)")
+    add(p, "--resume", env=False, help="checkpoint file to resume from")
+    add(p, "--out", env=False, help="folder for this island's history and checkpoint")
+    add_zenoh_args(p)
+    p.set_defaults(func=cmd_island)
+
+    p = sub.add_parser("worker", help="an idle worker that runs the islands it is assigned")
+    add(p, "--id", help="worker id (default: random)")
+    add(p, "--max-islands", type=count(1), help="exit after this many islands")
+    add_zenoh_args(p)
+    p.set_defaults(func=cmd_worker)
+
+    p = sub.add_parser("router", help="a Zenoh router (a session in router mode)")
+    add_zenoh_args(p)
+    p.set_defaults(func=cmd_router)
+
+    p = sub.add_parser("coordinator", help="the REST coordinator (FastAPI) and its Zenoh router")
+    add(p, "--host", default="127.0.0.1", help="HTTP address to listen on (default 127.0.0.1)")
+    add(p, "--port", type=count(0, 65535), default=8080, help="HTTP port (default 8080)")
+    add(p, "--db", default="islandgp.db", help="SQLite file (default islandgp.db)")
+    add(p, "--token", help="bearer token for submit and cancel (and closed reads)")
+    add(p, "--closed-reads", action="store_true", help="reading endpoints need the token too")
+    add(
+        p,
+        "--zenoh-listen",
+        action="append",
+        help="its router's Zenoh endpoint (default tcp/127.0.0.1:7447)",
+    )
+    add(
+        p,
+        "--log-level",
+        type=choice("debug", "info", "warning", "error"),
+        default="info",
+        help="log level (default info)",
+    )
+    for flag, default in (
+        ("max-islands", 64),
+        ("max-population", 20000),
+        ("max-generations", 100000),
+        ("max-queued-jobs", 100),
+        ("max-body-bytes", 1000000),
+    ):
+        add(
+            p,
+            f"--{flag}",
+            type=count(1),
+            default=default,
+            help=f"operator limit: {flag[4:].replace('-', ' ')} (default {default})",
+        )
+    add_zenoh_args(p)
+    p.set_defaults(func=cmd_coordinator)
+
+    p = sub.add_parser("run", help="coordinator + local workers + one job, with live progress")
+    add(p, "--workers", type=count(1, 64), default=5, help="local workers to start (default 5)")
+    add(p, "--job-file", env=False, help="job spec (default: the built-in demo job)")
+    add(p, "--out", default="runs/make-run", help="folder for the database, logs and results")
+    p.set_defaults(func=cmd_run)
+
+
+def cmd_island(args: argparse.Namespace) -> int:
+    from islandgp.island.process import run_island_process
+
+    spec = load_job_file(args.job_file)
+    if not 0 <= args.island < spec.islands:
+        raise SettingsError(f"--island {args.island} is outside 0..{spec.islands - 1}")
+    resume = None
+    if args.resume:
+        try:
+            resume = Path(args.resume).read_bytes()
+        except OSError as exc:
+            raise SettingsError(f"--resume {args.resume}: {exc.strerror}") from None
+    summary = run_island_process(
+        spec,
+        args.island,
+        zenoh_settings(args),
+        job=args.job,
+        resume=resume,
+        out=Path(args.out) if args.out else None,
+    )
+    print(
+        f"island {args.island} {summary.state} at generation {summary.generation}: "
+        f"best {summary.best.score:.2f} ({summary.best.steps} steps), "
+        f"migrants in {summary.migrants_in} out {summary.migrants_out}"
+    )
+    return 0 if summary.state == "finished" else 3
+
+
+def cmd_worker(args: argparse.Namespace) -> int:
+    from islandgp.island.worker import run_worker
+
+    return run_worker(zenoh_settings(args), args.id, args.max_islands)
+
+
+def cmd_router(args: argparse.Namespace) -> int:
+    """A bare Zenoh router, for compose files and clusters where the official zenohd image
+    cannot be pulled."""
+    import signal
+    import threading
+
+    from islandgp.wire.session import open_session
+
+    z = zenoh_settings(args, mode="router")
+    if z.mode != "router":
+        raise SettingsError("a router runs in router mode (drop --mode)")
+    if not z.listen:
+        raise SettingsError("a router needs --listen ENDPOINT")
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *a: stop.set())
+    signal.signal(signal.SIGINT, lambda *a: stop.set())
+    with open_session(z):
+        print(f"islandgp router listening on {', '.join(z.listen)}", flush=True)
+        stop.wait()
+    return 0
+
+
+def cmd_coordinator(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from islandgp.common.settings import parse_settings
+    from islandgp.coordinator.app import create_app
+    from islandgp.coordinator.settings import CoordinatorSettings
+
+    if args.connect:
+        z = zenoh_settings(args)
+    else:  # its own router
+        z = zenoh_settings(args, mode="router", listen=args.zenoh_listen or ["tcp/127.0.0.1:7447"])
+    settings = parse_settings(
+        CoordinatorSettings,
+        {
+            "host": args.host,
+            "port": args.port,
+            "db": args.db,
+            "token": args.token,
+            "open_reads": not args.closed_reads,
+            "zenoh": z.model_dump(),
+            "limits": {
+                "max_islands": args.max_islands,
+                "max_population": args.max_population,
+                "max_generations": args.max_generations,
+                "max_queued_jobs": args.max_queued_jobs,
+                "max_body_bytes": args.max_body_bytes,
+            },
+        },
+    )
+    app = create_app(settings)  # opens the store now: a bad database is one line here
+    print(
+        f"islandgp coordinator on http://{args.host}:{args.port}/ (store {args.db}, "
+        f"Zenoh {z.mode} {', '.join(z.listen or z.connect)})",
+        flush=True,
+    )
+    uvicorn.run(app, host=args.host, port=args.port, log_level="warning", log_config=None)
+    return 0
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from islandgp.cli.client import watch_job
+    from islandgp.coordinator.local import DEFAULT_JOB, run_service
+
+    job = dict(DEFAULT_JOB)
+    if args.job_file:
+        job = load_job_file(args.job_file).model_dump(mode="json")
+    return run_service(Path(args.out), args.workers, job, watch_job)

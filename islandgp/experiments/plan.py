@@ -1,0 +1,122 @@
+"""The study's four experiments as runs: every run a job spec, seeded by its repetition."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+STUDIES = ("depth", "memory", "islands", "generalisation")
+
+# population, generations, repetitions, rooms used for learning
+SCALES: dict[str, dict[str, Any]] = {
+    "smoke": {
+        "population": 16,
+        "generations": 3,
+        "repetitions": 2,
+        "rooms": ["rect-01", "doors-04"],
+    },
+    "standard": {"population": 300, "generations": 100, "repetitions": 10, "rooms": "learning"},
+    "paper": {"population": 1000, "generations": 500, "repetitions": 10, "rooms": "learning"},
+}
+
+# the study's averages of the best score (or steps), for the report
+REFERENCE = {
+    "depth": {"depth 3": 82.5, "depth 4": 95.8, "depth 5": 96.5, "depth 6": 97.3, "depth 7": 97.8},
+    "memory": {"MEM0": 95.8, "MEM1": 93.6, "MEM2": 98.7, "MEM3": 98.6},
+    "islands": {"1 x 2000": 536.95, "5 x 400": 359.55},
+    "generalisation": {"1 room": 68.2, "2 rooms": 83.9, "5 rooms": 85.7, "10 rooms": 86.4},
+}
+
+# what the study's figure in REFERENCE measures
+REFERENCE_OF = {
+    "depth": "best score",
+    "memory": "best score",
+    "islands": "steps of the best",
+    "generalisation": "unseen-room score",
+}
+
+
+@dataclass(frozen=True)
+class Run:
+    config: str
+    repetition: int
+    spec: dict  # a JobSpec as JSON
+    test_room: str | None = None  # generalisation: the unseen room
+
+    @property
+    def key(self) -> str:
+        return f"{self.config.replace(' ', '_')}-r{self.repetition}"
+
+
+def plan(study: str, scale: str, repetitions: int | None) -> list[Run]:
+    """Every run of a study at a scale (deterministic: seeds come from the repetition)."""
+    from islandgp.common.roomsets import read_set
+
+    sc = SCALES[scale]
+    reps = repetitions or sc["repetitions"]
+    base = {
+        "behaviour": "wall",
+        "rooms": sc["rooms"],
+        "islands": 1,
+        "population": sc["population"],
+        "generations": sc["generations"],
+        "checkpoint_every": max(1, sc["generations"]),
+    }
+    runs: list[Run] = []
+    for k in range(reps):
+        seed = 1000 + k
+        if study == "depth":
+            for d in (3, 4, 5, 6, 7):
+                runs.append(
+                    Run(
+                        f"depth {d}",
+                        k,
+                        {**base, "seed": seed, "name": f"depth {d}", "gp": {"init_depth": [2, d]}},
+                    )
+                )
+        elif study == "memory":
+            for f in ("MEM0", "MEM1", "MEM2", "MEM3"):
+                runs.append(Run(f, k, {**base, "seed": seed, "name": f, "gp": {"functions": f}}))
+        elif study == "islands":
+            total = 2 * sc["population"] if scale != "paper" else 2000
+            runs.append(
+                Run("1 x 2000", k, {**base, "seed": seed, "name": "1 x 2000", "population": total})
+            )
+            runs.append(
+                Run(
+                    "5 x 400",
+                    k,
+                    {
+                        **base,
+                        "seed": seed,
+                        "name": "5 x 400",
+                        "islands": 5,
+                        "population": total // 5,
+                        "migration": {
+                            "interval": 5,
+                            "fraction": 0.1,
+                            "topology": "fully_connected",
+                        },
+                    },
+                )
+            )
+        elif study == "generalisation":
+            pool = read_set("pool")
+            rng = np.random.default_rng([seed, 7])
+            for n in (1, 2, 5, 10):
+                picked = [pool[int(i)] for i in rng.choice(len(pool), size=n + 1, replace=False)]
+                learn, test = picked[:n], picked[n]
+                label = f"{n} room" + ("s" if n > 1 else "")
+                runs.append(
+                    Run(
+                        label,
+                        k,
+                        {**base, "seed": seed, "name": label, "rooms": learn},
+                        test_room=test,
+                    )
+                )
+        else:
+            raise ValueError(f"unknown study {study!r}; known: {', '.join(STUDIES)}")
+    return runs

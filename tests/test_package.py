@@ -1,0 +1,93 @@
+"""The built wheel, installed into a fresh virtual environment: one top-level package,
+and the README's Python API block runs there, outside the checkout."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+import sysconfig
+import zipfile
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def readme_python_api_block() -> str:
+    text = (ROOT / "README.md").read_text()
+    section = text.split("## Python API", 1)[1]
+    return re.search(r"```python\n(.*?)```", section, re.S).group(1)
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("dist")
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q"]
+        + ["-w", str(out), str(ROOT)],
+        check=True,
+        capture_output=True,
+    )
+    (whl,) = out.glob("islandgp-*.whl")
+    return whl
+
+
+def test_the_wheel_holds_one_top_level_package_with_its_data(wheel):
+    names = zipfile.ZipFile(wheel).namelist()
+    tops = {n.split("/", 1)[0] for n in names}
+    assert {t for t in tops if not t.endswith(".dist-info")} == {"islandgp"}, tops
+    for part in ("common", "wire", "island", "coordinator", "rooms", "dashboards", "cli"):
+        assert f"islandgp/{part}/__init__.py" in names, part
+    assert "islandgp/rooms/rect-01.json" in names and "islandgp/rooms/sets/learning.txt" in names
+    assert "islandgp/dashboards/index.html" in names
+    assert any(n.startswith("islandgp/dashboards/static/") for n in names)
+    # every module of the checkout's folders is in the wheel
+    for folder, part in (("common", "common"), ("wire", "wire"), ("coordinator", "coordinator")):
+        for py in (ROOT / folder).rglob("*.py"):
+            rel = py.relative_to(ROOT / folder).as_posix()
+            assert f"islandgp/{part}/{rel}" in names, rel
+
+
+def test_the_python_api_block_runs_from_a_fresh_venv_outside_the_checkout(wheel, tmp_path):
+    """pip installs the wheel into a new venv (its dependencies come from the test venv's
+    site-packages, added by a .pth file: this machine has no index to fetch them from);
+    the README's first Python block then runs as it stands, in a folder of its own."""
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+    py = venv / "bin" / "python"
+    site = subprocess.run(
+        [py, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
+    # the test venv's packages, without its editable islandgp (its finder is in a .pth
+    # file that a plain path line does not run)
+    Path(site, "deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    subprocess.run(
+        [py, "-m", "pip", "install", "--no-deps", "-q", str(wheel)], check=True, capture_output=True
+    )
+    work = tmp_path / "work"
+    work.mkdir()
+    script = work / "api.py"
+    script.write_text(
+        "import islandgp\n"
+        f"assert islandgp.__file__.startswith({str(venv)!r}), islandgp.__file__\n"
+        + readme_python_api_block()
+    )
+    env = {
+        k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "ISLANDGP", "VIRTUAL"))
+    }
+    env["PATH"] = f"{venv / 'bin'}:{env.get('PATH', '')}"
+    env["NUMBA_CACHE_DIR"] = str(tmp_path / "numba-cache")
+    proc = subprocess.run(
+        [py, str(script)], cwd=work, capture_output=True, text=True, env=env, timeout=600
+    )
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    out = proc.stdout
+    assert "best of 3 islands:" in out and "island 1 generation 3" in out
+    assert (work / "runs" / "api-demo" / "best.json").is_file()
+    assert (work / "runs" / "api-islands" / "migrations.jsonl").is_file()
