@@ -82,19 +82,24 @@ image: wheels base-image
 	docker build --quiet --network none --build-arg BASE_IMAGE=islandgp-base:bookworm -t islandgp:latest .
 
 ISLANDS ?= 5
-# the token: $ISLANDGP_TOKEN, or one generated once into .islandgp-token
-TOKEN = $${ISLANDGP_TOKEN:-$$(test -f .islandgp-token || $(PYTHON) -c "import secrets; print(secrets.token_urlsafe(18))" > .islandgp-token; cat .islandgp-token)}
+# each secret: its environment variable, or one generated once into a private file
+secret = $${$(1):-$$(test -f .$(2) || (umask 077; $(PYTHON) -c "import secrets; print(secrets.token_urlsafe(18))" > .$(2)); cat .$(2))}
+TOKEN = $(call secret,ISLANDGP_TOKEN,islandgp-token)
+SECRETS = ISLANDGP_TOKEN=$(TOKEN) \
+	ISLANDGP_COORDINATOR_PASSWORD=$(call secret,ISLANDGP_COORDINATOR_PASSWORD,islandgp-coordinator-password) \
+	ISLANDGP_WORKER_PASSWORD=$(call secret,ISLANDGP_WORKER_PASSWORD,islandgp-worker-password)
 
 ## up: the compose stack with ISLANDS workers (make up ISLANDS=5); prints the token
 up: image
-	ISLANDGP_TOKEN=$(TOKEN) docker-compose up -d --scale island=$(ISLANDS)
+	$(SECRETS) docker-compose up -d --scale island=$(ISLANDS)
 	@echo "dashboard: http://127.0.0.1:$${ISLANDGP_PORT:-8080}/  token: $(TOKEN)"
+	@echo "workers on other machines: ISLANDGP_WORKER_PASSWORD is in .islandgp-worker-password"
 
 down:
-	ISLANDGP_TOKEN=unused-for-down docker-compose down
+	$(SECRETS) docker-compose down
 
 logs:
-	ISLANDGP_TOKEN=unused-for-logs docker-compose logs --tail=100 -f
+	$(SECRETS) docker-compose logs --tail=100 -f
 
 ## e2e: the Docker end-to-end test (builds the images, runs the real compose file)
 e2e: $(STAMP)

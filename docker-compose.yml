@@ -1,6 +1,10 @@
-# islandgp on one machine:  ISLANDGP_TOKEN=... docker-compose up -d --scale island=5
-# (`docker compose` with Compose v2 takes the same file.) Workers on other machines join
-# with docker/worker-only.yml; see README: "Spinning up islands across machines".
+# islandgp on one machine (`make up` makes the three secrets for you):
+#   ISLANDGP_TOKEN=... ISLANDGP_COORDINATOR_PASSWORD=... ISLANDGP_WORKER_PASSWORD=... \
+#     docker-compose up -d --scale island=5
+# (`docker compose` with Compose v2 takes the same file.) The router accepts only the
+# coordinator and the workers, by Zenoh user/password, and only the coordinator may send
+# control messages and assignments (Zenoh access control). Workers on other machines
+# join with docker/worker-only.yml; see README: "Spinning up islands across machines".
 x-image: &image
   image: ${ISLANDGP_IMAGE:-islandgp:latest}
   build:
@@ -14,6 +18,8 @@ services:
     # the Zenoh router, run from the islandgp image (a session in router mode); use
     # docker/zenohd.yml to run the official eclipse/zenoh image instead
     command: ["router", "--listen", "tcp/0.0.0.0:7447"]
+    environment:
+      ISLANDGP_ZENOH_USERS: "coordinator:${ISLANDGP_COORDINATOR_PASSWORD:?set ISLANDGP_COORDINATOR_PASSWORD (make up makes one)},worker:${ISLANDGP_WORKER_PASSWORD:?set ISLANDGP_WORKER_PASSWORD (make up makes one)}"
     ports:
       - "${ISLANDGP_ZENOH_PORT:-7447}:7447"
     healthcheck:
@@ -26,9 +32,10 @@ services:
   coordinator:
     <<: *image
     command: ["coordinator", "--host", "0.0.0.0", "--port", "8080", "--db", "/data/islandgp.db",
-              "--connect", "tcp/router:7447"]
+              "--connect", "tcp/router:7447", "--user", "coordinator"]
     environment:
       ISLANDGP_TOKEN: ${ISLANDGP_TOKEN:?set ISLANDGP_TOKEN to a secret of at least 8 characters}
+      ISLANDGP_PASSWORD: ${ISLANDGP_COORDINATOR_PASSWORD:?set ISLANDGP_COORDINATOR_PASSWORD}
     volumes:
       - islandgp-data:/data
     ports:
@@ -46,7 +53,9 @@ services:
   island:
     <<: *image
     # an idle worker: it runs whichever island the coordinator assigns it (scale it)
-    command: ["worker", "--connect", "tcp/router:7447"]
+    command: ["worker", "--connect", "tcp/router:7447", "--user", "worker"]
+    environment:
+      ISLANDGP_PASSWORD: ${ISLANDGP_WORKER_PASSWORD:?set ISLANDGP_WORKER_PASSWORD}
     depends_on:
       coordinator:
         condition: service_healthy

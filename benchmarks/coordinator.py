@@ -56,14 +56,36 @@ def rss_mb(pid: int) -> float:
     return float("nan")
 
 
+def running_job(store: Store, job: str, islands: int, generations: int) -> list[bytes]:
+    """A running job whose islands are assigned; returns each island's secret."""
+    from islandgp.common.settings import JobSpec
+    from islandgp.wire.trust import new_secret
+
+    spec = JobSpec(islands=islands, generations=generations, population=10)
+    store.add_job(job, "bench", spec.model_dump(mode="json"), islands, new_secret())
+    store.start_job(job)
+    secrets = [new_secret() for _ in range(islands)]
+    for i, secret in enumerate(secrets):
+        store.assign(job, i, "w-bench", 0, f"{job}-a{i}", secret)
+    return secrets
+
+
+def signed(job: str, secrets: list[bytes], island: int, gen: int) -> bytes:
+    from islandgp.wire.trust import seal_hmac
+
+    return seal_hmac(secrets[island], f"{job}-a{island}", report(job, island, gen).encode())
+
+
 def ingest_in_process(tmp: Path, n: int) -> float:
+    """Reports through the coordinator's whole ingest path: the gate (proof, ownership,
+    range), decoding, and SQLite in batched transactions."""
     from islandgp.coordinator.service import Coordinator
     from islandgp.coordinator.settings import CoordinatorSettings
 
     store = Store(tmp / "ingest.db")
-    store.add_job("jb", "bench", {}, 10)
+    secrets = running_job(store, "jb", 10, 1_000_000)
     coord = Coordinator(CoordinatorSettings(db=str(tmp / "ingest.db")), store)
-    blobs = [("stats", report("jb", i % 10, i // 10).encode()) for i in range(n)]
+    blobs = [("stats", signed("jb", secrets, i % 10, i // 10)) for i in range(n)]
     t0 = time.perf_counter()
     for k in range(0, n, 2000):  # the ingest thread's batch size
         coord.ingest(blobs[k : k + 2000])
@@ -71,7 +93,28 @@ def ingest_in_process(tmp: Path, n: int) -> float:
 
 
 def ingest_over_zenoh(c: Cluster, job: str, n: int) -> float:
+    """Signed reports published over Zenoh into the running coordinator (the benchmark
+    signs with the secrets it reads from the coordinator's own store)."""
+    import sqlite3
+
     from islandgp.wire.session import ZenohSettings, open_session
+    from islandgp.wire.trust import seal_hmac
+
+    with sqlite3.connect(c.db) as db:
+        keys = dict(
+            db.execute(
+                "SELECT island, aid || ':' || hex(secret) FROM assignments WHERE job = ? "
+                "AND ended_at IS NULL",
+                (job,),
+            ).fetchall()
+        )
+    islands = sorted(keys)
+
+    def blob(i: int) -> bytes:
+        island = islands[i % len(islands)]
+        aid, secret = keys[island].split(":")
+        body = report(job, island, 500_000 + i // len(islands)).encode()
+        return seal_hmac(bytes.fromhex(secret), aid, body)
 
     with open_session(ZenohSettings(mode="client", connect=[c.router])) as s:
         import zenoh
@@ -80,14 +123,14 @@ def ingest_over_zenoh(c: Cluster, job: str, n: int) -> float:
             s.declare_publisher(
                 f"islandgp/{job}/stats/{i}", congestion_control=zenoh.CongestionControl.BLOCK
             )
-            for i in range(4)
+            for i in islands
         ]
-        blobs = [report(job, i % 4, 100_000 + i // 4).encode() for i in range(n)]
+        blobs = [blob(i) for i in range(n)]
         before = c.get(f"/api/v1/jobs/{job}/generations", params={"limit": 1}).status_code
         assert before == 200
         t0 = time.perf_counter()
         for i, b in enumerate(blobs):
-            pubs[i % 4].put(b)
+            pubs[i % len(islands)].put(b)
         deadline = time.monotonic() + 300
         while time.monotonic() < deadline:
             text = c.get("/metrics").text
@@ -202,7 +245,7 @@ def main() -> int:
             c.start_workers(2, env={**_os.environ, "NUMBA_NUM_THREADS": "1"}, nice=10)
             c.wait_workers(2)
             job = c.submit(
-                small_job(islands=2, generations=100_000, population=100, rooms="learning")
+                small_job(islands=2, generations=1_000_000, population=100, rooms="learning")
             )
             c.wait_job(job, states=("running",))
             with console.status("50 concurrent clients for 10 s while a job runs..."):
@@ -236,7 +279,7 @@ def main() -> int:
             return 0
         with console.status("filling a store with 1,000,000 reports..."):
             store = Store(tmp / "big.db")
-            store.add_job("jbig", "big", {"generations": 99_999}, 10)
+            running_job(store, "jbig", 10, 99_999)
             for start in range(0, 1_000_000, 20_000):
                 rows = [
                     report("jbig", i % 10, i // 10).model_dump()

@@ -28,6 +28,9 @@ from islandgp.common.jit import jit
 from islandgp.common.settings import WorldSettings
 
 ROOM_KEYS = {"name", "walls", "start"}
+MAX_COORDINATE = 1e6  # metres: a room a thousand kilometres across is a mistake
+MAX_GRID_CELLS = 4_000_000  # cells of one room's grid (2000 x 2000)
+MAX_WALLS = 100_000
 START_KEYS = {"x", "y", "heading"}
 
 
@@ -85,11 +88,15 @@ def _parse_walls(walls: object, source: str) -> np.ndarray:
         raise RoomError(source, "walls must be a list of [x1, y1, x2, y2]")
     if not walls:
         raise RoomError(source, "the room has no walls")
+    if len(walls) > MAX_WALLS:
+        raise RoomError(source, f"{len(walls)} walls, more than {MAX_WALLS}")
     for k, wall in enumerate(walls):
         if not (isinstance(wall, list) and len(wall) == 4 and all(map(_is_number, wall))):
             raise RoomError(source, f"wall {k} must be four numbers [x1, y1, x2, y2]")
         if not all(math.isfinite(v) for v in wall):
             raise RoomError(source, f"wall {k} has a coordinate that is not finite")
+        if not all(abs(v) <= MAX_COORDINATE for v in wall):
+            raise RoomError(source, f"wall {k} has a coordinate beyond {MAX_COORDINATE:g} m")
         if wall[0] == wall[2] and wall[1] == wall[3]:
             raise RoomError(source, f"wall {k} is degenerate (zero length)")
     return np.array(walls, dtype=np.float64).reshape(-1, 4)
@@ -140,6 +147,8 @@ def load_room(path: str | Path | Traversable) -> Room:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise RoomError(source, f"not valid JSON: {exc.msg} at line {exc.lineno}") from None
+    except RecursionError:
+        raise RoomError(source, "not a room file: nested too deeply") from None
     return parse_room(data, source)
 
 
@@ -269,6 +278,12 @@ def build_grid(room: Room, world: WorldSettings | None = None) -> RoomGrid:
     xmin, ymin, xmax, ymax = room.bounds
     ncols = max(1, math.ceil((xmax - xmin) / g))
     nrows = max(1, math.ceil((ymax - ymin) / g))
+    if ncols * nrows > MAX_GRID_CELLS:
+        raise RoomError(
+            src,
+            f"a grid of {ncols} x {nrows} cells of {g} m, more than {MAX_GRID_CELLS} "
+            "(a larger cell_size, or a smaller room)",
+        )
     ii, jj = np.meshgrid(np.arange(ncols), np.arange(nrows))
     cx = (xmin + (ii.ravel() + 0.5) * g).astype(np.float64)
     cy = (ymin + (jj.ravel() + 0.5) * g).astype(np.float64)

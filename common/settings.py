@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from typing import TYPE_CHECKING, Any, Literal, TypeVar
+from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
@@ -18,25 +18,55 @@ if TYPE_CHECKING:
     from islandgp.common.registry import Registry
 
 FunctionSetName = Literal["MEM0", "MEM1", "MEM2", "MEM3"]
+MAX_ROOM_ITEMS = 1000  # items of a room list (a set or a gen: item counts as one)
 
 
 class FrozenModel(BaseModel):
-    """Base for settings: immutable, and unknown fields are an error, not ignored."""
+    """Base for settings: immutable; unknown fields, numbers that are not finite, text
+    that is not valid Unicode and types that would need coercing ("3" for 3, true for 1)
+    are errors, not guesses."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", strict=True, allow_inf_nan=False)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _arrays_as_tuples(cls, data: object) -> object:
+        """A JSON array is how a tuple field is written (strict mode wants a tuple)."""
+        if isinstance(data, dict):
+            for name, field in cls.model_fields.items():
+                if getattr(field.annotation, "__origin__", None) is tuple and isinstance(
+                    data.get(name), list
+                ):
+                    data = {**data, name: tuple(data[name])}
+        return data
+
+    @field_validator("*")
+    @classmethod
+    def _valid_text(cls, value: object) -> object:
+        for text in value if isinstance(value, list) else [value]:
+            if isinstance(text, str):
+                try:
+                    text.encode("utf-8")
+                except UnicodeEncodeError:
+                    raise ValueError("text must be valid Unicode (no lone surrogates)") from None
+        return value
 
 
 class WorldSettings(FrozenModel):
     """The robot world's constants (spec: robot-world.md). Defaults are the spec's."""
 
-    radius: float = Field(0.2, gt=0, description="robot disc radius r (m)")
-    step_length: float = Field(0.3, gt=0, description="MF/MB step length L (m)")
-    cell_size: float = Field(0.5, gt=0, description="grid cell side g (m)")
+    radius: float = Field(0.2, gt=0, le=10, description="robot disc radius r (m)")
+    step_length: float = Field(0.3, gt=0, le=20, description="MF/MB step length L (m)")
+    cell_size: float = Field(
+        0.5, ge=0.05, le=10, description="grid cell side g (m); at most 4 million per room"
+    )
     budget: int = Field(600, ge=1, le=1_000_000, description="step budget B per room")
     sensor_count: Literal[12] = Field(12, description="distance sensors (fixed by the 12 headings)")
-    no_hit_reading: float = Field(100.0, gt=0, description="reading of a ray that hits no wall")
+    no_hit_reading: float = Field(
+        100.0, gt=0, le=1e9, description="reading of a ray that hits no wall"
+    )
     memory_offset: float = Field(
-        1e-6, ge=0, description="IMEM1 marks the cell of the point this far short of a hit"
+        1e-6, ge=0, le=1, description="IMEM1 marks the cell of the point this far short of a hit"
     )
 
     @model_validator(mode="after")
@@ -104,9 +134,10 @@ class RunSettings(FrozenModel):
         description="a registered behaviour: wall, coverage or a plugin's",
         json_schema_extra={"examples": ["wall", "coverage"]},
     )
-    rooms: str | list[str] = Field(
+    rooms: str | list[Annotated[str, Field(max_length=1000)]] = Field(
         "learning",
-        description="a room set name, or a list of room names or room file paths",
+        description="a room set name, or a list of room names or room file paths, or "
+        "generated sets (gen:indoor?count=20&seed=7)",
         json_schema_extra={"minLength": 1, "minItems": 1},
     )
     population: int = Field(1000, ge=2, le=1_000_000)
@@ -132,6 +163,10 @@ class RunSettings(FrozenModel):
     def _some_rooms(cls, value: str | list[str]) -> str | list[str]:
         if isinstance(value, list) and not value:
             raise ValueError("rooms must name at least one room")
+        if isinstance(value, list) and len(value) > MAX_ROOM_ITEMS:
+            raise ValueError(f"at most {MAX_ROOM_ITEMS} room items")
+        if isinstance(value, str) and len(value) > 10_000:
+            raise ValueError("the room list is longer than 10000 characters")
         if isinstance(value, str) and not value.strip():
             raise ValueError("rooms must not be empty")
         return value
@@ -224,9 +259,14 @@ class MigrationSettings(FrozenModel):
     mode: Literal["async", "sync"] = Field(
         "async", description="async never waits; sync waits for every neighbour's batch"
     )
-    sync_timeout: float = Field(60.0, gt=0, description="sync: seconds to wait per point")
+    sync_timeout: float = Field(
+        60.0, gt=0, le=86_400, description="sync: seconds to wait per point"
+    )
     start_timeout: float = Field(
-        30.0, ge=0, description="seconds an island waits at start for the others to be present"
+        30.0,
+        ge=0,
+        le=86_400,
+        description="seconds an island waits at start for the others to be present",
     )
 
     @field_validator("topology", "selection", "replacement")

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import gc
+import logging
+import sqlite3
 from contextlib import asynccontextmanager
 from importlib.resources import files
 
-from fastapi import FastAPI
-from fastapi.responses import Response
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 
 from islandgp.common.version import __version__
@@ -17,6 +20,7 @@ from islandgp.coordinator.settings import CoordinatorSettings
 from islandgp.coordinator.store import Store
 
 DASHBOARD = files("islandgp.dashboards")
+log = logging.getLogger(__name__)
 
 
 def create_app(settings: CoordinatorSettings) -> FastAPI:
@@ -46,6 +50,27 @@ def create_app(settings: CoordinatorSettings) -> FastAPI:
         max_body_size=settings.limits.max_body_bytes,
         description="Submit island-model GP jobs, follow them live, get results.",
     )
+
+    @app.exception_handler(RequestValidationError)
+    async def invalid_request(request: Request, exc: RequestValidationError) -> JSONResponse:
+        """422 naming each field and reason; never echoing the input (it may hold what JSON
+        cannot carry back: NaN, Infinity, lone surrogates)."""
+        detail = [
+            {"loc": [_printable(x) for x in e["loc"]], "type": e["type"], "msg": e["msg"]}
+            for e in exc.errors()
+        ]
+        return JSONResponse(status_code=422, content={"detail": detail})
+
+    @app.exception_handler(sqlite3.Error)
+    async def store_failed(request: Request, exc: sqlite3.Error) -> JSONResponse:
+        """The store cannot answer (a read-only or full disk): 503, nothing half-written."""
+        log.error("store error on %s %s: %s", request.method, request.url.path, exc)
+        return JSONResponse(
+            status_code=503,
+            content={"detail": f"the store cannot be used right now: {exc}"},
+            headers={"Retry-After": "5"},
+        )
+
     app.include_router(jobs.router)
     app.include_router(system.router)
     if not settings.open_reads:
@@ -58,6 +83,12 @@ def create_app(settings: CoordinatorSettings) -> FastAPI:
         return Response(page, media_type="text/html")
 
     return app
+
+
+def _printable(part: object) -> object:
+    if isinstance(part, int):
+        return part
+    return str(part).encode("utf-8", "backslashreplace").decode("utf-8")
 
 
 def _declare_closed_reads(app: FastAPI) -> None:

@@ -18,12 +18,14 @@ import queue
 import threading
 import time
 import uuid
+from collections import Counter
 from collections.abc import Callable
-from typing import Any, cast
+from typing import cast
 
 import zenoh
 
 from islandgp.common.settings import JobSpec
+from islandgp.coordinator.gate import AssignmentInfo, Gate
 from islandgp.coordinator.read_cache import ReadCache
 from islandgp.coordinator.scheduler import Scheduler, Workers
 from islandgp.coordinator.settings import CoordinatorSettings
@@ -31,16 +33,14 @@ from islandgp.coordinator.store import Store
 from islandgp.wire import keys
 from islandgp.wire.keys import island_key, worker_key, worker_state_key
 from islandgp.wire.messages import (
-    CheckpointMessage,
     ControlMessage,
-    GenerationMessage,
     HistoryMessage,
     MessageError,
-    StatusMessage,
     WorkerStateMessage,
 )
 from islandgp.wire.session import open_session
 from islandgp.wire.status import IslandStatus, JobStatus
+from islandgp.wire.trust import Envelope, open_signed_by_worker, seal_hmac
 
 log = logging.getLogger(__name__)
 
@@ -50,11 +50,7 @@ INGEST_BATCH = 2000  # messages per store transaction at most
 INGEST_WAIT = 0.02  # seconds to gather a batch
 RECANCEL_EVERY = 1.0  # seconds between repeats of a cancel to a job's late islands
 BACKFILL_TIMEOUT = 5.0  # seconds to wait for workers' history answers
-ISLAND_MESSAGES: dict[str, Any] = {
-    keys.STATS: GenerationMessage,
-    keys.STATUS: StatusMessage,
-    keys.CHECKPOINTS: CheckpointMessage,
-}
+STOP_EVERY = 2.0  # seconds between stop orders to one superseded assignment
 
 
 def new_job_id() -> str:
@@ -71,7 +67,14 @@ class Coordinator:
         self.session: zenoh.Session | None = None
         self.decls: list = []
         self.workers = Workers()
-        self.scheduler = Scheduler(settings, store, self.workers)
+        self.workers.keys.update(store.worker_keys())
+        self.workers.suspects.update(store.suspects())
+        self.scheduler = Scheduler(settings, store, self.workers, self._control_island)
+        self.gate = Gate(store, self._stop_superseded)
+        self.refused_workers: Counter[str] = Counter()  # worker messages without proof
+        self.stopped: dict[str, float] = {}
+        # heavy reads (evaluations, pictures) take a place here (see api.routes.jobs)
+        self.heavy = threading.BoundedSemaphore(settings.limits.heavy_reads)
         self.ingested = 0
         self.threads: list[threading.Thread] = []
         self.wake = threading.Event()
@@ -148,29 +151,19 @@ class Coordinator:
                 log.exception("ingest error")
 
     def ingest(self, items: list[tuple[str, object]]) -> None:
-        """Decode a batch of inbox items, store the island messages in one transaction,
-        and act on what changed."""
-        known: dict[str, bool] = {}
-
-        def job_known(job: str) -> bool:
-            if job not in known:
-                known[job] = self.store.job(job) is not None
-            return known[job]
-
+        """Admit a batch of inbox items through the gate, store the island messages in one
+        transaction, and act on what changed."""
         island_msgs: dict[str, list[dict]] = {keys.STATS: [], keys.STATUS: [], keys.CHECKPOINTS: []}
         for kind, blob in items:
-            try:
-                if kind in ISLAND_MESSAGES:
-                    msg = ISLAND_MESSAGES[kind].decode(blob)  # type: ignore[arg-type]
-                    if job_known(msg.job):
-                        island_msgs[kind].append(msg.model_dump())
-                elif kind == WORKER_PRESENCE:
-                    wid, alive = cast(tuple[str, bool], blob)
-                    self._worker_presence(wid, alive)
-                elif kind == WORKER_STATE:
-                    self._worker_state(WorkerStateMessage.decode(blob))  # type: ignore[arg-type]
-            except (MessageError, ValueError, KeyError, TypeError):
-                continue
+            if kind in island_msgs:
+                admitted = self.gate.admit(kind, blob)  # type: ignore[arg-type]
+                if admitted is not None:
+                    island_msgs[kind].append(admitted)
+            elif kind == WORKER_PRESENCE:
+                wid, alive = cast(tuple[str, bool], blob)
+                self._worker_presence(wid, alive)
+            elif kind == WORKER_STATE:
+                self._worker_state(cast(bytes, blob))
         reports, statuses = island_msgs[keys.STATS], island_msgs[keys.STATUS]
         if reports or statuses or island_msgs[keys.CHECKPOINTS]:
             self.ingested += self.store.ingest(reports, statuses, island_msgs[keys.CHECKPOINTS])
@@ -180,7 +173,23 @@ class Coordinator:
         for job in {s["job"] for s in statuses} | {r["job"] for r in reports}:
             self._after_status(job)
 
-    def _worker_state(self, ws: WorkerStateMessage) -> None:
+    def _worker_state(self, blob: bytes) -> None:
+        """A worker's signed state; its public key is learnt here, once, and must be the
+        one its id names."""
+        try:
+            ws = WorkerStateMessage.decode(Envelope.decode(blob).body)
+            env = open_signed_by_worker(blob, ws.public_key)
+        except MessageError:
+            self.refused_workers["unsigned"] += 1
+            return
+        known = self.workers.keys.get(ws.worker)
+        if env.signer != ws.worker or (known is not None and known != ws.public_key):
+            self.refused_workers["signer"] += 1
+            return
+        if known is None:
+            self.workers.keys[ws.worker] = ws.public_key
+            self.store.worker_seen(ws.worker, True)
+            self.store.set_worker_key(ws.worker, ws.public_key)
         self.workers.set_state(ws.worker, ws.state)
         self.store.set_worker(ws.worker, ws.state, ws.job, ws.island)
         self.wake.set()
@@ -307,7 +316,11 @@ class Coordinator:
 
     def _schedule_loop(self) -> None:
         while not self.stop.is_set():
-            self.wake.wait(self.settings.schedule_interval)
+            wait = self.settings.schedule_interval
+            if self.scheduler.wake_at is not None:
+                wait = max(0.0, min(wait, self.scheduler.wake_at - time.time()))
+                self.scheduler.wake_at = None
+            self.wake.wait(wait)
             self.wake.clear()
             if self.stop.is_set():
                 return
@@ -318,20 +331,41 @@ class Coordinator:
 
     # --- user actions ---------------------------------------------------------------------
 
-    def _cancel_islands(self, job_id: str) -> None:
-        """Tell every island of the job to stop."""
+    def _control_island(
+        self, job_id: str, island: int, aid: str, secret: bytes, action: str = "cancel"
+    ) -> None:
+        """Tell one island (the holder of assignment `aid`) to stop, signed with its secret."""
         if self.session is None:
             return
-        job = self.store.job(job_id)
-        if job is None:
-            return
-        blob = ControlMessage(job=job_id, cancel=True).encode()
-        for i in range(JobSpec.model_validate_json(job["spec"]).islands):
-            self.session.put(island_key(job_id, keys.CONTROL, i), blob)
+        msg = ControlMessage(job=job_id, island=island, action=action, at=time.time())  # type: ignore[arg-type]
+        self.session.put(
+            island_key(job_id, keys.CONTROL, island), seal_hmac(secret, aid, msg.encode())
+        )
 
-    def cancel(self, job_id: str) -> None:
-        self.store.cancel_job(job_id)
+    def _cancel_islands(self, job_id: str) -> None:
+        """Tell every island of the job to stop (each current assignment, signed)."""
+        for isl in self.store.islands(job_id):
+            if isl["assignment"]:
+                a = self.gate.assignment(isl["assignment"])
+                if a is not None:
+                    self._control_island(job_id, a.island, a.aid, a.secret)
+
+    def _stop_superseded(self, a: AssignmentInfo) -> None:
+        """A worker still runs an island that was given to another: tell it to stop (at
+        most every few seconds per assignment)."""
+        now = time.monotonic()
+        if now - self.stopped.get(a.aid, 0.0) < STOP_EVERY:
+            return
+        self.stopped[a.aid] = now
+        log.info("job %s island %d: told worker %s (superseded) to stop", a.job, a.island, a.worker)
+        self._control_island(a.job, a.island, a.aid, a.secret, "stop")
+
+    def cancel(self, job_id: str) -> bool:
+        """Cancel a job that has not ended; False when it had."""
+        if not self.store.cancel_job(job_id):
+            return False
         log.info("job %s cancelled", job_id)
         for _ in range(3):  # islands check for it every generation; repeat to be sure
             self._cancel_islands(job_id)
         self.wake.set()
+        return True

@@ -20,6 +20,11 @@ class Limits(FrozenModel):
     max_generations: int = Field(100_000, ge=1)
     max_queued_jobs: int = Field(100, ge=1)
     max_body_bytes: int = Field(1_000_000, ge=1024)
+    max_spec_bytes: int = Field(65_536, ge=1024, description="a job spec's JSON, at most")
+    max_rooms: int = Field(200, ge=1, description="rooms per job (after expanding sets)")
+    heavy_reads: int = Field(
+        2, ge=1, le=64, description="evaluations and pictures served at once (503 beyond)"
+    )
 
 
 class CoordinatorSettings(FrozenModel):
@@ -59,6 +64,24 @@ class CoordinatorSettings(FrozenModel):
         description="seconds after an assignment during which the worker's idle state (sent "
         "before it took the island) does not count against it",
     )
+    assignment_start_timeout: float = Field(
+        60.0,
+        gt=0,
+        description="seconds a worker has, after accepting an island, to publish the "
+        "island's first signed status; a worker that does not is given no more islands",
+    )
+    start_grace: float = Field(
+        0.25,
+        ge=0,
+        description="seconds a submitted job waits before it may start, so that a cancel "
+        "sent right after the submit always finds it queued",
+    )
+    refused_rest: float = Field(
+        5.0,
+        ge=0,
+        description="seconds a worker that refused (or did not answer) an assignment is "
+        "not offered another, whatever states it sends",
+    )
     max_island_failures: int = Field(
         3, ge=1, description="an island that fails this many times fails its job"
     )
@@ -71,6 +94,7 @@ class CoordinatorSettings(FrozenModel):
             raise ValueError(f"refusing to listen on {self.host} without a token (--token)")
         if not self.open_reads and self.token is None:
             raise ValueError("closed reads need a token")
+        self.zenoh.check_exposure()
         return self
 
 

@@ -33,7 +33,7 @@ def _sql(*values: str) -> str:
 
 HELD = _sql(*ISLAND_HELD)
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 
 class StoreError(IslandGPError):
@@ -82,6 +82,20 @@ MIGRATIONS: dict[int, str] = {
         data TEXT NOT NULL, at REAL NOT NULL
     );
     CREATE INDEX events_job ON events(job, id);
+    """,
+    # trust: each assignment has an id and a secret, each job a key for its migrants;
+    # workers are known by their public key; a health row proves the store can write
+    2: """
+    ALTER TABLE jobs ADD COLUMN job_key BLOB;
+    ALTER TABLE islands ADD COLUMN assignment TEXT;
+    ALTER TABLE islands ADD COLUMN status_at REAL;
+    ALTER TABLE assignments ADD COLUMN aid TEXT;
+    ALTER TABLE assignments ADD COLUMN secret BLOB;
+    CREATE UNIQUE INDEX assignments_aid ON assignments(aid);
+    CREATE INDEX assignments_island ON assignments(job, island, id);
+    ALTER TABLE workers ADD COLUMN public_key BLOB;
+    ALTER TABLE workers ADD COLUMN suspect INTEGER NOT NULL DEFAULT 0;
+    CREATE TABLE health (id INTEGER PRIMARY KEY, at REAL NOT NULL);
     """,
 }
 
@@ -176,13 +190,15 @@ class Store:
 
     # --- jobs --------------------------------------------------------------------------------
 
-    def add_job(self, job_id: str, name: str | None, spec: dict, islands: int) -> None:
+    def add_job(
+        self, job_id: str, name: str | None, spec: dict, islands: int, job_key: bytes
+    ) -> None:
         def fn(db):
             seq = db.execute("SELECT COALESCE(MAX(seq), 0) + 1 FROM jobs").fetchone()[0]
             db.execute(
-                "INSERT INTO jobs (id, name, spec, status, created_at, seq) "
-                "VALUES (?, ?, ?, ?, ?, ?)",
-                (job_id, name, json.dumps(spec), JobStatus.QUEUED, time.time(), seq),
+                "INSERT INTO jobs (id, name, spec, status, created_at, seq, job_key) "
+                "VALUES (?, ?, ?, ?, ?, ?, ?)",
+                (job_id, name, json.dumps(spec), JobStatus.QUEUED, time.time(), seq, job_key),
             )
             db.executemany(
                 "INSERT INTO islands (job, island, status) VALUES (?, ?, ?)",
@@ -253,95 +269,115 @@ class Store:
     def ingest(self, reports: list[dict], statuses: list[dict], checkpoints: list[dict]) -> int:
         """Store a batch of generation reports, statuses and checkpoints in one transaction.
 
-        A replayed generation replaces the stored one (primary key), never duplicates; a
-        report or status seen before (a backfill) changes nothing and makes no event.
-        Returns the number of reports stored."""
+        Each item carries the `assignment` that signed it (the coordinator's gate checked
+        the proof); here, inside the transaction, an item counts only while its job runs,
+        a status or checkpoint only from the island's current assignment. A replayed
+        generation replaces the stored one (primary key), never duplicates; a report or
+        status seen before (a backfill) changes nothing and makes no event. Returns the
+        number of reports stored."""
 
         def fn(db):
-            stored = 0
-            for r in reports:
-                job, isl, gen = r["job"], r["island"], r["generation"]
-                data = json.dumps(r)
-                old = db.execute(
-                    "SELECT data FROM generations WHERE job = ? AND island = ? AND generation = ?",
-                    (job, isl, gen),
-                ).fetchone()
-                if old is not None and old["data"] == data:
-                    continue  # seen before (a backfill or a resend): no change, no event
-                stored += 1
-                db.execute(
-                    "INSERT OR REPLACE INTO generations VALUES (?, ?, ?, ?)",
-                    (job, isl, gen, data),
-                )
-                db.execute(
-                    "UPDATE islands SET generation = MAX(generation, ?), best_score = ?, "
-                    "best_steps = ?, best_program = ?, updated_at = ? "
-                    "WHERE job = ? AND island = ? AND generation <= ?",
-                    (
-                        gen,
-                        r["best_score"],
-                        r["best_steps"],
-                        r["best_program"],
-                        time.time(),
-                        job,
-                        isl,
-                        gen,
-                    ),
-                )
-                for m in r.get("applied", []):
-                    db.execute(
-                        "INSERT OR REPLACE INTO migrations VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-                        (
-                            job,
-                            m["destination"],
-                            m["source"],
-                            m["generation"],
-                            m["applied_generation"],
-                            m["count"],
-                            m["sent_at"],
-                            m["applied_at"],
-                        ),
-                    )
-                    self.event(db, job, "migration", m)
-                self.event(db, job, "generation", {k: v for k, v in r.items() if k != "applied"})
+            running: dict[str, bool] = {}
+
+            def runs(job: str) -> bool:
+                if job not in running:
+                    row = db.execute("SELECT status FROM jobs WHERE id = ?", (job,)).fetchone()
+                    running[job] = row is not None and row["status"] == JobStatus.RUNNING
+                return running[job]
+
+            stored = sum(self._report(db, r) for r in reports if runs(r["job"]))
             for s in statuses:
-                cur = db.execute(
-                    "SELECT status, worker FROM islands WHERE job = ? AND island = ?",
-                    (s["job"], s["island"]),
-                ).fetchone()
-                if cur is None or cur["status"] in (IslandStatus.CANCELLED, s["state"]):
-                    continue  # unknown, cancelled by the user, or no change
-                if cur["worker"] and s.get("worker") and s["worker"] != cur["worker"]:
-                    continue  # a late word from a worker the island was taken from
-                db.execute(
-                    "UPDATE islands SET status = ?, error = ?, updated_at = ? "
-                    "WHERE job = ? AND island = ?",
-                    (s["state"], s.get("error"), time.time(), s["job"], s["island"]),
-                )
-                if s["state"] == IslandStatus.FINISHED and s.get("best_program"):
-                    db.execute(
-                        "UPDATE islands SET best_program = ?, best_score = ?, "
-                        "best_steps = ? WHERE job = ? AND island = ?",
-                        (
-                            s["best_program"],
-                            s["best_score"],
-                            s["best_steps"],
-                            s["job"],
-                            s["island"],
-                        ),
-                    )
-                self.event(db, s["job"], "island", s)
+                if runs(s["job"]):
+                    self._status(db, s)
             for c in checkpoints:
-                db.execute(
-                    "INSERT INTO checkpoints VALUES (?, ?, ?, ?) "
-                    "ON CONFLICT (job, island) DO UPDATE SET "
-                    "generation = excluded.generation, state = excluded.state "
-                    "WHERE excluded.generation >= generation",
-                    (c["job"], c["island"], c["generation"], c["state"]),
-                )
+                if runs(c["job"]):
+                    self._checkpoint(db, c)
             return stored
 
         return self.write(fn)
+
+    @staticmethod
+    def _current(db: sqlite3.Connection, job: str, island: int) -> sqlite3.Row | None:
+        return db.execute(
+            "SELECT status, assignment, status_at FROM islands WHERE job = ? AND island = ?",
+            (job, island),
+        ).fetchone()
+
+    def _report(self, db: sqlite3.Connection, item: dict) -> bool:
+        r = {k: v for k, v in item.items() if k != "assignment"}
+        job, isl, gen = r["job"], r["island"], r["generation"]
+        owner = db.execute(
+            "SELECT aid FROM assignments WHERE job = ? AND island = ? AND from_generation <= ? "
+            "ORDER BY id DESC LIMIT 1",
+            (job, isl, gen),
+        ).fetchone()
+        if owner is None or owner["aid"] != item["assignment"]:
+            return False  # the generation belongs to another assignment (now)
+        data = json.dumps(r)
+        old = db.execute(
+            "SELECT data FROM generations WHERE job = ? AND island = ? AND generation = ?",
+            (job, isl, gen),
+        ).fetchone()
+        if old is not None and old["data"] == data:
+            return False  # seen before (a backfill or a resend): no change, no event
+        db.execute("INSERT OR REPLACE INTO generations VALUES (?, ?, ?, ?)", (job, isl, gen, data))
+        db.execute(
+            "UPDATE islands SET generation = MAX(generation, ?), best_score = ?, "
+            "best_steps = ?, best_program = ?, updated_at = ? "
+            "WHERE job = ? AND island = ? AND generation <= ?",
+            (gen, r["best_score"], r["best_steps"], r["best_program"], time.time(), job, isl, gen),
+        )
+        for m in r.get("applied", []):
+            db.execute(
+                "INSERT OR REPLACE INTO migrations VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                (
+                    job,
+                    m["destination"],
+                    m["source"],
+                    m["generation"],
+                    m["applied_generation"],
+                    m["count"],
+                    m["sent_at"],
+                    m["applied_at"],
+                ),
+            )
+            self.event(db, job, "migration", m)
+        self.event(db, job, "generation", {k: v for k, v in r.items() if k != "applied"})
+        return True
+
+    def _status(self, db: sqlite3.Connection, item: dict) -> None:
+        s = {k: v for k, v in item.items() if k != "assignment"}
+        cur = self._current(db, s["job"], s["island"])
+        if cur is None or cur["assignment"] != item["assignment"]:
+            return  # unknown, or a late word from an earlier assignment
+        if cur["status"] in (IslandStatus.CANCELLED, s["state"]):
+            return  # cancelled by the user, or no change
+        if cur["status_at"] is not None and s["at"] <= cur["status_at"]:
+            return  # older than the status it would replace: a replay
+        db.execute(
+            "UPDATE islands SET status = ?, error = ?, updated_at = ?, status_at = ? "
+            "WHERE job = ? AND island = ?",
+            (s["state"], s.get("error"), time.time(), s["at"], s["job"], s["island"]),
+        )
+        if s["state"] == IslandStatus.FINISHED and s.get("best_program"):
+            db.execute(
+                "UPDATE islands SET best_program = ?, best_score = ?, "
+                "best_steps = ? WHERE job = ? AND island = ?",
+                (s["best_program"], s["best_score"], s["best_steps"], s["job"], s["island"]),
+            )
+        self.event(db, s["job"], "island", s)
+
+    def _checkpoint(self, db: sqlite3.Connection, c: dict) -> None:
+        cur = self._current(db, c["job"], c["island"])
+        if cur is None or cur["assignment"] != c["assignment"]:
+            return
+        db.execute(
+            "INSERT INTO checkpoints VALUES (?, ?, ?, ?) "
+            "ON CONFLICT (job, island) DO UPDATE SET "
+            "generation = excluded.generation, state = excluded.state "
+            "WHERE excluded.generation >= generation",
+            (c["job"], c["island"], c["generation"], c["state"]),
+        )
 
     def generations_json(
         self, job_id: str, island: int | None, since: int | None, limit: int, offset: int
@@ -414,17 +450,65 @@ class Store:
     def workers(self) -> list[sqlite3.Row]:
         return self.read("SELECT * FROM workers ORDER BY first_seen")
 
-    def assign(self, job_id: str, island: int, worker: str, from_generation: int) -> None:
+    def assign(
+        self,
+        job_id: str,
+        island: int,
+        worker: str,
+        from_generation: int,
+        aid: str,
+        secret: bytes,
+    ) -> bool:
+        """Record an accepted assignment; False (and nothing recorded) when the job is no
+        longer running (a cancel that came first)."""
+
         def fn(db):
+            job = db.execute("SELECT status FROM jobs WHERE id = ?", (job_id,)).fetchone()
+            if job is None or job["status"] != JobStatus.RUNNING:
+                return False
+            now = time.time()
             db.execute(
-                "INSERT INTO assignments (job, island, worker, assigned_at, "
-                "from_generation) VALUES (?, ?, ?, ?, ?)",
-                (job_id, island, worker, time.time(), from_generation),
+                "UPDATE assignments SET ended_at = ?, reason = 'superseded' "
+                "WHERE job = ? AND island = ? AND ended_at IS NULL",
+                (now, job_id, island),
             )
             db.execute(
-                "UPDATE islands SET status = ?, worker = ?, updated_at = ? "
-                "WHERE job = ? AND island = ?",
-                (IslandStatus.ASSIGNED, worker, time.time(), job_id, island),
+                "INSERT INTO assignments (job, island, worker, assigned_at, "
+                "from_generation, aid, secret) VALUES (?, ?, ?, ?, ?, ?, ?)",
+                (job_id, island, worker, now, from_generation, aid, secret),
+            )
+            db.execute(
+                "UPDATE islands SET status = ?, worker = ?, assignment = ?, updated_at = ?, "
+                "status_at = NULL WHERE job = ? AND island = ?",
+                (IslandStatus.ASSIGNED, worker, aid, now, job_id, island),
+            )
+            # the new assignment replays from its checkpoint: what the island's earlier
+            # lineage stored after it goes, so the stored history stays one lineage
+            db.execute(
+                "DELETE FROM generations WHERE job = ? AND island = ? AND generation >= ?",
+                (job_id, island, from_generation),
+            )
+            db.execute(
+                "DELETE FROM migrations WHERE job = ? AND destination = ? "
+                "AND applied_generation >= ?",
+                (job_id, island, from_generation),
+            )
+            last = db.execute(
+                "SELECT data FROM generations WHERE job = ? AND island = ? AND generation = ?",
+                (job_id, island, from_generation - 1),
+            ).fetchone()
+            best = json.loads(last["data"]) if last else {}
+            db.execute(
+                "UPDATE islands SET generation = ?, best_score = ?, best_steps = ?, "
+                "best_program = ? WHERE job = ? AND island = ?",
+                (
+                    from_generation - 1,
+                    best.get("best_score"),
+                    best.get("best_steps"),
+                    best.get("best_program"),
+                    job_id,
+                    island,
+                ),
             )
             db.execute(
                 "UPDATE workers SET state = ?, job = ?, island = ? WHERE id = ?",
@@ -441,8 +525,9 @@ class Store:
                     "from_generation": from_generation,
                 },
             )
+            return True
 
-        self.write(fn)
+        return bool(self.write(fn))
 
     def end_assignment(self, job_id: str, island: int, worker: str, reason: str) -> None:
         self.write(
@@ -495,30 +580,96 @@ class Store:
 
         self.write(fn)
 
-    def cancel_job(self, job_id: str) -> None:
-        """The job and its unfinished islands become cancelled, in one transaction."""
+    def start_job(self, job_id: str) -> bool:
+        """queued -> running, atomically: False when the job is no longer queued (a cancel
+        won the race)."""
+
+        def fn(db):
+            cur = db.execute(
+                "UPDATE jobs SET status = ?, started_at = ? WHERE id = ? AND status = ?",
+                (JobStatus.RUNNING, time.time(), job_id, JobStatus.QUEUED),
+            )
+            if cur.rowcount:
+                self.event(db, job_id, "status", {"job": job_id, "status": JobStatus.RUNNING})
+            return cur.rowcount == 1
+
+        return bool(self.write(fn))
+
+    def cancel_job(self, job_id: str) -> bool:
+        """The job and its unfinished islands become cancelled, in one transaction; False
+        when the job had already ended."""
         now = time.time()
 
         def fn(db):
-            db.execute(
-                "UPDATE jobs SET status = ?, finished_at = ? WHERE id = ?",
+            cur = db.execute(
+                f"UPDATE jobs SET status = ?, finished_at = ? WHERE id = ? "
+                f"AND status NOT IN {_sql(*JOB_TERMINAL)}",
                 (JobStatus.CANCELLED, now, job_id),
             )
+            if cur.rowcount == 0:
+                return False
             db.execute(
                 "UPDATE islands SET status = ? WHERE job = ? AND status != ?",
                 (IslandStatus.CANCELLED, job_id, IslandStatus.FINISHED),
             )
             self.event(db, job_id, "status", {"job": job_id, "status": JobStatus.CANCELLED})
+            return True
 
-        self.write(fn)
+        return bool(self.write(fn))
 
     def check(self) -> bool:
-        """The store answers a read."""
+        """The store can write: a row written and committed (not counted as a write, so
+        the read cache keeps its documents)."""
         try:
-            self.read("SELECT 1")
+            with self._lock:
+                self._db.execute("BEGIN IMMEDIATE")
+                try:
+                    self._db.execute(
+                        "INSERT OR REPLACE INTO health (id, at) VALUES (1, ?)", (time.time(),)
+                    )
+                except BaseException:
+                    self._db.execute("ROLLBACK")
+                    raise
+                self._db.execute("COMMIT")
             return True
         except sqlite3.Error:
             return False
+
+    # --- trust ----------------------------------------------------------------------------
+
+    def job_key(self, job_id: str) -> bytes | None:
+        rows = self.read("SELECT job_key FROM jobs WHERE id = ?", (job_id,))
+        return bytes(rows[0]["job_key"]) if rows and rows[0]["job_key"] else None
+
+    def assignment_by_id(self, aid: str) -> sqlite3.Row | None:
+        rows = self.read("SELECT * FROM assignments WHERE aid = ?", (aid,))
+        return rows[0] if rows else None
+
+    def island_assignments(self, job_id: str, island: int) -> list[sqlite3.Row]:
+        """The island's assignments, oldest first."""
+        return self.read(
+            "SELECT * FROM assignments WHERE job = ? AND island = ? AND aid IS NOT NULL "
+            "ORDER BY id",
+            (job_id, island),
+        )
+
+    def set_worker_key(self, worker: str, public_key: bytes) -> None:
+        self.write(
+            lambda db: db.execute(
+                "UPDATE workers SET public_key = ? WHERE id = ? AND public_key IS NULL",
+                (public_key, worker),
+            )
+        )
+
+    def worker_keys(self) -> dict[str, bytes]:
+        rows = self.read("SELECT id, public_key FROM workers WHERE public_key IS NOT NULL")
+        return {r["id"]: bytes(r["public_key"]) for r in rows}
+
+    def mark_suspect(self, worker: str) -> None:
+        self.write(lambda db: db.execute("UPDATE workers SET suspect = 1 WHERE id = ?", (worker,)))
+
+    def suspects(self) -> set[str]:
+        return {r["id"] for r in self.read("SELECT id FROM workers WHERE suspect = 1")}
 
     # --- figures for /metrics ------------------------------------------------------------
 

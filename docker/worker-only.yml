@@ -1,7 +1,12 @@
-# Workers on another machine, joining a coordinator's router elsewhere:
-#   ISLANDGP_ROUTER=tcp/10.0.0.5:7447 docker-compose -f docker/worker-only.yml up -d --scale island=4
+# Workers on another machine, joining a coordinator's router elsewhere (the worker
+# password is the stack's ISLANDGP_WORKER_PASSWORD):
+#   ISLANDGP_ROUTER=tcp/10.0.0.5:7447 ISLANDGP_WORKER_PASSWORD=... \
+#     docker-compose -f docker/worker-only.yml up -d --scale island=4
 services:
   island:
     image: ${ISLANDGP_IMAGE:-islandgp:latest}
-    command: ["worker", "--connect", "${ISLANDGP_ROUTER:?set ISLANDGP_ROUTER to tcp/HOST:7447}"]
+    command: ["worker", "--connect", "${ISLANDGP_ROUTER:?set ISLANDGP_ROUTER to tcp/HOST:7447}",
+              "--user", "worker"]
+    environment:
+      ISLANDGP_PASSWORD: ${ISLANDGP_WORKER_PASSWORD:?set ISLANDGP_WORKER_PASSWORD}
     restart: unless-stopped

@@ -10,6 +10,7 @@ histories, `migrations.jsonl` and the latest checkpoint of each island.
 from __future__ import annotations
 
 import json
+import os
 import queue
 import subprocess
 import sys
@@ -40,6 +41,7 @@ from islandgp.wire.messages import (
 )
 from islandgp.wire.session import ZenohSettings, open_session
 from islandgp.wire.status import ISLAND_DONE, IslandStatus
+from islandgp.wire.trust import CREDENTIALS_ENV, Credentials, new_secret, open_hmac
 
 
 class ArchipelagoReport(GenerationReport):
@@ -85,6 +87,11 @@ class Archipelago:
         self.job = job or spec.job_id()
         self.python = python
         self.env = env
+        # each island signs with its own secret; all share the job key for migrants
+        job_key = new_secret()
+        self.credentials = [Credentials.fresh(job_key) for _ in range(spec.islands)]
+        self.secrets = {c.assignment: c.secret for c in self.credentials}
+        self.signers = {c.assignment: i for i, c in enumerate(self.credentials)}
         self.procs: list[subprocess.Popen] = []
         self.reports: dict[int, dict[int, GenerationMessage]] = {i: {} for i in range(spec.islands)}
         self.status: dict[int, StatusMessage] = {}
@@ -145,9 +152,16 @@ class Archipelago:
                 args += ["--connect", ep[j + 1]]
             log = open(self.out / "logs" / f"island-{i}.log", "w")  # noqa: SIM115
             self.procs.append(
-                subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, env=self.env)
+                subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, env=self._env(i))
             )
             log.close()
+
+    def _env(self, island: int) -> dict[str, str]:
+        """The island process's environment: the launcher's (or `env`), plus its
+        credentials (private to this user, unlike a command line)."""
+        env = dict(os.environ if self.env is None else self.env)
+        env[CREDENTIALS_ENV] = self.credentials[island].to_text()
+        return env
 
     def close(self, grace: float = 10.0) -> None:
         """Let finished islands exit by themselves, then stop whatever still runs."""
@@ -185,18 +199,24 @@ class Archipelago:
                 return
 
     def _take(self, kind: str, blob: bytes, arrived: float) -> None:
+        """Take in one message; only what an island of this run signed counts."""
         try:
+            if kind == keys.MIGRANTS:
+                blob = self.credentials[0].open_migrants(blob)
+            else:
+                env = open_hmac(blob, self.secrets)
+                blob = env.body
             if kind == keys.STATS:
                 m = GenerationMessage.decode(blob)
-                if m.job == self.job and m.island in self.reports:
+                if m.job == self.job and self.signers[env.signer] == m.island:
                     self.reports[m.island][m.generation] = m  # a replayed generation replaces
             elif kind == keys.STATUS:
                 st = StatusMessage.decode(blob)
-                if st.job == self.job:
+                if st.job == self.job and self.signers[env.signer] == st.island:
                     self.status[st.island] = st
             elif kind == keys.CHECKPOINTS:
                 cp = CheckpointMessage.decode(blob)
-                if cp.job == self.job:
+                if cp.job == self.job and self.signers[env.signer] == cp.island:
                     self.checkpoints[cp.island] = cp
                     if self.watch_migrants:
                         self.all_checkpoints[(cp.island, cp.generation)] = cp

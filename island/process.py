@@ -16,6 +16,7 @@ from islandgp.common.settings import JobSpec
 from islandgp.island.processes import stop_on_signals
 from islandgp.island.runner import IslandRunner, IslandSummary
 from islandgp.wire.session import ZenohSettings, open_session
+from islandgp.wire.trust import Credentials
 
 
 def run_island_process(
@@ -26,6 +27,7 @@ def run_island_process(
     resume: bytes | None = None,
     out: Path | None = None,
     worker: str | None = None,
+    credentials: Credentials | None = None,
 ) -> IslandSummary:
     stop = threading.Event()
     stop_on_signals(stop)
@@ -33,7 +35,15 @@ def run_island_process(
     job = job or spec.job_id()
     with open_session(zenoh) as session:
         runner = IslandRunner(
-            spec, island, session, job, grids, resume=resume, worker=worker, stop=stop
+            spec,
+            island,
+            session,
+            job,
+            grids,
+            resume=resume,
+            worker=worker,
+            stop=stop,
+            credentials=credentials,
         )
         summary = runner.run()
     if out is not None:

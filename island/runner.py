@@ -39,6 +39,7 @@ from islandgp.wire.messages import (
     StatusMessage,
 )
 from islandgp.wire.status import IslandStatus
+from islandgp.wire.trust import Credentials, TrustError
 
 MAX_BATCH_BYTES = 8 * 1024 * 1024
 MAX_PROGRAM_NODES = 100_000
@@ -104,7 +105,11 @@ class IslandRunner:
         ring_size: int | None = None,
         clock=time.time,
         on_publish=None,
+        credentials: Credentials | None = None,
     ):
+        """`credentials`: what this island signs its messages with and checks control
+        and migrants against (without them it sends and accepts unsigned messages: only
+        for islands started by hand on a network of its own)."""
         if not 0 <= island < spec.islands:
             raise ValueError(f"island {island} is outside 0..{spec.islands - 1}")
         self.spec = spec
@@ -115,6 +120,7 @@ class IslandRunner:
         self.resume = resume
         self.worker = worker
         self.stop = stop or threading.Event()
+        self.stopped_by: str | None = None  # the control action that stopped the island
         self.clock = clock
         self.engine = evolution or Evolution(spec.run_settings(), grids)
         m = spec.migration
@@ -129,6 +135,7 @@ class IslandRunner:
         self.sync_timeouts = 0
         self.history: list[GenerationMessage] = []
         self.on_publish = on_publish  # called with (kind, encoded message) for each publish
+        self.credentials = credentials
 
     # --- zenoh plumbing --------------------------------------------------------------------
 
@@ -174,6 +181,8 @@ class IslandRunner:
                     pass
 
     def _put(self, kind: str, publisher, blob: bytes) -> None:
+        if self.credentials is not None:
+            blob = self.credentials.sign(blob)
         publisher.put(blob)
         if self.on_publish is not None:
             self.on_publish(kind, blob)
@@ -181,12 +190,16 @@ class IslandRunner:
     def _cancel_requested(self) -> bool:
         """A cancel on islandgp/J/control/<i> stops the island (user cancel)."""
         while (sample := self.control.try_recv()) is not None:
+            blob = sample.payload.to_bytes()
             try:
-                msg = ControlMessage.decode(sample.payload.to_bytes())
+                if self.credentials is not None:
+                    blob = self.credentials.open_control(blob)
+                msg = ControlMessage.decode(blob)
             except MessageError:
                 self.inbox.rejected["control"] += 1
                 continue
-            if msg.job == self.job and msg.cancel:
+            if msg.job == self.job and msg.island == self.island:
+                self.stopped_by = msg.action
                 self.stop.set()
         return self.stop.is_set()
 
@@ -249,17 +262,45 @@ class IslandRunner:
 
     # --- incoming batches ------------------------------------------------------------------
 
+    def _decode_batch(self, payload: bytes) -> MigrantBatch | str:
+        """The batch in a sample's payload, or why it is refused."""
+        if len(payload) > MAX_BATCH_BYTES:
+            return "oversized"
+        if self.credentials is not None:
+            try:
+                payload = self.credentials.open_migrants(payload, MAX_BATCH_BYTES)
+            except TrustError as exc:
+                return "oversized" if "exceeds" in str(exc) else "auth"
+        try:
+            return MigrantBatch.decode(payload, MAX_BATCH_BYTES)
+        except MessageError as exc:
+            return _reason(exc)
+
+    def _bad_programs(self, batch: MigrantBatch) -> bool:
+        n = len(batch.programs)
+        if n == 0 or n != len(batch.scores) or n != len(batch.steps) or n > self.spec.population:
+            self.inbox.rejected["schema"] += 1
+            return True
+        gp = self.spec.gp
+        try:
+            for blob in batch.programs:
+                check_program(
+                    from_key(blob),
+                    functions=gp.functions,
+                    max_depth=gp.max_depth,
+                    max_nodes=MAX_PROGRAM_NODES,
+                )
+        except ProgramError:
+            self.inbox.rejected["program"] += 1
+            return True
+        return False
+
     def _accept(self, sample) -> None:
         """Validate one sample; keep it in the inbox or count why it was refused."""
         inbox = self.inbox
-        payload = sample.payload.to_bytes()
-        if len(payload) > MAX_BATCH_BYTES:
-            inbox.rejected["oversized"] += 1
-            return
-        try:
-            batch = MigrantBatch.decode(payload, MAX_BATCH_BYTES)
-        except MessageError as exc:
-            inbox.rejected[_reason(exc)] += 1
+        batch = self._decode_batch(sample.payload.to_bytes())
+        if isinstance(batch, str):
+            inbox.rejected[batch] += 1
             return
         if batch.job != self.job:
             inbox.rejected["job"] += 1
@@ -274,21 +315,7 @@ class IslandRunner:
         if batch.source not in self.accepts:
             inbox.ignored += 1
             return
-        n = len(batch.programs)
-        if n == 0 or n != len(batch.scores) or n != len(batch.steps) or n > self.spec.population:
-            inbox.rejected["schema"] += 1
-            return
-        gp = self.spec.gp
-        try:
-            for blob in batch.programs:
-                check_program(
-                    from_key(blob),
-                    functions=gp.functions,
-                    max_depth=gp.max_depth,
-                    max_nodes=MAX_PROGRAM_NODES,
-                )
-        except ProgramError:
-            inbox.rejected["program"] += 1
+        if self._bad_programs(batch):
             return
         last = inbox.last_generation.get(batch.source)
         interval = self.spec.migration.interval
@@ -350,7 +377,10 @@ class IslandRunner:
                 scores=[s for _, s, _ in out],
                 steps=[st for _, _, st in out],
             )
-            self.pub_migrants.put(batch.encode())
+            blob = batch.encode()
+            if self.credentials is not None:
+                blob = self.credentials.sign_migrants(blob)
+            self.pub_migrants.put(blob)
             self.migrants_out += len(out)
         batches = self._collect(gen)
         if not batches:

@@ -35,6 +35,7 @@ from islandgp.wire import keys
 from islandgp.wire.keys import island_key, worker_assign_key, worker_key, worker_state_key
 from islandgp.wire.messages import (
     Assignment,
+    AssignmentReply,
     GenerationMessage,
     HistoryMessage,
     MessageError,
@@ -42,15 +43,17 @@ from islandgp.wire.messages import (
 )
 from islandgp.wire.session import ZenohSettings, open_session
 from islandgp.wire.status import WorkerState
+from islandgp.wire.trust import Credentials, Envelope, WorkerIdentity
 
 log = logging.getLogger(__name__)
 
 KEEP_HISTORIES = 32  # islands whose history a worker keeps for backfills
-ACCEPTED = b"accepted"
+HEARTBEAT = 5.0  # seconds between repeats of the worker's state (a restarted coordinator
+# learns of idle workers within this)
 
 
-def worker_id() -> str:
-    return f"w-{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:6]}"
+def worker_prefix() -> str:
+    return f"w-{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:4]}"
 
 
 @dataclass
@@ -75,7 +78,9 @@ class Worker:
         max_islands: int | None = None,
     ):
         self.settings = zenoh_settings
-        self.id = ident or worker_id()
+        # the id ends with the fingerprint of the worker's public key (see wire.trust)
+        self.identity = WorkerIdentity(ident or worker_prefix())
+        self.id = self.identity.id
         self.stop = threading.Event()
         self.island_stop = threading.Event()
         self.assignments: queue.Queue[Assignment] = queue.Queue(maxsize=1)
@@ -84,8 +89,15 @@ class Worker:
         self.lock = threading.Lock()
         self.max_islands = max_islands
         self.done = 0
+        self.current: tuple[WorkerState, Assignment | None] = (WorkerState.IDLE, None)
 
     # --- queries -------------------------------------------------------------------------
+
+    def _reply(self, query, a: Assignment, accepted: bool, reason: str = "") -> None:
+        reply = AssignmentReply(
+            assignment=a.assignment, worker=self.id, accepted=accepted, reason=reason
+        )
+        query.reply(str(query.key_expr), self.identity.sign(reply.encode()))
 
     def _on_assign(self, query) -> None:
         with query:
@@ -96,18 +108,18 @@ class Worker:
                 query.reply_err(f"bad assignment: {exc}".encode())
                 return
             if a.worker != self.id:
-                query.reply_err(b"assignment for another worker")
+                self._reply(query, a, False, "assignment for another worker")
                 return
             if self.busy.is_set() or self.stop.is_set():
-                query.reply_err(b"busy")
+                self._reply(query, a, False, "busy")
                 return
             try:
                 self.assignments.put_nowait(a)
             except queue.Full:
-                query.reply_err(b"busy")
+                self._reply(query, a, False, "busy")
                 return
             self.busy.set()
-            query.reply(str(query.key_expr), ACCEPTED)
+            self._reply(query, a, True)
 
     def _on_history(self, query) -> None:
         with query:
@@ -127,7 +139,8 @@ class Worker:
         def on_publish(kind: str, blob: bytes) -> None:
             with self.lock:
                 if kind == keys.STATS:
-                    h.reports[GenerationMessage.decode(blob).generation] = blob
+                    report = GenerationMessage.decode(Envelope.decode(blob).body)
+                    h.reports[report.generation] = blob
                 elif kind == keys.STATUS:
                     h.status = blob
                 else:
@@ -138,14 +151,23 @@ class Worker:
     # --- the loop --------------------------------------------------------------------------
 
     def _state(self, pub, state: WorkerState, a: Assignment | None = None) -> None:
+        self.current = (state, a)
         msg = WorkerStateMessage(
             worker=self.id,
             state=state,
+            public_key=self.identity.public_key,
             job=a.job if a else None,
             island=a.island if a else None,
             at=time.time(),
         )
-        pub.put(msg.encode())
+        pub.put(self.identity.sign(msg.encode()))
+
+    def _heartbeat(self, pub) -> None:
+        while not self.stop.wait(HEARTBEAT):
+            try:
+                self._state(pub, *self.current)
+            except Exception:  # the session is closing
+                return
 
     def run(self) -> int:
         with open_session(self.settings) as session:
@@ -162,6 +184,7 @@ class Worker:
             try:
                 log.info("worker %s ready", self.id)
                 self._state(state_pub, WorkerState.IDLE)
+                threading.Thread(target=self._heartbeat, args=(state_pub,), daemon=True).start()
                 while not self.stop.is_set():
                     try:
                         a = self.assignments.get(timeout=0.2)
@@ -196,6 +219,11 @@ class Worker:
         return 0
 
     def _run_island(self, session, a: Assignment) -> None:
+        credentials = Credentials(
+            a.assignment,
+            self.identity.unseal(a.sealed_secret),
+            self.identity.unseal(a.sealed_job_key),
+        )
         spec = JobSpec.model_validate_json(a.spec)
         grids = grids_for(spec, allow_paths=False)
         runner = IslandRunner(
@@ -208,6 +236,7 @@ class Worker:
             worker=self.id,
             stop=self.island_stop,
             on_publish=self._record(a.job, a.island),
+            credentials=credentials,
         )
         self.island_stop.clear()
         summary = runner.run()

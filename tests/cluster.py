@@ -20,7 +20,13 @@ TOKEN = "test-token-0123456789"
 
 
 class Cluster:
-    def __init__(self, tmp: Path, token: str | None = TOKEN, extra: list[str] | None = None):
+    def __init__(
+        self,
+        tmp: Path,
+        token: str | None = TOKEN,
+        extra: list[str] | None = None,
+        worker_extra: list[str] | None = None,
+    ):
         self.tmp = Path(tmp)
         self.db = self.tmp / "coordinator.db"
         self.http_port, self.zenoh_port = free_ports(2)
@@ -28,6 +34,7 @@ class Cluster:
         self.router = f"tcp/127.0.0.1:{self.zenoh_port}"
         self.token = token
         self.extra = extra or []
+        self.worker_extra = worker_extra or []
         self.coordinator: subprocess.Popen | None = None
         self.workers: list[subprocess.Popen] = []
         self.logs: list = []
@@ -72,7 +79,7 @@ class Cluster:
             log = self._log(f"worker-{len(self.workers)}")
             prefix = ["nice", "-n", str(nice)] if nice else []
             p = subprocess.Popen(
-                [*prefix, ISLANDGP, "worker", "--connect", self.router],
+                [*prefix, ISLANDGP, "worker", "--connect", self.router, *self.worker_extra],
                 stdout=log,
                 stderr=subprocess.STDOUT,
                 env=env,

@@ -11,6 +11,12 @@ from __future__ import annotations
 import schemathesis
 from cluster import Cluster, small_job
 from hypothesis import HealthCheck, given, settings
+from schemathesis.config import (
+    GenerationConfig,
+    ProjectConfig,
+    ProjectsConfig,
+    SchemathesisConfig,
+)
 from schemathesis.specs.openapi.checks import positive_data_acceptance
 
 
@@ -21,7 +27,14 @@ def test_api_conforms_to_its_openapi(tmp_path):
     try:
         c.start_coordinator()
         c.submit(small_job())
-        schema = schemathesis.openapi.from_url(f"{c.url}/openapi.json")
+        # any text, lone surrogates and NUL included (the default keeps to UTF-8); the
+        # non-finite numbers are test_inputs' (JSON Schema cannot ask for them)
+        config = SchemathesisConfig(
+            projects=ProjectsConfig(
+                default=ProjectConfig(generation=GenerationConfig(codec=None, allow_x00=True))
+            )
+        )
+        schema = schemathesis.openapi.from_url(f"{c.url}/openapi.json", config=config)
         checked = []
         for result in schema.get_all_operations():
             op = result.ok()

@@ -317,7 +317,7 @@ def test_killed_worker_island_is_reassigned_with_no_gaps(tmp_path):
         assert victim is not None
         pids = {w["id"]: w for w in c.get("/api/v1/workers").json()["data"]}
         assert victim["worker"] in pids
-        pid = int(victim["worker"].split("-")[-2])
+        pid = int(victim["worker"].split("-")[-3])
         os.kill(pid, signal.SIGKILL)
         done = c.wait_job(job)
         assert done["status"] == "finished", done

@@ -20,7 +20,9 @@ from pathlib import Path
 import httpx
 import pytest
 
+from islandgp.coordinator.client import Client
 from islandgp.island.processes import free_ports
+from islandgp.wire.session import ZenohError, ZenohSettings, open_session
 
 ROOT = Path(__file__).resolve().parent.parent
 pytestmark = pytest.mark.docker
@@ -56,11 +58,14 @@ class Stack:
     def __init__(self):
         self.project = f"igpe2e{os.getpid()}"
         port, zport = free_ports(2)
+        self.zenoh_port = zport
         self.url = f"http://127.0.0.1:{port}"
         self.token = "e2e-" + os.urandom(8).hex()
         self.env = {
             **os.environ,
             "ISLANDGP_TOKEN": self.token,
+            "ISLANDGP_COORDINATOR_PASSWORD": "coord-" + os.urandom(8).hex(),
+            "ISLANDGP_WORKER_PASSWORD": "worker-" + os.urandom(8).hex(),
             "ISLANDGP_PORT": str(port),
             "ISLANDGP_ZENOH_PORT": str(zport),
             "ISLANDGP_IMAGE": "islandgp:latest",
@@ -92,28 +97,13 @@ class Stack:
 
 
 def follow(stack: Stack, job_id: str, events: list, stop: threading.Event):
-    """Follow the SSE stream, resuming with Last-Event-ID across coordinator restarts."""
-    last = None
-    while not stop.is_set():
-        try:
-            headers = {"Last-Event-ID": last} if last else {}
-            with httpx.stream(
-                "GET", f"{stack.url}/api/v1/jobs/{job_id}/events", headers=headers, timeout=30
-            ) as r:
-                ev = {}
-                for line in r.iter_lines():
-                    if not line:
-                        if ev:
-                            events.append(ev)
-                            last = ev.get("id", last)
-                            if ev.get("event") == "status" and '"finished"' in ev.get("data", ""):
-                                return
-                        ev = {}
-                        continue
-                    k, _, v = line.partition(":")
-                    ev[k] = v.strip()
-        except httpx.HTTPError:
-            time.sleep(0.5)
+    """Follow the SSE stream; the client resumes with Last-Event-ID across coordinator
+    restarts by itself."""
+    with Client(stack.url, timeout=30) as client:
+        for ev in client.events(job_id, reconnect=0.5):
+            events.append({"event": ev.event, "data": json.dumps(ev.data), "id": ev.id})
+            if stop.is_set() or (ev.event == "status" and ev.data.get("status") == "finished"):
+                return
 
 
 def test_compose_stack_survives_kill_partition_and_restart():
@@ -168,7 +158,7 @@ def test_compose_stack_survives_kill_partition_and_restart():
         # 1. kill the worker container of island 0
         j = island_at(15)
         victim = j["islands"][0]["worker"]
-        host = victim.split("-")[1]  # a worker id is w-<hostname>-<pid>-<rand>
+        host = victim.split("-")[1]  # a worker id is w-<hostname>-<pid>-<rand>-<key print>
         sh("docker", "kill", host)
         deadline = time.monotonic() + 120
         while stack.job(job_id)["islands"][0]["worker"] == victim:
@@ -200,6 +190,13 @@ def test_compose_stack_survives_kill_partition_and_restart():
         follower.join(timeout=60)
         kinds = {e.get("event") for e in events}
         assert {"generation", "status", "assignment"} <= kinds, kinds
+        # Zenoh on the published port refuses a session without the stack's credentials
+        plain = ZenohSettings(
+            mode="client", connect=[f"tcp/127.0.0.1:{stack.zenoh_port}"], connect_timeout_ms=500
+        )
+        with pytest.raises(ZenohError):
+            with open_session(plain):
+                pass
         assert any(e.get("event") == "island" and '"lost"' in e.get("data", "") for e in events)
     finally:
         stop.set()

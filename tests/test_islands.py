@@ -219,8 +219,10 @@ def hostile_payloads(job: str, source: int) -> dict[str, tuple[str, bytes]]:
 
 
 def test_hostile_batches_are_dropped_and_counted(tmp_path):
-    """Garbage bytes, a wrong version, an oversized batch, a batch with an invalid program
-    and a batch for another job are each dropped and counted; the islands finish normally."""
+    """Batches without the job key's proof are refused (`auth`); batches that carry it
+    (an island of the job gone wrong) are still checked: garbage bytes, a wrong version,
+    an oversized batch, an invalid program, another job, a bad shape and a false sender
+    are each dropped and counted. The islands finish normally."""
     ports = free_ports(1)
     router = f"tcp/127.0.0.1:{ports[0]}"
     s = spec(islands=2, generations=40, population=40)
@@ -229,7 +231,9 @@ def test_hostile_batches_are_dropped_and_counted(tmp_path):
         stop = threading.Event()
         try:
             arch.start()
+            insider = arch.credentials[0]  # holds the job key, as every island of the job
             bad = [p for src in (0, 1) for p in hostile_payloads(arch.job, src).values()]
+            bad += [(suffix, insider.sign_migrants(payload)) for suffix, payload in bad]
 
             def attack():
                 pubs = {}
@@ -258,8 +262,9 @@ def test_hostile_batches_are_dropped_and_counted(tmp_path):
         assert arch.status[i].state == "finished"
         assert sorted(arch.reports[i]) == list(range(41))
         rejected = arch.latest(i).rejected
-        for reason in ("garbage", "version", "oversized", "program", "job", "schema", "source"):
+        for reason in ("auth", "garbage", "version", "oversized", "program", "job", "schema"):
             assert rejected.get(reason, 0) >= 1, (i, reason, rejected)
+        assert rejected.get("source", 0) >= 1, (i, rejected)
 
 
 def test_two_jobs_on_one_network_do_not_mix(tmp_path):

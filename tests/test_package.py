@@ -56,7 +56,10 @@ def test_the_python_api_block_runs_from_a_fresh_venv_outside_the_checkout(wheel,
     site-packages, added by a .pth file: this machine has no index to fetch them from);
     the README's first Python block then runs as it stands, in a folder of its own."""
     venv = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+    env = {
+        k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "ISLANDGP", "VIRTUAL"))
+    }
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, env=env)
     py = venv / "bin" / "python"
     site = subprocess.run(
         [py, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
@@ -68,7 +71,10 @@ def test_the_python_api_block_runs_from_a_fresh_venv_outside_the_checkout(wheel,
     # file that a plain path line does not run)
     Path(site, "deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
     subprocess.run(
-        [py, "-m", "pip", "install", "--no-deps", "-q", str(wheel)], check=True, capture_output=True
+        [py, "-m", "pip", "install", "--no-deps", "-q", str(wheel)],
+        check=True,
+        capture_output=True,
+        env=env,
     )
     work = tmp_path / "work"
     work.mkdir()
@@ -78,9 +84,6 @@ def test_the_python_api_block_runs_from_a_fresh_venv_outside_the_checkout(wheel,
         f"assert islandgp.__file__.startswith({str(venv)!r}), islandgp.__file__\n"
         + readme_python_api_block()
     )
-    env = {
-        k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "ISLANDGP", "VIRTUAL"))
-    }
     env["PATH"] = f"{venv / 'bin'}:{env.get('PATH', '')}"
     env["NUMBA_CACHE_DIR"] = str(tmp_path / "numba-cache")
     proc = subprocess.run(

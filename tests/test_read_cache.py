@@ -19,10 +19,10 @@ def test_a_document_is_rebuilt_after_every_write_and_kept_between(tmp_path):
 
     assert cache.get("jobs", doc) == []
     assert cache.get("jobs", doc) == [] and len(builds) == 1  # no write: kept
-    store.add_job("j1", "one", {"generations": 3}, 2)
+    store.add_job("j1", "one", {"generations": 3}, 2, b"k" * 32)
     assert cache.get("jobs", doc) == ["j1"] and len(builds) == 2  # a write: rebuilt
     store.set_job_status("j1", "running")
-    store.add_job("j2", "two", {"generations": 3}, 2)
+    store.add_job("j2", "two", {"generations": 3}, 2, b"k" * 32)
     assert cache.get("jobs", doc) == ["j2", "j1"]
     store.close()
 
@@ -43,7 +43,7 @@ def test_a_write_during_a_build_leaves_the_entry_stale(tmp_path):
     t = threading.Thread(target=lambda: cache.get("jobs", slow))
     t.start()
     started.wait(5)
-    store.add_job("j1", "one", {"generations": 3}, 2)  # lands during the build
+    store.add_job("j1", "one", {"generations": 3}, 2, b"k" * 32)  # lands during the build
     go.set()
     t.join()
     assert cache.get("jobs", lambda: [r["id"] for r in store.jobs(None, 50, 0)[0]]) == ["j1"]

@@ -7,7 +7,7 @@ checked by `islandgp.common.program.check_program` before anything uses them.
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, Self
+from typing import Any, ClassVar, Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
@@ -17,6 +17,7 @@ from islandgp.wire.status import ISLAND_REPORTED, IslandStatus, WorkerState
 
 __all__ = [
     "Assignment",
+    "AssignmentReply",
     "CheckpointMessage",
     "ControlMessage",
     "GenerationMessage",
@@ -149,14 +150,32 @@ class CheckpointMessage(Message):
 
 
 class Assignment(Message):
-    """A coordinator's order to a worker: run island `island` of job `job`."""
+    """A coordinator's order to a worker: run island `island` of job `job`.
+
+    `assignment` names this assignment; its secret (which signs everything the island
+    publishes) and the job key (which signs migrant batches) are sealed to the worker's
+    public key, so only that worker can read them (see `islandgp.wire.trust`)."""
 
     TYPE: ClassVar[str] = "assignment"
     job: str
     island: int
     spec: str  # the JobSpec as JSON
     worker: str
+    assignment: str = Field(max_length=64)
+    sealed_secret: bytes = Field(max_length=256)
+    sealed_job_key: bytes = Field(max_length=256)
+    from_generation: int = 0
     checkpoint: bytes | None = None
+
+
+class AssignmentReply(Message):
+    """A worker's answer to an assignment, signed with its key."""
+
+    TYPE: ClassVar[str] = "assignment-reply"
+    assignment: str
+    worker: str
+    accepted: bool
+    reason: str = ""
 
 
 class WorkerStateMessage(Message):
@@ -165,6 +184,7 @@ class WorkerStateMessage(Message):
     TYPE: ClassVar[str] = "worker-state"
     worker: str
     state: WorkerState = Field(strict=False)
+    public_key: bytes = Field(max_length=64)  # Ed25519; the worker id ends with its fingerprint
     job: str | None = None
     island: int | None = None
     at: float = 0.0
@@ -181,8 +201,11 @@ class HistoryMessage(Message):
 
 
 class ControlMessage(Message):
-    """The coordinator's order to the islands of a job."""
+    """The coordinator's order to one island: `cancel` (the user cancelled the job) or
+    `stop` (this assignment is over: the island was given to another worker)."""
 
     TYPE: ClassVar[str] = "control"
     job: str
-    cancel: bool = True
+    island: int
+    action: Literal["cancel", "stop"] = "cancel"
+    at: float = 0.0

@@ -13,13 +13,17 @@ while a callback subscriber is declared): use `with open_session(settings) as s:
 
 from __future__ import annotations
 
+import atexit
+import ipaddress
 import json
+import os
+import tempfile
 from typing import Literal
 
 import zenoh
 from pydantic import Field, field_validator, model_validator
 
-from islandgp.common.errors import IslandGPError
+from islandgp.common.errors import IslandGPError, SettingsError
 from islandgp.common.settings import FrozenModel
 
 
@@ -44,6 +48,16 @@ class ZenohSettings(FrozenModel):
     credentials_file: str | None = Field(
         None, description="router side: file of user:password lines"
     )
+    users: dict[str, str] | None = Field(
+        None,
+        description="router side: user -> password, instead of a credentials file (written "
+        "to a private file for Zenoh)",
+    )
+    coordinator_users: list[str] = Field(
+        default_factory=lambda: ["coordinator"],
+        description="router side: the users that may send control messages and assignments; "
+        "every other user is a worker (Zenoh access control)",
+    )
     lease_ms: int = Field(3000, ge=500, description="link lease: how fast a frozen peer is lost")
     connect_timeout_ms: int = Field(
         10000, ge=0, description="client: how long to keep trying to reach the router at start"
@@ -64,7 +78,96 @@ class ZenohSettings(FrozenModel):
             raise ValueError("user and password must be given together")
         if self.mode == "client" and not self.connect:
             raise ValueError("client mode needs at least one connect endpoint")
+        if self.users is not None and self.credentials_file is not None:
+            raise ValueError("give users or a credentials file, not both")
         return self
+
+    @property
+    def authenticates_clients(self) -> bool:
+        """Sessions that connect to this one must prove who they are."""
+        return bool(self.users or self.credentials_file or self.tls_mtls)
+
+    @property
+    def authenticated(self) -> bool:
+        """This session proves who it is to those it connects to."""
+        return self.user is not None or bool(self.tls_mtls and self.tls_certificate)
+
+    def beyond_loopback(self) -> list[str]:
+        """The endpoints that are not on this machine's loopback."""
+        return [ep for ep in [*self.listen, *self.connect] if not is_loopback_endpoint(ep)]
+
+    def check_exposure(self) -> None:
+        """Refuse to listen or connect beyond loopback without authentication: on a
+        network, anybody could otherwise join and speak for a worker or the coordinator
+        (SettingsError naming the endpoint and what to add)."""
+        for ep in self.listen:
+            if not is_loopback_endpoint(ep) and not self.authenticates_clients:
+                raise SettingsError(
+                    f"refusing to listen on {ep} without Zenoh authentication: give the users "
+                    "(--zenoh-users USER:PASSWORD,... or --credentials-file) or --tls-mtls"
+                )
+        for ep in self.connect:
+            if not is_loopback_endpoint(ep) and not self.authenticated:
+                raise SettingsError(
+                    f"refusing to connect to {ep} without Zenoh authentication: give --user "
+                    "and --password (ISLANDGP_PASSWORD), or a client certificate with --tls-mtls"
+                )
+
+
+def is_loopback_endpoint(endpoint: str) -> bool:
+    """tcp/127.0.0.1:7447, tls/localhost:7448, tcp/[::1]:7447 and unix sockets are local."""
+    proto, _, rest = endpoint.partition("/")
+    if proto == "unixsock-stream":
+        return True
+    host = rest.split("#", 1)[0].rsplit(":", 1)[0].strip("[]")
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def access_control(workers: list[str]) -> dict:
+    """Zenoh access control for a router whose users are authenticated: the worker users
+    may neither put control messages nor send assignment queries (only a coordinator
+    does either)."""
+    return {
+        "enabled": True,
+        "default_permission": "allow",
+        "rules": [
+            {
+                "id": "no-control",
+                "messages": ["put", "delete"],
+                "flows": ["ingress"],  # what they send; they still receive the coordinator's
+                "permission": "deny",
+                "key_exprs": ["islandgp/*/control/*"],
+            },
+            {
+                "id": "no-assign",
+                "messages": ["query"],
+                "flows": ["ingress"],
+                "permission": "deny",
+                "key_exprs": ["islandgp/workers/*/assign"],
+            },
+        ],
+        "subjects": [{"id": "workers", "usernames": workers}],
+        "policies": [{"rules": ["no-control", "no-assign"], "subjects": ["workers"]}],
+    }
+
+
+def _usernames(settings: ZenohSettings) -> list[str]:
+    if settings.users:
+        return list(settings.users)
+    if settings.credentials_file:
+        try:
+            with open(settings.credentials_file, encoding="utf-8") as fh:
+                return [ln.split(":", 1)[0] for ln in fh if ":" in ln]
+        except OSError as exc:
+            raise SettingsError(
+                f"{settings.credentials_file}: cannot read: {exc.strerror}"
+            ) from None
+    return []
 
 
 def make_config(settings: ZenohSettings) -> zenoh.Config:
@@ -100,7 +203,26 @@ def make_config(settings: ZenohSettings) -> zenoh.Config:
         put("transport/auth/usrpwd/password", settings.password)
     if settings.credentials_file:
         put("transport/auth/usrpwd/dictionary_file", settings.credentials_file)
+    if settings.users:
+        put("transport/auth/usrpwd/dictionary_file", _dictionary_file(settings.users))
+    workers = [u for u in _usernames(settings) if u not in settings.coordinator_users]
+    if settings.mode == "router" and workers:
+        put("access_control", access_control(workers))
     return cfg
+
+
+def _remove(path: str) -> None:
+    if os.path.exists(path):
+        os.remove(path)
+
+
+def _dictionary_file(users: dict[str, str]) -> str:
+    """A private file of user:password lines for Zenoh (removed when the process ends)."""
+    fd, path = tempfile.mkstemp(prefix="islandgp-zenoh-users-")
+    with os.fdopen(fd, "w") as fh:  # mkstemp makes it readable by this user only
+        fh.writelines(f"{u}:{p}\n" for u, p in users.items())
+    atexit.register(_remove, path)
+    return path
 
 
 def open_session(settings: ZenohSettings) -> zenoh.Session:

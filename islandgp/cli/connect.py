@@ -44,6 +44,14 @@ def add_zenoh_args(p: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="router side: file of user:password lines",
     )
+    add(
+        g,
+        "--zenoh-users",
+        type=users,
+        metavar="USER:PASSWORD,...",
+        help="router side: the users who may connect (the user 'coordinator' may also send "
+        "control messages and assignments; the others are workers)",
+    )
 
 
 def zenoh_settings(
@@ -68,8 +76,20 @@ def zenoh_settings(
             "user": args.user,
             "password": args.password,
             "credentials_file": args.credentials_file,
+            "users": args.zenoh_users,
         },
     )
+
+
+def users(text: str) -> dict[str, str]:
+    """user:password,user:password"""
+    out = {}
+    for item in text.split(","):
+        user, sep, password = item.strip().partition(":")
+        if not sep or not user or not password:
+            raise argparse.ArgumentTypeError("expected USER:PASSWORD,USER:PASSWORD")
+        out[user] = password
+    return out
 
 
 def load_job_file(path: str) -> JobSpec:

@@ -3,15 +3,23 @@
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 from islandgp.cli.connect import add_zenoh_args, load_job_file, zenoh_settings
-from islandgp.cli.options import add, choice, count
+from islandgp.cli.options import add, choice, count, number
 from islandgp.common.errors import SettingsError
+from islandgp.wire.trust import CREDENTIALS_ENV, Credentials
 
 
 def add_parsers(sub) -> None:
-    p = sub.add_parser("island", help="run one island of a job (started by hand anywhere)")
+    p = sub.add_parser(
+        "island",
+        help="run one island of a job (started by hand anywhere)",
+        description="Run one island. With ISLANDGP_CREDENTIALS=ASSIGNMENT:SECRET:JOBKEY (hex) "
+        "in its environment it signs what it publishes and accepts only signed migrants and "
+        "control (local archipelagos do this); without, it is unauthenticated.",
+    )
     add(p, "--job-file", required=True, env=False, help="the job spec (JSON, as POST /api/v1/jobs)")
     add(p, "--island", type=count(0), required=True, env=False, help="island index 0..islands-1")
     add(p, "--job", env=False, help="job id (default: derived from the spec)")
@@ -44,6 +52,13 @@ def add_parsers(sub) -> None:
     )
     add(
         p,
+        "--assignment-start-timeout",
+        type=number(1, 3600),
+        default=60.0,
+        help="seconds a worker has to start an island it accepted (default 60)",
+    )
+    add(
+        p,
         "--log-level",
         type=choice("debug", "info", "warning", "error"),
         default="info",
@@ -55,13 +70,17 @@ def add_parsers(sub) -> None:
         ("max-generations", 100000),
         ("max-queued-jobs", 100),
         ("max-body-bytes", 1000000),
+        ("max-spec-bytes", 65536),
+        ("max-rooms", 200),
+        ("heavy-reads", 2),
     ):
         add(
             p,
             f"--{flag}",
             type=count(1),
             default=default,
-            help=f"operator limit: {flag[4:].replace('-', ' ')} (default {default})",
+            help=f"operator limit: {flag.removeprefix('max-').replace('-', ' ')} "
+            f"(default {default})",
         )
     add_zenoh_args(p)
     p.set_defaults(func=cmd_coordinator)
@@ -85,13 +104,17 @@ def cmd_island(args: argparse.Namespace) -> int:
             resume = Path(args.resume).read_bytes()
         except OSError as exc:
             raise SettingsError(f"--resume {args.resume}: {exc.strerror}") from None
+    raw = os.environ.get(CREDENTIALS_ENV)
+    z = zenoh_settings(args)
+    z.check_exposure()
     summary = run_island_process(
         spec,
         args.island,
-        zenoh_settings(args),
+        z,
         job=args.job,
         resume=resume,
         out=Path(args.out) if args.out else None,
+        credentials=Credentials.from_text(raw) if raw else None,
     )
     print(
         f"island {args.island} {summary.state} at generation {summary.generation}: "
@@ -104,7 +127,9 @@ def cmd_island(args: argparse.Namespace) -> int:
 def cmd_worker(args: argparse.Namespace) -> int:
     from islandgp.island.worker import run_worker
 
-    return run_worker(zenoh_settings(args), args.id, args.max_islands)
+    z = zenoh_settings(args)
+    z.check_exposure()
+    return run_worker(z, args.id, args.max_islands)
 
 
 def cmd_router(args: argparse.Namespace) -> int:
@@ -120,6 +145,7 @@ def cmd_router(args: argparse.Namespace) -> int:
         raise SettingsError("a router runs in router mode (drop --mode)")
     if not z.listen:
         raise SettingsError("a router needs --listen ENDPOINT")
+    z.check_exposure()
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *a: stop.set())
     signal.signal(signal.SIGINT, lambda *a: stop.set())
@@ -149,12 +175,16 @@ def cmd_coordinator(args: argparse.Namespace) -> int:
             "token": args.token,
             "open_reads": not args.closed_reads,
             "zenoh": z.model_dump(),
+            "assignment_start_timeout": args.assignment_start_timeout,
             "limits": {
                 "max_islands": args.max_islands,
                 "max_population": args.max_population,
                 "max_generations": args.max_generations,
                 "max_queued_jobs": args.max_queued_jobs,
                 "max_body_bytes": args.max_body_bytes,
+                "max_spec_bytes": args.max_spec_bytes,
+                "max_rooms": args.max_rooms,
+                "heavy_reads": args.heavy_reads,
             },
         },
     )

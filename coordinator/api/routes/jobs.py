@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+from collections.abc import Iterator
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, Header, HTTPException, Query, Response, status
@@ -17,9 +18,11 @@ from islandgp.coordinator.results import best_path, best_render, best_so_far, jo
 from islandgp.coordinator.schemas import JobCreate, JobPublic, JobsPublic, Message
 from islandgp.coordinator.service import new_job_id
 from islandgp.wire.status import JOB_TERMINAL, JobStatus
+from islandgp.wire.trust import new_secret
 
 router = APIRouter(prefix="/api/v1/jobs", tags=["jobs"])
 TERMINAL = JOB_TERMINAL
+HEAVY_WAIT = 1.0  # seconds a heavy read waits for a place in the pool before a 503
 NOT_FOUND: dict[int | str, dict[str, Any]] = {404: {"model": Message, "description": "no such job"}}
 
 
@@ -51,6 +54,53 @@ def _public(coordinator, job) -> JobPublic:
     return JobPublic.from_rows(job, islands, best)
 
 
+def _over_limit(field: str, msg: str) -> HTTPException:
+    return HTTPException(
+        status.HTTP_422_UNPROCESSABLE_CONTENT,
+        [{"loc": ["body", field], "type": "operator_limit", "msg": msg}],
+    )
+
+
+def heavy_slot(coordinator: CoordinatorDep) -> Iterator[None]:
+    """A place in the small pool of heavy reads (evaluations, pictures): when it is
+    full, 503 at once, so heavy reads can never starve /health and the API."""
+    if not coordinator.heavy.acquire(timeout=HEAVY_WAIT):
+        raise HTTPException(
+            status.HTTP_503_SERVICE_UNAVAILABLE,
+            "too many heavy reads at once; retry shortly",
+            headers={"Retry-After": "2"},
+        )
+    try:
+        yield
+    finally:
+        coordinator.heavy.release()
+
+
+Heavy = Depends(heavy_slot)
+BUSY: dict[int | str, dict[str, Any]] = {
+    503: {"model": Message, "description": "too many heavy reads at once"}
+}
+
+
+async def existing_job(job_id: str, coordinator: CoordinatorDep):
+    """The job's row, or 404 (before any response starts: a stream too)."""
+    return _job_or_404(coordinator, job_id)
+
+
+async def event_cursor(
+    last_event_id: Annotated[str | None, Header(max_length=40)] = None,
+    after: Annotated[int | None, Query(ge=0, le=1_000_000_000_000)] = None,
+) -> int:
+    """Where a stream resumes: after `Last-Event-ID` (or `?after=`)."""
+    if last_event_id is None:
+        return after or 0
+    if not last_event_id.isdigit() or len(last_event_id) > 15:
+        raise HTTPException(
+            status.HTTP_400_BAD_REQUEST, "Last-Event-ID must be an event id (a decimal integer)"
+        )
+    return int(last_event_id)
+
+
 @router.post(
     "",
     status_code=status.HTTP_201_CREATED,
@@ -73,31 +123,26 @@ def submit_job(spec: JobCreate, coordinator: CoordinatorDep) -> JobPublic:
         ("generations", spec.generations, limits.max_generations),
     ):
         if value > limit:
-            raise HTTPException(
-                status.HTTP_422_UNPROCESSABLE_CONTENT,
-                [
-                    {
-                        "loc": ["body", field],
-                        "type": "operator_limit",
-                        "msg": f"{field} {value} is over this coordinator's limit of {limit}",
-                    }
-                ],
-            )
+            raise _over_limit(field, f"{field} {value} is over this coordinator's limit of {limit}")
+    data = JobSpec(**spec.model_dump()).model_dump(mode="json")
+    if len(json.dumps(data)) > limits.max_spec_bytes:
+        raise _over_limit("spec", f"the job spec is over {limits.max_spec_bytes} bytes")
     try:
-        grids_for(JobSpec(**spec.model_dump()), allow_paths=False)
+        grids = grids_for(JobSpec(**spec.model_dump()), allow_paths=False)
     except IslandGPError as exc:
         raise HTTPException(
             status.HTTP_422_UNPROCESSABLE_CONTENT,
             [{"loc": ["body", "rooms"], "type": "rooms", "msg": str(exc)}],
         ) from None
+    if len(grids) > limits.max_rooms:
+        raise _over_limit("rooms", f"{len(grids)} rooms, over the limit of {limits.max_rooms}")
     if coordinator.store.count_jobs(JobStatus.QUEUED) >= limits.max_queued_jobs:
         raise HTTPException(
             status.HTTP_429_TOO_MANY_REQUESTS,
             f"{limits.max_queued_jobs} jobs are already queued; try later",
         )
     job_id = new_job_id()
-    data = JobSpec(**spec.model_dump()).model_dump(mode="json")
-    coordinator.store.add_job(job_id, spec.name, data, spec.islands)
+    coordinator.store.add_job(job_id, spec.name, data, spec.islands, new_secret())
     coordinator.wake.set()
     return _public(coordinator, coordinator.store.job(job_id))
 
@@ -144,9 +189,9 @@ async def get_job(job_id: str, coordinator: CoordinatorDep) -> Response:
 def cancel_job(job_id: str, coordinator: CoordinatorDep) -> JobPublic:
     """Cancel a queued or running job; its islands stop after their current generation."""
     job = _job_or_404(coordinator, job_id)
-    if job["status"] in TERMINAL:
+    if job["status"] in TERMINAL or not coordinator.cancel(job_id):
+        job = _job_or_404(coordinator, job_id)
         raise HTTPException(status.HTTP_409_CONFLICT, f"job {job_id} is already {job['status']}")
-    coordinator.cancel(job_id)
     return _public(coordinator, coordinator.store.job(job_id))
 
 
@@ -197,14 +242,22 @@ def _best(coordinator, job_id: str) -> tuple[JobSpec, dict]:
     return spec, best
 
 
-@router.get("/{job_id}/best", dependencies=[Depends(require_reader)], responses=NOT_FOUND)
+@router.get(
+    "/{job_id}/best",
+    dependencies=[Depends(require_reader), Heavy],
+    responses={**NOT_FOUND, **BUSY},
+)
 def get_best(job_id: str, coordinator: CoordinatorDep) -> dict:
     """The best program (so far, while running): text, score, steps, per-room results,
     island."""
     return _best(coordinator, job_id)[1]
 
 
-@router.get("/{job_id}/best/path", dependencies=[Depends(require_reader)], responses=NOT_FOUND)
+@router.get(
+    "/{job_id}/best/path",
+    dependencies=[Depends(require_reader), Heavy],
+    responses={**NOT_FOUND, **BUSY},
+)
 def get_best_path(
     job_id: str,
     coordinator: CoordinatorDep,
@@ -221,8 +274,8 @@ def get_best_path(
 
 @router.get(
     "/{job_id}/best/render",
-    dependencies=[Depends(require_reader)],
-    responses={**NOT_FOUND, 200: {"content": {"image/png": {}, "image/svg+xml": {}}}},
+    dependencies=[Depends(require_reader), Heavy],
+    responses={**NOT_FOUND, **BUSY, 200: {"content": {"image/png": {}, "image/svg+xml": {}}}},
     response_class=Response,
 )
 def get_best_render(
@@ -243,24 +296,18 @@ def get_best_render(
 @router.get(
     "/{job_id}/events",
     response_class=EventSourceResponse,
-    dependencies=[Depends(require_reader)],
-    responses=NOT_FOUND,
+    dependencies=[Depends(require_reader), Depends(existing_job)],
+    responses={**NOT_FOUND, 400: {"model": Message, "description": "bad Last-Event-ID"}},
 )
 async def job_events(
     job_id: str,
     coordinator: CoordinatorDep,
-    last_event_id: Annotated[str | None, Header()] = None,
-    after: Annotated[int | None, Query(ge=0, le=1_000_000_000)] = None,
+    cursor: Annotated[int, Depends(event_cursor)],
 ):
     """Server-Sent Events: every generation report (`generation`), migration
     (`migration`), island change (`island`, `assignment`) and job status change
     (`status`), as they arrive. Resumable: send `Last-Event-ID` (or `?after=`). The
     stream ends after the job ends."""
-    _job_or_404(coordinator, job_id)
-    try:
-        cursor = int(last_event_id) if last_event_id else (after or 0)
-    except ValueError:
-        cursor = 0
     store = coordinator.store
     idle_after_end = 0
     while True:

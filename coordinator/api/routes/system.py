@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, Depends, Response
-from prometheus_client import CollectorRegistry, Gauge, generate_latest
+from prometheus_client import CollectorRegistry, Counter, Gauge, generate_latest
 from prometheus_client.exposition import CONTENT_TYPE_LATEST
 
 from islandgp.coordinator.api.deps import CoordinatorDep, require_reader
@@ -69,4 +69,14 @@ def metrics(coordinator: CoordinatorDep) -> Response:
     workers = Gauge("islandgp_workers", "connected workers by state", ["state"], registry=reg)
     for ws in (WorkerState.IDLE, WorkerState.BUSY):
         workers.labels(ws).set(counts["workers"].get(ws, 0))
+    refused = Counter(
+        "islandgp_refused_messages",
+        "island messages refused by the gate (no valid proof, superseded, out of range, ...)",
+        ["channel", "reason"],
+        registry=reg,
+    )
+    for (channel, reason), n in list(coordinator.gate.rejected.items()):
+        refused.labels(channel, reason).inc(n)
+    for reason, n in list(coordinator.refused_workers.items()):
+        refused.labels("worker-state", reason).inc(n)
     return Response(generate_latest(reg), media_type=CONTENT_TYPE_LATEST)

@@ -1,0 +1,201 @@
+"""The coordinator's gate: only what the assigned worker proves it sent is stored.
+
+Every island message (report, status, checkpoint) arrives in an envelope signed with
+the secret of one assignment (see `islandgp.wire.trust`). The gate checks, in order:
+
+1. the proof: the signer is an assignment this coordinator made, and the HMAC verifies
+   with its secret (`unsigned`, `signer`, `bad_proof` otherwise);
+2. the body: a message of the channel's type, of that assignment's job and island
+   (`garbage`, `mismatch`);
+3. the job: it is running (`job_not_running`);
+4. the content: a report's generation lies in 0..G and belongs to the assignment that
+   signed it: generation g belongs to the island's latest assignment whose first
+   generation is at most g (`out_of_range`, `superseded`); a status or checkpoint comes
+   from the island's current assignment (`superseded`); `finished` only at generation G
+   (`bad_transition`); a checkpoint decodes, is of this island and generation, within
+   0..G, made with the job's own settings and population (`bad_checkpoint`).
+
+Anything refused is counted by channel and reason (exported in /metrics) and never
+stored. A message that proves to come from a superseded assignment (a worker that was
+frozen or cut off and came back) makes the service tell that worker to stop.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from islandgp.common.checkpoint import decode_checkpoint
+from islandgp.common.settings import JobSpec
+from islandgp.coordinator.store import Store
+from islandgp.wire import keys
+from islandgp.wire.messages import (
+    CheckpointMessage,
+    GenerationMessage,
+    MessageError,
+    StatusMessage,
+)
+from islandgp.wire.status import IslandStatus, JobStatus
+from islandgp.wire.trust import TrustError, open_hmac, peek_signer
+
+CHANNEL_MESSAGES: dict[str, Any] = {
+    keys.STATS: GenerationMessage,
+    keys.STATUS: StatusMessage,
+    keys.CHECKPOINTS: CheckpointMessage,
+}
+
+
+@dataclass(frozen=True)
+class AssignmentInfo:
+    aid: str
+    job: str
+    island: int
+    worker: str
+    from_generation: int
+    secret: bytes
+
+
+class Refused(Exception):
+    def __init__(self, reason: str, assignment: AssignmentInfo | None = None):
+        super().__init__(reason)
+        self.reason = reason
+        self.assignment = assignment
+
+
+class Gate:
+    def __init__(self, store: Store, on_superseded: Callable[[AssignmentInfo], None]):
+        self.store = store
+        self.on_superseded = on_superseded
+        self.rejected: Counter[tuple[str, str]] = Counter()
+        self._lock = threading.Lock()
+        self._assignments: dict[str, AssignmentInfo | None] = {}
+        self._specs: dict[str, JobSpec] = {}
+        # reads that hold until the store's next write (a batch shares them)
+        self._version = -1
+        self._rows: dict[tuple, object] = {}
+
+    # --- caches ---------------------------------------------------------------------------
+
+    def assignment(self, aid: str) -> AssignmentInfo | None:
+        with self._lock:
+            if aid in self._assignments and self._assignments[aid] is not None:
+                return self._assignments[aid]
+        row = self.store.assignment_by_id(aid)
+        info = None
+        if row is not None:
+            info = AssignmentInfo(
+                aid,
+                row["job"],
+                row["island"],
+                row["worker"],
+                row["from_generation"],
+                bytes(row["secret"]),
+            )
+        with self._lock:
+            self._assignments[aid] = info
+        return info
+
+    def spec(self, job_id: str) -> JobSpec | None:
+        if job_id not in self._specs:
+            row = self.store.job(job_id)
+            if row is None:
+                return None
+            self._specs[job_id] = JobSpec.model_validate_json(row["spec"])
+        return self._specs[job_id]
+
+    def _cached(self, key: tuple, read: Callable[[], Any]) -> Any:
+        if self.store.writes != self._version:
+            self._version, self._rows = self.store.writes, {}
+        if key not in self._rows:
+            self._rows[key] = read()
+        return self._rows[key]
+
+    def owner(self, job: str, island: int, generation: int) -> str | None:
+        """The assignment that generation `generation` of the island belongs to."""
+        rows = self._cached(
+            ("assignments", job, island), lambda: self.store.island_assignments(job, island)
+        )
+        owner = None
+        for row in rows:
+            if row["from_generation"] <= generation:
+                owner = row["aid"]
+        return owner
+
+    # --- the check ------------------------------------------------------------------------
+
+    def admit(self, channel: str, blob: bytes) -> dict | None:
+        """The message as a dict to store (with its `assignment`), or None (counted)."""
+        try:
+            return self._check(channel, blob)
+        except Refused as exc:
+            self.rejected[(channel, exc.reason)] += 1
+            if exc.reason == "superseded" and exc.assignment is not None:
+                self.on_superseded(exc.assignment)
+            return None
+
+    def _check(self, channel: str, blob: bytes) -> dict:
+        try:
+            signer = peek_signer(blob)
+        except TrustError as exc:
+            raise Refused(exc.reason) from None
+        info = self.assignment(signer)
+        if info is None:
+            raise Refused("signer")
+        try:
+            body = open_hmac(blob, {info.aid: info.secret}).body
+            msg = CHANNEL_MESSAGES[channel].decode(body)
+        except TrustError as exc:
+            raise Refused(exc.reason) from None
+        except MessageError:
+            raise Refused("garbage") from None
+        if msg.job != info.job or msg.island != info.island:
+            raise Refused("mismatch")
+        job = self._cached(("job", info.job), lambda: self.store.job(info.job))
+        spec = self.spec(info.job)
+        if job is None or spec is None or job["status"] != JobStatus.RUNNING:
+            raise Refused("job_not_running")
+        if channel == keys.STATS:
+            self._check_report(msg, info, spec)
+        else:
+            current = self._current(info)
+            if current != info.aid:
+                raise Refused("superseded", info)
+            if channel == keys.STATUS:
+                self._check_status(msg, spec)
+            else:
+                self._check_checkpoint(msg, spec)
+        return {**msg.model_dump(), "assignment": info.aid}
+
+    def _current(self, info: AssignmentInfo) -> str | None:
+        rows = self._cached(("islands", info.job), lambda: self.store.islands(info.job))
+        return rows[info.island]["assignment"] if info.island < len(rows) else None
+
+    def _check_report(self, msg: GenerationMessage, info: AssignmentInfo, spec: JobSpec) -> None:
+        if not 0 <= msg.generation <= spec.generations:
+            raise Refused("out_of_range")
+        if self.owner(info.job, info.island, msg.generation) != info.aid:
+            raise Refused("superseded", info)
+
+    def _check_status(self, msg: StatusMessage, spec: JobSpec) -> None:
+        if msg.state == IslandStatus.FINISHED and msg.generation != spec.generations:
+            raise Refused("bad_transition")
+        if msg.generation > spec.generations:
+            raise Refused("out_of_range")
+
+    def _check_checkpoint(self, msg: CheckpointMessage, spec: JobSpec) -> None:
+        if not 0 <= msg.generation <= spec.generations:
+            raise Refused("bad_checkpoint")
+        try:
+            data = decode_checkpoint(msg.state)
+        except (MessageError, ValueError):
+            raise Refused("bad_checkpoint") from None
+        if (
+            data["island"] != msg.island
+            or data["generation"] != msg.generation
+            or data["settings"] != spec.run_settings().model_dump(mode="json")
+            or len(data["population"]) != spec.population
+        ):
+            raise Refused("bad_checkpoint")
