@@ -49,6 +49,7 @@ verify: $(STAMP)
 bench: $(STAMP) wrk
 	$(PY) -m benchmarks.engine
 	$(PY) -m benchmarks.islands
+	$(PY) -m benchmarks.protocol
 	$(PY) -m benchmarks.coordinator
 
 ## lint: ruff (style, complexity, no print outside the CLI), mypy, and the layer contracts

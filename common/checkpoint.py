@@ -22,7 +22,16 @@ def encode_checkpoint(
     settings: dict,
     seed: int,
     island: int,
+    champion: dict | None = None,
 ) -> bytes:
+    """`champion`: the best program on the validation rooms so far (program, score,
+    steps, learning_score, generation), or None."""
+    record = None
+    if champion is not None:
+        record = {
+            **champion,
+            "program": np.ascontiguousarray(champion["program"], dtype=np.int8).tobytes(),
+        }
     return encode(
         "checkpoint",
         {
@@ -35,6 +44,7 @@ def encode_checkpoint(
             "settings": json.dumps(settings, sort_keys=True),
             "seed": seed,
             "island": island,
+            "champion": record,
         },
     )
 
@@ -55,6 +65,7 @@ def decode_checkpoint(blob: bytes) -> dict[str, Any]:
     except json.JSONDecodeError as exc:
         raise MessageError(f"bad JSON inside checkpoint: {exc}") from None
     return {
+        "champion": _champion(msg.get("champion")),
         "generation": gen,
         "population": [from_key(p) for p in pop],
         "scores": scores,
@@ -64,4 +75,21 @@ def decode_checkpoint(blob: bytes) -> dict[str, Any]:
         "settings": settings,
         "seed": require(msg, "seed", int),
         "island": require(msg, "island", int),
+    }
+
+
+def _champion(record: object) -> dict[str, Any] | None:
+    if record is None:
+        return None
+    if not isinstance(record, dict):
+        raise MessageError("field 'champion' must be a map")
+    program = require(record, "program", bytes)
+    if not program:
+        raise MessageError("the champion has no program")
+    return {
+        "program": from_key(program),
+        "score": float(require(record, "score", (int, float))),
+        "steps": require(record, "steps", int),
+        "learning_score": float(require(record, "learning_score", (int, float))),
+        "generation": require(record, "generation", int),
     }

@@ -1,6 +1,6 @@
 """The seeded evolution loop of one population, usable alone or as an island.
 
-    engine = Evolution(settings, grids)
+    engine = Evolution(settings)             # rooms from the settings' learning protocol
     state, report = engine.init(seed)        # generation 0, evaluated
     state, report = engine.step(state)       # the next generation
     blob = engine.checkpoint(state); state = engine.restore(blob)
@@ -10,10 +10,15 @@ frozen settings, the rooms and a fitness cache, which changes speed, never resul
 the same seed gives the same run, and a run restored from a checkpoint continues
 bit-identically. `generations = G` means generation 0 (the initial population) and
 G bred generations after it, so G + 1 reports.
+
+Each generation is scored on the rooms the learning protocol gives it
+(`islandgp.common.learning`); with validation rooms, the generation's hall of fame is
+scored on them too, and the best so far is the state's *champion*: the run's result.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -23,12 +28,13 @@ from islandgp.common import operators
 from islandgp.common.checkpoint import decode_checkpoint, encode_checkpoint
 from islandgp.common.codec import MessageError
 from islandgp.common.evaluator import Evaluator
+from islandgp.common.learning import LearningRooms
 from islandgp.common.migration import migration_rng, replacements, selections
 from islandgp.common.program import check_program, to_text
 from islandgp.common.ranking import rank_order
-from islandgp.common.report import GenerationReport
+from islandgp.common.report import BestProgram, GenerationReport
 from islandgp.common.room import RoomGrid
-from islandgp.common.settings import RunSettings
+from islandgp.common.settings import RunSettings, evaluation_hash
 
 
 def make_rng(seed: int, island: int = 0) -> np.random.Generator:
@@ -43,6 +49,22 @@ def _copy_rng(rng: np.random.Generator) -> np.random.Generator:
 
 
 @dataclass(frozen=True)
+class Champion:
+    """The best program on the validation rooms so far, and where it came from."""
+
+    program: np.ndarray = field(repr=False)
+    score: float  # on the validation rooms
+    steps: int
+    learning_score: float  # on the learning rooms of its generation
+    generation: int
+
+    def beats(self, other: Champion | None) -> bool:
+        if other is None:
+            return True
+        return (self.score, -self.steps) > (other.score, -other.steps)
+
+
+@dataclass(frozen=True)
 class IslandState:
     """Everything that evolves: population, fitness, generation and the RNG state."""
 
@@ -54,20 +76,71 @@ class IslandState:
     evaluations: int = 0  # programs actually run, over the whole run
     seed: int = 0
     island: int = 0
+    champion: Champion | None = None
 
     def best_index(self) -> int:
         return int(rank_order(self.scores, self.steps)[0])
 
+    def result(self) -> BestProgram:
+        """The population's result: its champion (the best on the validation rooms so
+        far) when it has validation rooms, else the best of its generation."""
+        c = self.champion
+        if c is not None:
+            return BestProgram(
+                program=to_text(c.program),
+                score=c.score,
+                steps=c.steps,
+                island=self.island,
+                generation=c.generation,
+                learning_score=c.learning_score,
+                validated=True,
+            )
+        i = self.best_index()
+        return BestProgram(
+            program=to_text(self.population[i]),
+            score=float(self.scores[i]),
+            steps=int(self.steps[i]),
+            island=self.island,
+            generation=self.generation,
+            learning_score=float(self.scores[i]),
+        )
+
 
 class Evolution:
-    """A population's evolution on fixed rooms with fixed settings."""
+    """A population's evolution with fixed settings.
+
+    `grids` fixes the learning rooms (and no validation); without it the rooms come
+    from the settings' learning protocol."""
 
     def __init__(
-        self, settings: RunSettings, grids: list[RoomGrid], evaluator: Evaluator | None = None
+        self,
+        settings: RunSettings,
+        grids: list[RoomGrid] | None = None,
+        *,
+        allow_paths: bool = True,
     ):
         self.settings = settings
-        self.grids = grids
-        self.evaluator = evaluator or Evaluator(grids, settings.behaviour, settings.world)
+        self.rooms = None if grids is not None else LearningRooms(settings, allow_paths=allow_paths)
+        self.grids = grids if grids is not None else self.rooms.at(0)  # type: ignore[union-attr]
+        self._evaluators: dict[int, Evaluator] = {}
+        self.evaluator = self.evaluator_at(0)
+        valid = self.rooms.validation if self.rooms is not None else None
+        self.validator = Evaluator(valid, settings.behaviour, settings.world) if valid else None
+
+    def evaluator_at(self, generation: int) -> Evaluator:
+        """The evaluator of generation `generation`'s learning rooms."""
+        k = self.rooms.draw_index(generation) if self.rooms is not None else 0
+        if k not in self._evaluators:
+            grids = self.rooms.at(generation) if self.rooms is not None else self.grids
+            self._evaluators = {k: Evaluator(grids, self.settings.behaviour, self.settings.world)}
+        return self._evaluators[k]
+
+    def rooms_hash(self, generation: int) -> str:
+        """A digest of what generation `generation`'s scores depend on."""
+        if self.rooms is not None:
+            return self.rooms.hash_at(generation)
+        s = self.settings
+        return evaluation_hash(s.behaviour, [g.room.digest for g in self.grids], s.world)
 
     # --- the loop --------------------------------------------------------------------------
 
@@ -78,9 +151,9 @@ class Evolution:
         seed = self.settings.seed if seed is None else seed
         rng = make_rng(seed, island)
         population = operators.init_ramped(rng, self.settings.gp, self.settings.population)
-        scores, steps, counts = self.evaluator.fitness(population)
+        scores, steps, counts = self.evaluator_at(0).fitness(population)
         state = IslandState(0, population, scores, steps, rng, counts["evaluated"], seed, island)
-        return state, self._report(state, counts, time.perf_counter() - t0)
+        return self._finish(state, counts, t0)
 
     def step(self, state: IslandState) -> tuple[IslandState, GenerationReport]:
         t0 = time.perf_counter()
@@ -89,7 +162,7 @@ class Evolution:
         n = len(state.population)
         order = rank_order(state.scores, state.steps)
         rank = np.empty(n, dtype=np.int64)
-        rank[order] = np.arange(n)
+        rank[selection_order(state, gp.parsimony)] = np.arange(n)
         pop = state.population
         children = [pop[i].copy() for i in order[: gp.elitism]]
         while len(children) < n:
@@ -103,7 +176,7 @@ class Evolution:
             else:
                 (a,) = operators.sel_tournament(rng, rank, gp.tournament, 1)
                 children.append(pop[a].copy())
-        scores, steps, counts = self.evaluator.fitness(children)
+        scores, steps, counts = self.evaluator_at(state.generation + 1).fitness(children)
         new = IslandState(
             state.generation + 1,
             children,
@@ -113,12 +186,50 @@ class Evolution:
             state.evaluations + counts["evaluated"],
             state.seed,
             state.island,
+            state.champion,
         )
-        return new, self._report(new, counts, time.perf_counter() - t0)
+        return self._finish(new, counts, t0)
 
-    def _report(self, state: IslandState, counts: dict, seconds: float) -> GenerationReport:
+    def _finish(
+        self, state: IslandState, counts: dict, t0: float
+    ) -> tuple[IslandState, GenerationReport]:
+        """Crown the generation's champion (with validation rooms), then report."""
+        found = self._hall_of_fame(state)
+        if found is not None and found.beats(state.champion):
+            state = dataclasses.replace(state, champion=found)
+        return state, self._report(state, counts, time.perf_counter() - t0, found)
+
+    def _hall_of_fame(self, state: IslandState) -> Champion | None:
+        """The best of this generation's `hall_of_fame` best distinct programs on the
+        validation rooms (ties: fewer steps, then the better learning rank)."""
+        if self.validator is None:
+            return None
+        chosen: list[int] = []
+        seen: set[bytes] = set()
+        for i in rank_order(state.scores, state.steps):
+            key = state.population[i].tobytes()
+            if key not in seen:
+                seen.add(key)
+                chosen.append(int(i))
+                if len(chosen) == self.settings.learning.hall_of_fame:
+                    break
+        vs, vsteps, _ = self.validator.fitness([state.population[i] for i in chosen])
+        j = int(rank_order(vs, vsteps)[0])
+        i = chosen[j]
+        return Champion(
+            program=state.population[i].copy(),
+            score=float(vs[j]),
+            steps=int(vsteps[j]),
+            learning_score=float(state.scores[i]),
+            generation=state.generation,
+        )
+
+    def _report(
+        self, state: IslandState, counts: dict, seconds: float, found: Champion | None = None
+    ) -> GenerationReport:
         sizes = np.fromiter((p.shape[0] for p in state.population), dtype=np.int64)
         best = state.best_index()
+        champion = state.champion
         return GenerationReport(
             generation=state.generation,
             best_score=float(state.scores[best]),
@@ -131,6 +242,13 @@ class Evolution:
             evaluations=counts["evaluated"],
             seconds=seconds,
             best_program=to_text(state.population[best]),
+            validation_score=found.score if found else None,
+            validation_steps=found.steps if found else None,
+            champion_score=champion.score if champion else None,
+            champion_steps=champion.steps if champion else None,
+            champion_program=to_text(champion.program) if champion else None,
+            champion_generation=champion.generation if champion else None,
+            champion_learning_score=champion.learning_score if champion else None,
         )
 
     # --- migration hooks ------------------------------------------------------------------
@@ -174,7 +292,7 @@ class Evolution:
             return state
         evaluated = 0
         if scores is None or steps is None:
-            s_arr, st_arr, counts = self.evaluator.fitness(programs[:k])
+            s_arr, st_arr, counts = self.evaluator_at(state.generation).fitness(programs[:k])
             scores_in, steps_in = s_arr.tolist(), st_arr.tolist()
             evaluated = counts["evaluated"]
         else:
@@ -207,6 +325,7 @@ class Evolution:
             state.evaluations + evaluated,
             state.seed,
             state.island,
+            state.champion,
         )
 
     # --- checkpoints ----------------------------------------------------------------------
@@ -222,6 +341,7 @@ class Evolution:
             settings=self.settings.model_dump(mode="json"),
             seed=state.seed,
             island=state.island,
+            champion=_champion_record(state.champion),
         )
 
     def restore(self, blob: bytes) -> IslandState:
@@ -238,6 +358,16 @@ class Evolution:
             rng.bit_generator.state = data["rng"]
         except (TypeError, ValueError, KeyError) as exc:
             raise MessageError(f"bad RNG state in checkpoint: {exc}") from None
+        champion = None
+        if data["champion"] is not None:
+            c = data["champion"]
+            champion = Champion(
+                program=check_program(c["program"], functions=gp.functions),
+                score=c["score"],
+                steps=c["steps"],
+                learning_score=c["learning_score"],
+                generation=c["generation"],
+            )
         return IslandState(
             data["generation"],
             population,
@@ -247,7 +377,17 @@ class Evolution:
             data["evaluations"],
             data["seed"],
             data["island"],
+            champion,
         )
+
+
+def selection_order(state: IslandState, parsimony: float) -> np.ndarray:
+    """Best first, as selection sees it: the plain order, or with parsimony pressure the
+    score less `parsimony` points per node, then fewer nodes, then fewer steps."""
+    if parsimony == 0:
+        return rank_order(state.scores, state.steps)
+    sizes = np.fromiter((p.shape[0] for p in state.population), dtype=np.int64)
+    return np.lexsort((state.steps, sizes, -(state.scores - parsimony * sizes)))
 
 
 def _checked_indexes(policy: str, indexes: object, k: int, n: int) -> np.ndarray:
@@ -259,3 +399,15 @@ def _checked_indexes(policy: str, indexes: object, k: int, n: int) -> np.ndarray
     if k and (idx.min() < 0 or idx.max() >= n or len(set(idx.tolist())) != k):
         raise ValueError(f"{policy} must return {k} distinct indexes in 0..{n - 1}")
     return idx.astype(np.int64)
+
+
+def _champion_record(champion: Champion | None) -> dict | None:
+    if champion is None:
+        return None
+    return {
+        "program": champion.program,
+        "score": champion.score,
+        "steps": champion.steps,
+        "learning_score": champion.learning_score,
+        "generation": champion.generation,
+    }

@@ -26,10 +26,19 @@ class GenerationReport(BaseModel):
     evaluations: int  # programs actually run (cache misses): a speed figure
     seconds: float
     best_program: str
+    # with validation rooms: the best of this generation's hall of fame on them, and the
+    # champion (the best on them so far: the run's result)
+    validation_score: float | None = None
+    validation_steps: int | None = None
+    champion_score: float | None = None
+    champion_steps: int | None = None
+    champion_program: str | None = None
+    champion_generation: int | None = None
+    champion_learning_score: float | None = None  # on the learning rooms of its generation
 
 
 HISTORY_FIELDS: tuple[str, ...] = tuple(
-    f for f in GenerationReport.model_fields if f != "best_program"
+    f for f in GenerationReport.model_fields if not f.endswith("_program")
 )
 
 
@@ -39,7 +48,9 @@ class BestProgram(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
 
     program: str
-    score: float
+    score: float  # on the validation rooms when the run has them (else the learning rooms)
     steps: int
     island: int = 0
     generation: int = 0
+    learning_score: float | None = None  # on the learning rooms of its generation
+    validated: bool = False  # chosen on validation rooms (then `score` is its score there)

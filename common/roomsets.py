@@ -1,25 +1,48 @@
-"""Resolving what a user names as rooms: a set name, room names, or room file paths.
+"""Resolving what a user names as rooms: a set name, room names, room file paths, or
+generated rooms.
 
     resolve_rooms("learning")                    # a set: rooms/sets/learning.txt
     resolve_rooms(["rect-01", "u-shape-02"])     # names of files in rooms/
     resolve_rooms("rect-01,u-shape-02")          # the same, comma-separated
     resolve_rooms(["/data/my-room.json"])        # any file, when paths are allowed
+    resolve_rooms("gen:indoor?count=20&seed=7")  # 20 generated rooms (no files)
 
 Names are checked so they cannot escape the rooms folder; paths are accepted only
 where the caller allows them (the command line does, a REST job does not).
+
+Generated rooms are named by one item, accepted everywhere (paths allowed or not, in a
+list, a comma-separated string, or a line of a set file)::
+
+    gen:<kind>?count=<n>&seed=<s>[&<param>=<value>...]
+
+- ``kind``: ``indoor`` (`islandgp.rooms.indoor`: building floors 5-20 m by default), or
+  one of the bundled rooms' kinds ``rect``, ``l-shape``, ``u-shape``, ``doors``,
+  ``pillars``, ``free-walls`` (`islandgp.rooms.generate`, cycling through its plans).
+- ``count`` (required): 1..1000 rooms; ``seed`` (required): an integer 0 <= s < 2**63.
+  Room k (0-based) is drawn from its own stream, so ``count=5`` gives the first five
+  rooms of ``count=20``; names are ``<kind>-s<seed>-<kkk>`` (``indoor-s7-003``; indoor
+  rooms with other than default parameters get a tag: ``indoor-s7-<tag>-003``).
+- ``indoor`` parameters: ``size=<lo>-<hi>`` or ``size=<m>`` (metres, each side of the
+  bounding box, 3..60), ``doors=<lo>-<hi>`` (door widths, 0.6..3.0), ``clutter=<x>``
+  (0..3) and ``diagonals=<p>`` (0..1). Numbers are plain decimals (``7``, ``0.75``).
+- Keys and values are case-sensitive and written without spaces; no key twice. An
+  unknown kind or parameter, a missing count or seed, a bad value or a count over 1000
+  is a one-line `RoomSetError`. `expand` writes each item in one canonical form
+  (``gen:indoor?count=20&seed=7&size=5-15``); `resolve_item` turns it into rooms.
 """
 
 from __future__ import annotations
 
+import functools
 import os
 import re
+from dataclasses import dataclass
 from importlib.resources import files
 from importlib.resources.abc import Traversable
 from pathlib import Path
 
-from islandgp.common.errors import RoomSetError
-from islandgp.common.room import Room, RoomGrid, build_grid, load_room
-from islandgp.common.settings import RunSettings
+from islandgp.common.errors import RoomError, RoomSetError
+from islandgp.common.room import Room, load_room
 
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$")
 
@@ -58,10 +81,166 @@ def _looks_like_path(item: str) -> bool:
     return "/" in item or os.sep in item or item.endswith(".json")
 
 
+# --- generated rooms ------------------------------------------------------------------------
+
+GEN_PREFIX = "gen:"
+MAX_GENERATED = 1000
+BUNDLED_KINDS = ("rect", "l-shape", "u-shape", "doors", "pillars", "free-walls")
+GEN_KINDS = ("indoor", *BUNDLED_KINDS)
+INDOOR_PARAMS = ("size", "doors", "clutter", "diagonals")
+RANGE_PARAMS = ("size", "doors")
+_INT = re.compile(r"^[0-9]{1,30}$")
+_NUMBER = r"[0-9]{1,6}(?:\.[0-9]{1,6})?"
+_FLOAT = re.compile(rf"^{_NUMBER}$")
+_RANGE = re.compile(rf"^({_NUMBER})(?:-({_NUMBER}))?$")
+
+
+def is_generated(item: str) -> bool:
+    """Whether a room spec item names generated rooms (``gen:...``)."""
+    return item.strip().startswith(GEN_PREFIX)
+
+
+def _number_text(value: float) -> str:
+    text = repr(float(value))
+    return text[:-2] if text.endswith(".0") else text
+
+
+@dataclass(frozen=True)
+class GenSpec:
+    """A parsed ``gen:`` item: which generator, how many rooms, from which seed."""
+
+    kind: str
+    count: int
+    seed: int
+    params: tuple[tuple[str, object], ...] = ()  # in INDOOR_PARAMS order
+
+    @property
+    def text(self) -> str:
+        """The canonical form of the item."""
+        out = f"{GEN_PREFIX}{self.kind}?count={self.count}&seed={self.seed}"
+        for key, value in self.params:
+            if isinstance(value, tuple):
+                lo, hi = value
+                shown = _number_text(lo) if lo == hi else f"{_number_text(lo)}-{_number_text(hi)}"
+            else:
+                shown = _number_text(float(value))  # type: ignore[arg-type]
+            out += f"&{key}={shown}"
+        return out
+
+
+def _query(kind: str, query: str, fault) -> dict[str, str]:
+    """key -> value text of an item's query, each key known for `kind` and given once."""
+    allowed = ("count", "seed", *(INDOOR_PARAMS if kind == "indoor" else ()))
+    raw: dict[str, str] = {}
+    for pair in query.split("&"):
+        key, eq, value = pair.partition("=")
+        if not eq or not key or not value:
+            raise fault(f"{pair!r} is not key=value")
+        if key not in allowed:
+            raise fault(f"unknown parameter {key!r} for {kind} (known: {', '.join(allowed)})")
+        if key in raw:
+            raise fault(f"parameter {key!r} given twice")
+        raw[key] = value
+    for key in ("count", "seed"):
+        if key not in raw:
+            raise fault(f"missing {key} (e.g. gen:{kind}?count=10&seed=1)")
+        if not _INT.match(raw[key]):
+            raise fault(f"{key} must be a whole number, got {raw[key]!r}")
+    return raw
+
+
+def _param(key: str, value: str, fault) -> object:
+    """A generator parameter's value: a (lo, hi) range or a number."""
+    if key in RANGE_PARAMS:
+        m = _RANGE.match(value)
+        if not m:
+            raise fault(f"{key} must be <lo>-<hi> or one number in metres, got {value!r}")
+        lo = float(m.group(1))
+        return lo, float(m.group(2)) if m.group(2) else lo
+    if not _FLOAT.match(value):
+        raise fault(f"{key} must be a plain decimal number, got {value!r}")
+    return float(value)
+
+
+def parse_gen(item: str) -> GenSpec:
+    """Parse and check a ``gen:`` item (see the module docstring); RoomSetError if bad."""
+    text = item.strip()
+
+    def fault(why: str) -> RoomSetError:
+        return RoomSetError(f"generated rooms {text!r}: {why}")
+
+    kind, sep, query = text[len(GEN_PREFIX) :].partition("?")
+    if kind not in GEN_KINDS:
+        raise fault(f"unknown generator {kind!r} (known: {', '.join(GEN_KINDS)})")
+    if not sep or not query:
+        raise fault(f"needs count and seed, e.g. gen:{kind}?count=10&seed=1")
+    raw = _query(kind, query, fault)
+    count, seed = int(raw["count"]), int(raw["seed"])
+    if not 1 <= count <= MAX_GENERATED:
+        raise fault(f"count must be 1..{MAX_GENERATED}, got {count}")
+    if seed >= 2**63:
+        raise fault(f"seed must be below 2**63 (9223372036854775808), got {seed}")
+    params = tuple((k, _param(k, raw[k], fault)) for k in INDOOR_PARAMS if k in raw)
+    if kind == "indoor":
+        from islandgp.rooms.indoor import indoor_params
+
+        try:
+            indoor_params(**dict(params))
+        except RoomError as exc:
+            raise fault(exc.fault) from None
+    return GenSpec(kind, count, seed, params)
+
+
+@functools.lru_cache(maxsize=8)
+def _generated(spec: GenSpec) -> tuple[Room, ...]:
+    """The rooms of a gen item, kept for the next caller: a process resolves the same
+    spec more than once (job checks, evaluators), and a large set takes seconds."""
+    if spec.kind == "indoor":
+        from islandgp.rooms.indoor import indoor_rooms
+
+        try:
+            return tuple(indoor_rooms(spec.count, spec.seed, **dict(spec.params)))
+        except RoomError as exc:
+            raise RoomSetError(f"generated rooms {spec.text!r}: {exc}") from None
+    return tuple(_bundled_kind(spec.kind, spec.count, spec.seed))
+
+
+def _bundled_kind(kind: str, count: int, seed: int) -> list[Room]:
+    """Rooms like the bundled ones of `kind`, room k with the kind's k-th plan (cycled)."""
+    import json
+
+    from islandgp.common.room import parse_room
+    from islandgp.common.settings import WorldSettings
+    from islandgp.rooms import generate
+
+    by_kind: dict[str, list] = {
+        "rect": generate.RECT_PLAN,
+        "l-shape": generate.L_PLAN,
+        "u-shape": generate.U_PLAN,
+        "doors": generate.DOORS_PLAN,
+        "pillars": generate.PILLARS_PLAN,
+        "free-walls": generate.FREE_PLAN,
+    }
+    plans = by_kind[kind]
+    world, rooms = WorldSettings(), []
+    seen: set = set()
+    for k in range(count):
+        name = f"{kind}-s{seed}-{k:03d}"
+        if k % len(plans) == 0:
+            seen = set()  # distinct within one pass over the plans (some plans are fixed)
+        try:
+            built = generate.build_room(name, kind, plans[k % len(plans)], world, seen)
+        except RuntimeError as exc:
+            raise RoomSetError(f"generated rooms {kind!r}: {exc}") from None
+        rooms.append(parse_room(json.loads(built.text), name))
+    return rooms
+
+
 def expand(
     spec: str | list[str], *, allow_paths: bool = True, base: Traversable | None = None
 ) -> list[str]:
-    """Turn a room spec into a list of room names and (if allowed) paths, in order."""
+    """Turn a room spec into a list of room names, (if allowed) paths and canonical
+    ``gen:`` items, in order."""
     base = base or rooms_dir()
     items = spec.split(",") if isinstance(spec, str) else list(spec)
     sets = set(set_names(base))
@@ -70,14 +249,17 @@ def expand(
         item = raw.strip()
         if not item:
             raise RoomSetError("empty room name in the room list")
-        if _looks_like_path(item):
+        if is_generated(item):
+            out.append(parse_gen(item).text)
+        elif _looks_like_path(item):
             if not allow_paths:
                 raise RoomSetError(f"room {item!r}: paths are not accepted here, use a room name")
             out.append(item)
         elif not NAME_PATTERN.match(item) or ".." in item:
             raise RoomSetError(f"room {item!r}: not a valid room or set name")
         elif item in sets:
-            out.extend(read_set(item, base))
+            members = read_set(item, base)
+            out.extend(parse_gen(m).text if is_generated(m) else m for m in members)
         elif (base / f"{item}.json").is_file():
             out.append(item)
         else:
@@ -89,7 +271,9 @@ def expand(
 
 
 def resolve_item(item: str, base: Traversable | None = None) -> list[Room]:
-    """The rooms of one item that `expand` returned: a room name or a path."""
+    """The rooms of one item that `expand` returned: a room name, a path or a gen item."""
+    if is_generated(item):
+        return list(_generated(parse_gen(item)))
     base = base or rooms_dir()
     path = Path(item) if _looks_like_path(item) else base / f"{item}.json"
     return [load_room(path)]
@@ -98,21 +282,9 @@ def resolve_item(item: str, base: Traversable | None = None) -> list[Room]:
 def resolve_rooms(
     spec: str | list[str], *, allow_paths: bool = True, base: Traversable | None = None
 ) -> list[Room]:
-    """Load the rooms a spec names (RoomSetError or RoomError on any fault)."""
+    """Load (or generate) the rooms a spec names (RoomSetError or RoomError on any fault)."""
     base = base or rooms_dir()
     rooms = []
     for item in expand(spec, allow_paths=allow_paths, base=base):
         rooms.extend(resolve_item(item, base))
     return rooms
-
-
-def grids_for(settings: RunSettings, *, allow_paths: bool = True) -> list[RoomGrid]:
-    """The rooms a run names, gridded with its world settings and checked to have
-    targets for its behaviour (RoomSetError or RoomError on any fault)."""
-    grids = [
-        build_grid(r, settings.world)
-        for r in resolve_rooms(settings.rooms, allow_paths=allow_paths)
-    ]
-    for g in grids:
-        g.targets(settings.behaviour)
-    return grids

@@ -103,6 +103,13 @@ class GPSettings(FrozenModel):
         0.5, ge=0, le=1, description="grow: chance of a function node above the depth limit"
     )
     elitism: int = Field(1, ge=0, description="best programs copied unchanged")
+    parsimony: float = Field(
+        0.0,
+        ge=0,
+        le=10,
+        description="bloat control: selection ranks programs by score minus this many "
+        "points per node (then size, then steps); elites and results keep the plain order",
+    )
 
     @field_validator("init_depth")
     @classmethod
@@ -125,8 +132,54 @@ class GPSettings(FrozenModel):
         return self
 
 
+class LearningSettings(FrozenModel):
+    """How the rooms a population learns on are chosen (`islandgp.common.learning`)."""
+
+    resample: int = Field(
+        0,
+        ge=0,
+        le=1_000_000,
+        description="0: learn on `rooms` every generation (the study's protocol); K: every "
+        "K generations learn on `draw` rooms drawn afresh from `rooms`, a pool",
+    )
+    draw: int = Field(8, ge=1, le=200, description="rooms per draw (with resample)")
+    starts: int = Field(
+        1, ge=1, le=16, description="start poses per learning room: its own and starts - 1 more"
+    )
+    validation: str | list[Annotated[str, Field(max_length=1000)]] | None = Field(
+        None,
+        description="held-out rooms that pick the run's result: each generation's hall of "
+        "fame is scored on them and the best so far (the champion) is reported",
+    )
+    hall_of_fame: int = Field(
+        10, ge=1, le=1000, description="programs per generation scored on the validation rooms"
+    )
+    test: str | list[Annotated[str, Field(max_length=1000)]] | None = Field(
+        None, description="held-out rooms scored at the end only, never used to choose"
+    )
+
+
+# The default protocol (a spec that names neither rooms nor learning gets it): fresh
+# building floors every generation, a validation set that picks the result, and a
+# test set of other floors that only reports (see docs/results.md, generalisation).
+DEFAULT_POOL = "gen:indoor?size=6-16"
+DEFAULT_LEARNING = {
+    "resample": 1,
+    "draw": 8,
+    "starts": 1,
+    "validation": "gen:indoor?count=8&seed=101&size=7-15",
+    "hall_of_fame": 10,
+    "test": "gen:indoor?count=24&seed=2026&size=7-15",
+}
+
+
 class RunSettings(FrozenModel):
-    """One population's run: what to evolve, on which rooms, for how long."""
+    """One population's run: what to evolve, on which rooms, for how long.
+
+    A spec that names its `rooms` (and says nothing of `learning`) learns on exactly
+    those rooms, as in the source study; one that names neither gets the default
+    protocol (`DEFAULT_POOL`, `DEFAULT_LEARNING`): fresh building floors every
+    generation, picked by a validation set."""
 
     behaviour: str = Field(
         "wall",
@@ -135,9 +188,10 @@ class RunSettings(FrozenModel):
         json_schema_extra={"examples": ["wall", "coverage"]},
     )
     rooms: str | list[Annotated[str, Field(max_length=1000)]] = Field(
-        "learning",
+        DEFAULT_POOL,
         description="a room set name, or a list of room names or room file paths, or "
-        "generated sets (gen:indoor?count=20&seed=7)",
+        "generated sets (gen:indoor?count=20&seed=7); with learning.resample, the pool "
+        "drawn from (a generator without count and seed: gen:indoor?size=6-16)",
         json_schema_extra={"minLength": 1, "minItems": 1},
     )
     population: int = Field(1000, ge=2, le=1_000_000)
@@ -145,6 +199,18 @@ class RunSettings(FrozenModel):
     seed: int = Field(0, ge=0, lt=2**63)
     gp: GPSettings = Field(default_factory=GPSettings)
     world: WorldSettings = Field(default_factory=WorldSettings)
+    learning: LearningSettings = Field(default_factory=LearningSettings)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _protocol(cls, data: object) -> object:
+        """Named rooms without a word of `learning`: those rooms, every generation. No
+        rooms: the default protocol, with whatever `learning` fields are given."""
+        if isinstance(data, dict) and "rooms" not in data:
+            given = data.get("learning") or {}
+            if isinstance(given, dict):
+                data = {**data, "learning": {**DEFAULT_LEARNING, **given}}
+        return data
 
     @field_validator("behaviour")
     @classmethod
@@ -175,6 +241,15 @@ class RunSettings(FrozenModel):
     def _elitism_fits(self) -> RunSettings:
         if self.gp.elitism >= self.population:
             raise ValueError("gp.elitism must be smaller than the population")
+        items = [self.rooms] if isinstance(self.rooms, str) else self.rooms
+        pools = [i for i in items if i.startswith("gen:") and "count=" not in i]
+        if pools and self.learning.resample == 0:
+            raise ValueError(
+                f"rooms {pools[0]!r} is a pool (a generator without count and seed): "
+                "set learning.resample to draw from it, or give count= and seed="
+            )
+        if pools and len(pools) != len(items):
+            raise ValueError("a pool is generators only (gen: without count) or named rooms only")
         return self
 
 
@@ -280,6 +355,17 @@ class MigrationSettings(FrozenModel):
         return max(1, round(self.fraction * population))
 
 
+class IslandOverride(FrozenModel):
+    """Settings of some islands that differ from the job's (heterogeneous islands: they
+    may learn on other room families, with other GP settings, and share what works
+    through migration; immigrants from another world are scored again on arrival)."""
+
+    islands: list[int] = Field(min_length=1, max_length=256, description="island indexes")
+    rooms: str | list[Annotated[str, Field(max_length=1000)]] | None = None
+    learning: LearningSettings | None = None
+    gp: GPSettings | None = None
+
+
 class JobSpec(RunSettings):
     """A whole island-model job: what REST, `islandgp island --job-file` and experiments take.
 
@@ -291,10 +377,38 @@ class JobSpec(RunSettings):
     population: int = Field(400, ge=2, le=1_000_000, description="programs per island")
     migration: MigrationSettings = Field(default_factory=MigrationSettings)
     checkpoint_every: int = Field(5, ge=1, description="generations between checkpoints")
+    overrides: list[IslandOverride] = Field(
+        default_factory=list, max_length=256, description="per-island settings"
+    )
 
-    def run_settings(self) -> RunSettings:
-        """The settings of one island's population (what its checkpoints record)."""
-        return RunSettings(**{k: getattr(self, k) for k in RunSettings.model_fields})
+    @model_validator(mode="after")
+    def _overrides_fit(self) -> JobSpec:
+        seen: set[int] = set()
+        for k, o in enumerate(self.overrides):
+            for i in o.islands:
+                if not 0 <= i < self.islands:
+                    raise ValueError(f"overrides[{k}]: island {i} is outside 0..{self.islands - 1}")
+                if i in seen:
+                    raise ValueError(f"overrides[{k}]: island {i} is overridden twice")
+                seen.add(i)
+        for i in seen:
+            self.run_settings(i)  # each island's settings must hold together
+        return self
+
+    def run_settings(self, island: int | None = None) -> RunSettings:
+        """The settings of one island's population (what its checkpoints record): the
+        job's, with the island's override applied."""
+        data = {k: getattr(self, k) for k in RunSettings.model_fields}
+        for o in self.overrides:
+            if island is not None and island in o.islands:
+                data.update(
+                    {
+                        k: getattr(o, k)
+                        for k in ("rooms", "learning", "gp")
+                        if getattr(o, k) is not None
+                    }
+                )
+        return RunSettings(**data)
 
     def job_id(self) -> str:
         """A stable id derived from the spec: islands started from one file agree on it."""

@@ -12,10 +12,13 @@ line: `HTTP 422: islands: ...` or `cannot reach http://...: ...`.
 
 from __future__ import annotations
 
+import io
 import json
 import time
+import zipfile
 from collections.abc import Iterator
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import httpx
@@ -132,6 +135,24 @@ class Client:
 
     def workers(self) -> dict:
         return self.get_json("/api/v1/workers")
+
+    def export(self, job_id: str) -> bytes:
+        """The job's run folder as a zip (see `fetch`)."""
+        return self.request("GET", f"/api/v1/jobs/{job_id}/export").content
+
+    def fetch(self, job_id: str, out: str | Path) -> Path:
+        """Unpack the job's run folder into `out` (created if needed): the same files as
+        `islandgp evolve --islands` writes. Returns `out`."""
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        root = out.resolve()
+        with zipfile.ZipFile(io.BytesIO(self.export(job_id))) as zf:
+            for name in zf.namelist():
+                target = (root / name).resolve()
+                if not target.is_relative_to(root):
+                    raise ClientError(f"export of {job_id} names a path outside the folder: {name}")
+            zf.extractall(root)
+        return out
 
     def wait(self, job_id: str, timeout: float | None = None, poll: float = 1.0) -> dict:
         """Poll until the job ends; returns its final document."""

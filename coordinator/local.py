@@ -26,10 +26,10 @@ from islandgp.island.processes import free_ports, stop_processes
 
 Watch = Callable[[str, str, str | None], int]
 
+# the default protocol (no rooms named): fresh building floors every generation
 DEFAULT_JOB = {
     "name": "make run",
     "behaviour": "wall",
-    "rooms": "learning",
     "islands": 5,
     "population": 100,
     "generations": 40,
@@ -136,19 +136,16 @@ def run_service(out: Path, workers: int, job: dict, watch: Watch) -> int:
         )
         rc = watch(job_id, service.url, service.token)
         best = client.best(job_id)
-        (out / "best.txt").write_text(best["program"] + "\n")
-        (out / "best.json").write_text(json.dumps(best, indent=2) + "\n")
-        pictures = []
-        for room in [r["room"] for r in best["rooms"]]:
-            path = out / "paths" / f"{room}.png"
-            path.parent.mkdir(exist_ok=True)
-            path.write_bytes(client.render(job_id, room))
-            pictures.append(path)
+        client.fetch(job_id, out)  # the run folder: history, pictures, checkpoints, best
+        pictures = sorted((out / "paths").glob("*.png"))
         print(
             f"best program (score {best['score']:.2f}, {best['steps']} steps, island "
             f"{best['island']}) in {out / 'best.txt'}"
         )
-        print(f"picture of its path: {pictures[0]} ({len(pictures)} rooms in {pictures[0].parent})")
+        if pictures:
+            where = f"{len(pictures)} rooms in {pictures[0].parent}"
+            print(f"picture of its path: {pictures[0]} ({where})")
+        print(f"history and convergence: {out / 'history.csv'}, {out / 'convergence.png'}")
         return rc
     except KeyboardInterrupt:
         print("\nstopping...", file=sys.stderr)

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import functools
+import json
 
 from islandgp.common.evaluator import Evaluator
+from islandgp.common.learning import LearningRooms, grids_for
 from islandgp.common.program import parse
 from islandgp.common.ranking import rank_key
-from islandgp.common.roomsets import grids_for
 from islandgp.common.settings import JobSpec
 from islandgp.coordinator.store import Store
 
@@ -38,13 +39,17 @@ def best_so_far(islands: list) -> dict | None:
     }
 
 
-def job_best(store: Store, job_id: str, spec: JobSpec) -> dict | None:
+def job_best(store: Store, job_id: str, spec: JobSpec, held_out: bool = False) -> dict | None:
+    """The job's best program with its figures on the rooms it is shown on (its
+    validation rooms, when it has them); `held_out` adds its score on the job's test
+    rooms (scored here, never used to choose it)."""
     best = best_so_far(store.islands(job_id))
     if best is None:
         return None
-    (result,) = evaluator_for(spec).results([parse(best["program"])])
+    program = parse(best["program"])
+    (result,) = evaluator_for(spec).results([program])
     doc = result.to_json()
-    return {
+    out = {
         **best,
         "rooms": doc["rooms"],
         "visited": doc["visited"],
@@ -52,7 +57,15 @@ def job_best(store: Store, job_id: str, spec: JobSpec) -> dict | None:
         "node_evaluations": doc["node_evaluations"],
         "behaviour": spec.behaviour,
         "world": spec.world.model_dump(mode="json"),
+        "validated": spec.learning.validation is not None,
+        "learning_score": _learning_score(store, job_id, best),
     }
+    if held_out and spec.learning.test is not None:
+        test = LearningRooms(spec.run_settings(), allow_paths=False).test or []
+        (res,) = Evaluator(test, spec.behaviour, spec.world).results([program])
+        out["test_score"] = res.score
+        out["test_rooms"] = len(test)
+    return out
 
 
 def room_index(spec: JobSpec, room: str | None) -> int:
@@ -104,3 +117,14 @@ def best_render(spec: JobSpec, program: str, room: str | None, fmt: str) -> byte
     with tempfile.TemporaryDirectory() as tmp:
         out = render_trace(tr, ev.grids[q], Path(tmp) / f"path.{fmt}")
         return out.read_bytes()
+
+
+def _learning_score(store: Store, job_id: str, best: dict) -> float | None:
+    """The best program's score on the rooms it learnt on (from its island's report)."""
+    doc = json.loads(store.generations_json(job_id, best["island"], best["generation"], 1, 0))
+    if not doc:
+        return None
+    report = doc[0]
+    if report.get("champion_program") == best["program"]:
+        return report.get("champion_learning_score")
+    return report["best_score"] if report["best_program"] == best["program"] else None

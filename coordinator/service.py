@@ -252,7 +252,7 @@ class Coordinator:
             return  # the audit backfills quiet islands and completes it
         from islandgp.coordinator.results import job_best
 
-        best = job_best(self.store, job_id, spec)
+        best = job_best(self.store, job_id, spec, held_out=True)
         self.store.set_job_status(job_id, JobStatus.FINISHED, best=best)
         for isl in self.store.islands(job_id):
             if isl["worker"]:

@@ -100,6 +100,13 @@ MIGRATIONS: dict[int, str] = {
 }
 
 
+def _result(report: dict) -> tuple:
+    """A report's result: its champion (chosen on validation rooms), else its best."""
+    if report.get("champion_program") is not None:
+        return report["champion_score"], report["champion_steps"], report["champion_program"]
+    return report["best_score"], report["best_steps"], report["best_program"]
+
+
 class Store:
     """Thread-safe access: one writer connection behind a lock, a reader per call."""
 
@@ -325,7 +332,7 @@ class Store:
             "UPDATE islands SET generation = MAX(generation, ?), best_score = ?, "
             "best_steps = ?, best_program = ?, updated_at = ? "
             "WHERE job = ? AND island = ? AND generation <= ?",
-            (gen, r["best_score"], r["best_steps"], r["best_program"], time.time(), job, isl, gen),
+            (gen, *_result(r), time.time(), job, isl, gen),
         )
         for m in r.get("applied", []):
             db.execute(
@@ -393,6 +400,13 @@ class Store:
             args.append(since)
         sql += " ORDER BY island, generation LIMIT ? OFFSET ?"
         return "[" + ",".join(r["data"] for r in self.read(sql, [*args, limit, offset])) + "]"
+
+    def generation_rows(self, job_id: str) -> list[str]:
+        """Every stored report of the job, as its JSON text, by island then generation."""
+        rows = self.read(
+            "SELECT data FROM generations WHERE job = ? ORDER BY island, generation", (job_id,)
+        )
+        return [r["data"] for r in rows]
 
     def generation_numbers(self, job_id: str, island: int) -> list[int]:
         rows = self.read(
@@ -497,18 +511,11 @@ class Store:
                 "SELECT data FROM generations WHERE job = ? AND island = ? AND generation = ?",
                 (job_id, island, from_generation - 1),
             ).fetchone()
-            best = json.loads(last["data"]) if last else {}
+            kept = _result(json.loads(last["data"])) if last else (None, None, None)
             db.execute(
                 "UPDATE islands SET generation = ?, best_score = ?, best_steps = ?, "
                 "best_program = ? WHERE job = ? AND island = ?",
-                (
-                    from_generation - 1,
-                    best.get("best_score"),
-                    best.get("best_steps"),
-                    best.get("best_program"),
-                    job_id,
-                    island,
-                ),
+                (from_generation - 1, *kept, job_id, island),
             )
             db.execute(
                 "UPDATE workers SET state = ?, job = ?, island = ? WHERE id = ?",

@@ -21,13 +21,19 @@ from pathlib import Path
 
 import zenoh
 
-from islandgp.common.evaluator import Evaluator
-from islandgp.common.program import parse
+from islandgp.common.learning import grids_for
 from islandgp.common.ranking import best_of
 from islandgp.common.report import BestProgram, GenerationReport
 from islandgp.common.room import RoomGrid
-from islandgp.common.roomsets import grids_for
 from islandgp.common.settings import JobSpec
+from islandgp.island.job_folder import (
+    ArchipelagoReport,
+    IslandEnd,
+    combine,
+    island_history,
+    migrations,
+    write_job_folder,
+)
 from islandgp.island.processes import free_ports, stop_processes
 from islandgp.island.run_folder import RunFolder
 from islandgp.wire import keys
@@ -42,14 +48,6 @@ from islandgp.wire.messages import (
 from islandgp.wire.session import ZenohSettings, open_session
 from islandgp.wire.status import ISLAND_DONE, IslandStatus
 from islandgp.wire.trust import CREDENTIALS_ENV, Credentials, new_secret, open_hmac
-
-
-class ArchipelagoReport(GenerationReport):
-    """One generation over all the islands that reported it: the best program's figures,
-    the mean of the islands' means, sums of counts."""
-
-    islands: int
-    best_island: int
 
 
 @dataclass
@@ -268,10 +266,11 @@ class Archipelago:
 
     def best(self) -> BestProgram | None:
         """The best over all islands (ties: fewer steps, then the lower island): a
-        finished island's final best, else its latest report's."""
+        finished island's result, else its latest report's champion (or best)."""
         cands = []
         for i in range(self.spec.islands):
             st = self.status.get(i)
+            last = self.latest(i)
             if st is not None and st.state == IslandStatus.FINISHED and st.best_program:
                 cands.append(
                     BestProgram(
@@ -280,120 +279,47 @@ class Archipelago:
                         steps=st.best_steps or 0,
                         island=i,
                         generation=st.generation,
+                        validated=st.validated,
                     )
                 )
-            elif (last := self.latest(i)) is not None:
-                cands.append(
-                    BestProgram(
-                        program=last.best_program,
-                        score=last.best_score,
-                        steps=last.best_steps,
-                        island=i,
-                        generation=last.generation,
-                    )
-                )
+            elif last is not None:
+                cands.append(report_best(last, i))
         return best_of(cands)
 
     def migrations(self) -> list[dict]:
-        rows = []
-        for reps in self.reports.values():
-            for g in sorted(reps):
-                for rec in reps[g].applied:
-                    rows.append(rec.model_dump())
-        rows.sort(
-            key=lambda r: (r["applied_generation"], r["destination"], r["source"], r["generation"])
-        )
-        return rows
+        return migrations(self.reports)
 
     def combined_history(self) -> list[ArchipelagoReport]:
-        """Per generation over the islands that reported it: the best program's figures,
-        the mean of the islands' means, sums of counts."""
-        gens = sorted(set().union(*[set(r) for r in self.reports.values()]))
-        rows = []
-        for g in gens:
-            reps = [r[g] for r in self.reports.values() if g in r]
-            best = min(reps, key=lambda m: (-m.best_score, m.best_steps, m.island))
-            rows.append(
-                ArchipelagoReport(
-                    generation=g,
-                    best_score=best.best_score,
-                    mean_score=sum(m.mean_score for m in reps) / len(reps),
-                    median_score=sorted(m.median_score for m in reps)[len(reps) // 2],
-                    best_steps=best.best_steps,
-                    mean_size=sum(m.mean_size for m in reps) / len(reps),
-                    max_size=max(m.max_size for m in reps),
-                    distinct=sum(m.distinct for m in reps),
-                    evaluations=sum(m.evaluations for m in reps),
-                    seconds=max(m.seconds for m in reps),
-                    best_program=best.best_program,
-                    islands=len(reps),
-                    best_island=best.island,
-                )
-            )
-        return rows
+        return combine(self.reports)
 
     def island_history(self, i: int) -> list[dict]:
-        return [m.model_dump(exclude={"applied"}) for _, m in sorted(self.reports[i].items())]
+        return island_history(self.reports, i)
 
     def write_folder(self, grids: list[RoomGrid]) -> ArchipelagoResult:
-        """The run folder of this archipelago (see README: Islands over Zenoh)."""
-        folder = RunFolder(self.out)
-        spec = self.spec
-        history = self.combined_history()
-        folder.write_settings(
-            spec.run_settings(),
-            grids,
-            {
-                "command": "evolve",
-                "job": self.job,
-                "islands": spec.islands,
-                "migration": spec.migration.model_dump(mode="json"),
-                "job_spec": spec.model_dump(mode="json"),
-            },
-        )
-        folder.write_history(history)
-        for i in range(spec.islands):
-            folder.write_history(self.island_history(i), f"islands/island-{i}")
-        lines = [json.dumps(row) + "\n" for row in self.migrations()]
-        folder.write_file("migrations.jsonl", "".join(lines))
-        for i, cp in self.checkpoints.items():
-            folder.write_checkpoint(cp.state, f"checkpoints/island-{i}.bin")
+        """The run folder of this archipelago (see `islandgp.island.job_folder`)."""
         statuses = {
-            i: (self.status[i].state if i in self.status else "lost") for i in range(spec.islands)
+            i: (self.status[i].state if i in self.status else "lost")
+            for i in range(self.spec.islands)
         }
-        islands = [
-            {
-                "island": i,
-                "state": statuses[i],
-                "error": self.status[i].error if i in self.status else "no final status",
-                "generations": len(self.reports[i]),
-                "exit_code": self.procs[i].returncode,
-            }
-            for i in range(spec.islands)
-        ]
-        folder.write_file(
-            "islands.json", json.dumps({"job": self.job, "islands": islands}, indent=2)
-        )
-        if history:
-            from islandgp.common.render import render_islands
-
-            folder.write_convergence(
-                history, f"{spec.behaviour}, {spec.islands} islands x {spec.population}"
+        ends = {
+            i: IslandEnd(
+                statuses[i],
+                self.status[i].error if i in self.status else "no final status",
+                self.procs[i].returncode,
             )
-            render_islands(
-                {i: self.island_history(i) for i in range(spec.islands)},
-                self.out / "islands.png",
-            )
+            for i in range(self.spec.islands)
+        }
         best = self.best()
-        pictures: list[Path] = []
-        if best is not None:
-            evaluator = Evaluator(grids, spec.behaviour, spec.world)
-            pictures = folder.write_best(
-                evaluator,
-                parse(best.program),
-                spec.run_settings(),
-                {"island": best.island, "generation": history[-1].generation},
-            )
+        folder, pictures = write_job_folder(
+            self.out,
+            self.spec,
+            self.job,
+            self.reports,
+            ends,
+            {i: cp.state for i, cp in self.checkpoints.items()},
+            best,
+            grids,
+        )
         return ArchipelagoResult(self.job, best, statuses, folder, pictures)
 
 
@@ -447,3 +373,25 @@ def run_local(
     finally:
         arch.close()
     return arch.write_folder(grids)
+
+
+def report_best(report: GenerationReport, island: int) -> BestProgram:
+    """A report's result: its champion (validated) when it has one, else its best."""
+    if report.champion_program is not None:
+        return BestProgram(
+            program=report.champion_program,
+            score=report.champion_score or 0.0,
+            steps=report.champion_steps or 0,
+            island=island,
+            generation=report.champion_generation or 0,
+            learning_score=report.champion_learning_score,
+            validated=True,
+        )
+    return BestProgram(
+        program=report.best_program,
+        score=report.best_score,
+        steps=report.best_steps,
+        island=island,
+        generation=report.generation,
+        learning_score=report.best_score,
+    )

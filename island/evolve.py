@@ -21,11 +21,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from islandgp.common.errors import SettingsError
+from islandgp.common.evaluator import Evaluator
 from islandgp.common.evolution import Evolution, IslandState
-from islandgp.common.program import to_text
+from islandgp.common.learning import LearningRooms
+from islandgp.common.program import parse
 from islandgp.common.report import BestProgram, GenerationReport
 from islandgp.common.room import RoomGrid
-from islandgp.common.roomsets import grids_for
 from islandgp.common.settings import RunSettings
 from islandgp.island.run_folder import RunFolder
 
@@ -49,16 +50,6 @@ class EvolveResult:
         return not self.interrupted
 
 
-def _best(state: IslandState) -> BestProgram:
-    i = state.best_index()
-    return BestProgram(
-        program=to_text(state.population[i]),
-        score=float(state.scores[i]),
-        steps=int(state.steps[i]),
-        generation=state.generation,
-    )
-
-
 def evolve(
     settings: RunSettings,
     *,
@@ -70,12 +61,11 @@ def evolve(
     pictures: bool = True,
 ) -> EvolveResult:
     """Evolve one population from generation 0 (see the module docstring)."""
-    grids = grids if grids is not None else grids_for(settings)
     engine = Evolution(settings, grids)
     folder = RunFolder(out) if out is not None else None
     if folder is not None:
         folder.path.mkdir(parents=True, exist_ok=True)
-        folder.write_settings(settings, grids, {"command": "evolve"})
+        folder.write_settings(settings, shown_grids(engine), {"command": "evolve"})
     state, report = engine.init()
     return _continue(
         engine, state, [report], folder, checkpoint_every, stop, on_generation, pictures
@@ -102,7 +92,7 @@ def resume(
         ) from None
     except (KeyError, ValueError, json.JSONDecodeError) as exc:
         raise SettingsError(f"{out}: unreadable run folder: {exc}") from None
-    engine = Evolution(settings, grids_for(settings))
+    engine = Evolution(settings)
     state = engine.restore(blob)
     history = [h for h in history if h.generation <= state.generation]
     if [h.generation for h in history] != list(range(state.generation + 1)):
@@ -135,7 +125,7 @@ def _continue(
             folder.write_checkpoint(engine.checkpoint(state))
             folder.write_history(history)
     result = EvolveResult(
-        best=_best(state),
+        best=state.result(),
         history=history,
         state=state,
         settings=settings,
@@ -145,16 +135,47 @@ def _continue(
     if folder is not None:
         folder.write_checkpoint(engine.checkpoint(state))
         folder.write_history(history)
-        folder.write_convergence(
-            history,
-            f"{settings.behaviour} on {len(engine.grids)} rooms, population {settings.population}",
-        )
-        best = state.population[state.best_index()]
+        folder.write_convergence(history, _title(engine))
+        best = parse(result.best.program)
         result.pictures = folder.write_best(
-            engine.evaluator,
+            Evaluator(shown_grids(engine), settings.behaviour, settings.world),
             best,
             settings,
-            {"generation": state.generation, "interrupted": result.interrupted},
+            {
+                "generation": result.best.generation,
+                "interrupted": result.interrupted,
+                **held_out_scores(settings, best, result.best, engine.rooms),
+            },
             pictures=pictures,
         )
     return result
+
+
+def shown_grids(engine: Evolution) -> list[RoomGrid]:
+    """Where a run's result is shown: its learning rooms, or its validation rooms."""
+    return engine.rooms.shown() if engine.rooms is not None else engine.grids
+
+
+def held_out_scores(
+    settings: RunSettings, program, best: BestProgram, rooms: LearningRooms | None = None
+) -> dict:
+    """The result's scores beside each other: learning, validation, and the held-out
+    test rooms (scored here, at the end, and never used to choose anything)."""
+    out: dict = {"learning_score": best.learning_score}
+    if best.validated:
+        out["validation_score"] = best.score
+    test = (rooms or LearningRooms(settings)).test
+    if test:
+        (res,) = Evaluator(test, settings.behaviour, settings.world).results([program])
+        out["test_score"] = res.score
+        out["test_rooms"] = len(test)
+    return out
+
+
+def _title(engine: Evolution) -> str:
+    s = engine.settings
+    if engine.rooms is not None and engine.rooms.resampled:
+        where = f"{s.learning.draw} rooms drawn every {s.learning.resample} generation(s)"
+    else:
+        where = f"{len(engine.grids)} rooms"
+    return f"{s.behaviour} on {where}, population {s.population}"

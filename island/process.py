@@ -11,7 +11,6 @@ import json
 import threading
 from pathlib import Path
 
-from islandgp.common.roomsets import grids_for
 from islandgp.common.settings import JobSpec
 from islandgp.island.processes import stop_on_signals
 from islandgp.island.runner import IslandRunner, IslandSummary
@@ -31,7 +30,6 @@ def run_island_process(
 ) -> IslandSummary:
     stop = threading.Event()
     stop_on_signals(stop)
-    grids = grids_for(spec)
     job = job or spec.job_id()
     with open_session(zenoh) as session:
         runner = IslandRunner(
@@ -39,7 +37,6 @@ def run_island_process(
             island,
             session,
             job,
-            grids,
             resume=resume,
             worker=worker,
             stop=stop,

@@ -23,7 +23,7 @@ import zenoh
 from islandgp.common.errors import ProgramError
 from islandgp.common.evolution import Evolution, IslandState
 from islandgp.common.migration import receivers, senders
-from islandgp.common.program import check_program, from_key, to_text
+from islandgp.common.program import check_program, from_key
 from islandgp.common.report import BestProgram, GenerationReport
 from islandgp.common.room import RoomGrid
 from islandgp.common.settings import JobSpec, evaluation_hash
@@ -96,7 +96,7 @@ class IslandRunner:
         island: int,
         session: zenoh.Session,
         job: str,
-        grids: list[RoomGrid],
+        grids: list[RoomGrid] | None = None,
         *,
         resume: bytes | None = None,
         worker: str | None = None,
@@ -106,10 +106,12 @@ class IslandRunner:
         clock=time.time,
         on_publish=None,
         credentials: Credentials | None = None,
+        allow_paths: bool = True,
     ):
-        """`credentials`: what this island signs its messages with and checks control
-        and migrants against (without them it sends and accepts unsigned messages: only
-        for islands started by hand on a network of its own)."""
+        """`grids` fixes the learning rooms (else the spec's learning protocol gives
+        them); `credentials`: what this island signs its messages with and checks
+        control and migrants against (without them it sends and accepts unsigned
+        messages: only for islands started by hand on a network of its own)."""
         if not 0 <= island < spec.islands:
             raise ValueError(f"island {island} is outside 0..{spec.islands - 1}")
         self.spec = spec
@@ -122,11 +124,12 @@ class IslandRunner:
         self.stop = stop or threading.Event()
         self.stopped_by: str | None = None  # the control action that stopped the island
         self.clock = clock
-        self.engine = evolution or Evolution(spec.run_settings(), grids)
+        self.engine = evolution or Evolution(
+            spec.run_settings(island), grids, allow_paths=allow_paths
+        )
         m = spec.migration
         self.accepts = senders(m.topology, island, spec.islands, m.k, spec.seed)
         self.sends_to = receivers(m.topology, island, spec.islands, m.k, spec.seed)
-        self.hash = settings_hash(spec, grids)
         self.emigrant_count = m.emigrant_count(spec.population)
         self.ring_size = ring_size or max(16, 4 * spec.islands)
         self.inbox = _Inbox()
@@ -212,11 +215,12 @@ class IslandRunner:
     ) -> None:
         extra = {}
         if best is not None:
-            i = best.best_index()
+            result = best.result()
             extra = {
-                "best_program": to_text(best.population[i]),
-                "best_score": float(best.scores[i]),
-                "best_steps": int(best.steps[i]),
+                "best_program": result.program,
+                "best_score": result.score,
+                "best_steps": result.steps,
+                "validated": result.validated,
             }
         msg = StatusMessage(
             job=self.job,
@@ -372,7 +376,7 @@ class IslandRunner:
                 source=self.island,
                 generation=gen,
                 sent_at=self.clock(),
-                settings_hash=self.hash,
+                settings_hash=self.engine.rooms_hash(gen),
                 programs=[p.tobytes() for p, _, _ in out],
                 scores=[s for _, s, _ in out],
                 steps=[st for _, _, st in out],
@@ -388,7 +392,7 @@ class IslandRunner:
         programs, scores, steps = [], [], []
         for b in batches:
             progs = [from_key(p) for p in b.programs]
-            if b.settings_hash == self.hash:
+            if b.settings_hash == self.engine.rooms_hash(gen):
                 sc, st = list(b.scores), list(b.steps)
             else:  # another world: never trust its scores
                 s_arr, st_arr, _ = self.engine.evaluator.fitness(progs)
@@ -493,18 +497,11 @@ class IslandRunner:
             self._undeclare()
 
     def _summary(self, how: IslandStatus, state: IslandState) -> IslandSummary:
-        i = state.best_index()
         return IslandSummary(
             state=how,
             island=self.island,
             generation=state.generation,
-            best=BestProgram(
-                program=to_text(state.population[i]),
-                score=float(state.scores[i]),
-                steps=int(state.steps[i]),
-                island=self.island,
-                generation=state.generation,
-            ),
+            best=state.result(),
             final_state=state,
             migrants_in=self.migrants_in,
             migrants_out=self.migrants_out,

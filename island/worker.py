@@ -28,7 +28,6 @@ from dataclasses import dataclass, field
 import zenoh
 
 from islandgp.common.errors import IslandGPError
-from islandgp.common.roomsets import grids_for
 from islandgp.common.settings import JobSpec
 from islandgp.island.runner import IslandRunner
 from islandgp.wire import keys
@@ -225,18 +224,17 @@ class Worker:
             self.identity.unseal(a.sealed_job_key),
         )
         spec = JobSpec.model_validate_json(a.spec)
-        grids = grids_for(spec, allow_paths=False)
         runner = IslandRunner(
             spec,
             a.island,
             session,
             a.job,
-            grids,
             resume=a.checkpoint,
             worker=self.id,
             stop=self.island_stop,
             on_publish=self._record(a.job, a.island),
             credentials=credentials,
+            allow_paths=False,
         )
         self.island_stop.clear()
         summary = runner.run()

@@ -40,7 +40,7 @@ _EXPORTS = {
     "load_room": "islandgp.common.room",
     "build_grid": "islandgp.common.room",
     "resolve_rooms": "islandgp.common.roomsets",
-    "grids_for": "islandgp.common.roomsets",
+    "grids_for": "islandgp.common.learning",
     # scoring and evolution
     "Evaluator": "islandgp.common.evaluator",
     "ProgramResult": "islandgp.common.evaluator",
@@ -95,8 +95,8 @@ def score(
     """Score programs (texts or opcode arrays) on rooms: one `ProgramResult` each, with
     the overall and per-room figures, in one compiled batch."""
     from islandgp.common.evaluator import Evaluator
+    from islandgp.common.learning import grids_for
     from islandgp.common.program import parse
-    from islandgp.common.roomsets import grids_for
     from islandgp.common.settings import RunSettings, WorldSettings
 
     settings = RunSettings(rooms=rooms, behaviour=behaviour, world=world or WorldSettings())
@@ -118,11 +118,12 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the lazy names, imported for re
     from islandgp.common.errors import IslandGPError, ProgramError, RoomError, SettingsError
     from islandgp.common.evaluator import Evaluator, ProgramResult, RoomResult
     from islandgp.common.evolution import Evolution
+    from islandgp.common.learning import grids_for
     from islandgp.common.migration import replacements, selections, topologies
     from islandgp.common.program import parse, to_text
     from islandgp.common.report import BestProgram, GenerationReport
     from islandgp.common.room import Room, RoomGrid, build_grid, load_room
-    from islandgp.common.roomsets import grids_for, resolve_rooms
+    from islandgp.common.roomsets import resolve_rooms
     from islandgp.common.settings import (
         GPSettings,
         JobSpec,

@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import os
 import signal
+import subprocess
+import sys
 import time
 
 import httpx
@@ -276,8 +278,55 @@ def test_whole_job_through_real_processes(tmp_path):
         metrics = c.get("/metrics").text
         assert 'islandgp_jobs{status="finished"} 1.0' in metrics
         assert "islandgp_generation_reports 27.0" in metrics
+        check_fetched_folder(c, job, best, migs, tmp_path / "fetched")
     finally:
         c.close()
+
+
+def check_fetched_folder(c: Cluster, job: str, best: dict, migs: list, out) -> None:
+    """`islandgp fetch` leaves the run folder `islandgp evolve --islands` writes: the
+    combined and per-island history, the migration log, checkpoints, the best program and
+    its pictures, all agreeing with the API."""
+    done = subprocess.run(
+        [sys.executable, "-m", "islandgp", "fetch", job, "--out", str(out), "--url", c.url],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    assert str(out) in done.stdout
+    names = {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()}
+    for name in (
+        [
+            "job.json",
+            "settings.json",
+            "history.csv",
+            "history.json",
+            "convergence.png",
+            "islands.json",
+            "islands.png",
+            "migrations.jsonl",
+            "best.txt",
+            "best.json",
+            "paths/rect-01.png",
+            "paths/doors-04.png",
+        ]
+        + [f"islands/island-{i}.csv" for i in range(3)]
+        + [f"checkpoints/island-{i}.bin" for i in range(3)]
+    ):
+        assert name in names, (name, sorted(names))
+    assert (out / "best.txt").read_text().strip() == best["program"]
+    assert json.loads((out / "best.json").read_text())["score"] == best["score"]
+    history = json.loads((out / "history.json").read_text())
+    assert [h["generation"] for h in history] == list(range(9))
+    assert history[-1]["best_score"] == best["score"]
+    lines = (out / "migrations.jsonl").read_text().splitlines()
+    assert len(lines) == len(migs)
+    islands = json.loads((out / "islands.json").read_text())["islands"]
+    assert [i["state"] for i in islands] == ["finished"] * 3
+    with httpx.Client() as http:
+        missing = http.get(f"{c.url}/api/v1/jobs/no-such-job/export")
+    assert missing.status_code == 404
 
 
 def test_jobs_queue_until_workers_are_free(tmp_path):

@@ -32,11 +32,13 @@ def test_smoke_experiment_report_has_every_row_and_figure(study, tmp_path):
     report = (out / "report.md").read_text()
     for config in REFERENCE[study]:
         assert f"| {config} |" in report, config
-    assert "Mann-Whitney" in report and "| p |" in report
+    assert "Mann-Whitney" in report and "| p |" in report and "p (Holm)" in report
+    assert "A12" in report
     for fig in ("convergence-score.png", "convergence-steps.png", "convergence-size.png"):
         assert (out / fig).read_bytes()[:4] == b"\x89PNG"
     runs = sorted((out / "runs").glob("*.json"))
-    assert len(runs) == len(REFERENCE[study]) * 2
+    configs = {r.config for r in plan(study, "smoke", None)}
+    assert len(runs) == len(configs) * 2
     doc = json.loads(runs[0].read_text())
     assert {"best_score", "best_steps", "history", "spec", "best_program"} <= set(doc)
     assert len(doc["history"]) == doc["spec"]["generations"] + 1
@@ -46,8 +48,18 @@ def test_smoke_experiment_report_has_every_row_and_figure(study, tmp_path):
         assert doc["unseen_rooms"] == 60 - len(doc["spec"]["rooms"])
         assert doc["unseen_min_score"] <= doc["test_score"]
         assert doc["unseen_min_score"] <= doc["unseen_mean_score"] <= 100
-        assert "all unseen pool rooms" in report and "(all unseen)" in report
+        assert "all unseen pool rooms" in report
         assert (out / "unseen-rooms.png").read_bytes()[:4] == b"\x89PNG"
+        # the new protocols are rows too, every run is scored on held-out layouts and maps
+        for config in ("pool, drawn", "indoor, drawn"):
+            assert f"| {config} |" in report, config
+        for path in runs:
+            run = json.loads(path.read_text())
+            assert 0 <= run["indoor_score"] <= 100 and 0 <= run["maps_score"] <= 100
+        drawn = json.loads((out / "runs" / "indoor_drawn-r0.json").read_text())
+        assert drawn["spec"]["learning"]["resample"] == 1
+        assert "held-out indoor layouts" in report
+        assert (out / "held-out.png").read_bytes()[:4] == b"\x89PNG"
     settings = json.loads((out / "settings.json").read_text())
     assert settings["study"] == study and settings["software"]["islandgp"]
 
@@ -116,6 +128,14 @@ def test_an_interrupted_experiment_resumes_without_redoing_runs(tmp_path):
     after = {p.name: p.stat().st_mtime_ns for p in (out / "runs").glob("*.json")}
     assert set(after) == set(runs)
     assert [n for n in runs if after[n] != runs[n]] == [victim]
+    # the same folder resumed as another behaviour is refused, not mixed
+    other = subprocess.run(
+        [*args, "--behaviour", "coverage"], capture_output=True, text=True, timeout=600
+    )
+    assert other.returncode == 2
+    assert other.stderr.strip().count("\n") == 0
+    assert "behaviour wall" in other.stderr and "another --out" in other.stderr
+    assert {p.name: p.stat().st_mtime_ns for p in (out / "runs").glob("*.json")} == after
 
 
 def test_plans_follow_the_study():
@@ -130,7 +150,11 @@ def test_plans_follow_the_study():
     assert five["migration"] == {"interval": 5, "fraction": 0.1, "topology": "fully_connected"}
     gen = plan("generalisation", "standard", 10)
     assert all(r.test_room not in r.spec["rooms"] for r in gen)
-    assert {len(r.spec["rooms"]) for r in gen} == {1, 2, 5, 10}
+    study = [r for r in gen if r.config.endswith(("room", "rooms"))]
+    assert {len(r.spec["rooms"]) for r in study} == {1, 2, 5, 10}
+    drawn = [r for r in gen if r not in study]
+    assert {r.config for r in drawn} == {"pool, drawn", "indoor, drawn"}
+    assert all(r.spec["learning"]["resample"] == 1 for r in drawn)
     assert len(plan("memory", "standard", None)) == 40
 
 
@@ -145,3 +169,16 @@ def test_statistics_against_known_values():
     assert (s["min"], s["mean"], s["max"], s["n"]) == (1.0, 3.0, 6.0, 3)
     assert s["sd"] == pytest.approx(2.6457513, rel=1e-6)
     assert os.cpu_count()
+
+
+def test_holm_and_a12_against_known_values():
+    """Holm's adjusted p-values and the Vargha-Delaney A12 match hand-computed values."""
+    from islandgp.experiments.stats import a12, holm, magnitude
+
+    # p sorted: 0.01 (x3 = 0.03), 0.02 (x2 = 0.04), 0.04 (x1 = 0.04, kept monotone)
+    assert holm([0.04, 0.01, 0.02]) == pytest.approx([0.04, 0.03, 0.04])
+    assert holm([0.5, 0.9]) == pytest.approx([1.0, 1.0])
+    assert a12([4, 5, 6], [1, 2, 3]) == 1.0 and a12([1, 2, 3], [4, 5, 6]) == 0.0
+    assert a12([1, 2], [1, 2]) == 0.5  # ties count half
+    assert a12([3, 1], [2, 2]) == 0.5
+    assert magnitude(0.5) == "none" and magnitude(0.8) == "large" and magnitude(0.36) == "medium"

@@ -6,9 +6,9 @@ from __future__ import annotations
 from cluster import Cluster, small_job
 
 from islandgp.common.behaviours import behaviours
+from islandgp.common.learning import grids_for
 from islandgp.common.migration import senders, topologies
 from islandgp.common.registry import load_plugins
-from islandgp.common.roomsets import grids_for
 from islandgp.common.settings import RunSettings
 
 

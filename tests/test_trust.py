@@ -17,7 +17,7 @@ import pytest
 from cluster import Cluster, small_job
 
 from islandgp.common.evolution import Evolution
-from islandgp.common.roomsets import grids_for
+from islandgp.common.learning import grids_for
 from islandgp.common.settings import JobSpec
 from islandgp.wire.keys import island_key, worker_assign_key, worker_key, worker_state_key
 from islandgp.wire.messages import (

@@ -125,9 +125,10 @@ class StatusMessage(Message):
     state: IslandStatus = Field(strict=False)
     generation: int = -1
     error: str | None = None
-    best_program: str | None = None
+    best_program: str | None = None  # the island's result (its champion, when validated)
     best_score: float | None = None
     best_steps: int | None = None
+    validated: bool = False  # best_score is on the validation rooms
     worker: str | None = None
     at: float = 0.0
 

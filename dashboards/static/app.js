@@ -122,7 +122,8 @@ function lineChart(svg, field, yMax) {
              svgEl("text", { x: L - 4, y: H - B, "text-anchor": "end", "font-size": 10 }, "0"),
              svgEl("text", { x: W - R, y: H - 8, "text-anchor": "end", "font-size": 10 }, "generation " + gens));
   islands.forEach((k, n) => {
-    const pts = state.series[k].map(p => x(p.generation).toFixed(1) + "," + y(p[field]).toFixed(1)).join(" ");
+    const pts = state.series[k].filter(p => p[field] !== null && p[field] !== undefined)
+      .map(p => x(p.generation).toFixed(1) + "," + y(p[field]).toFixed(1)).join(" ");
     svg.append(svgEl("polyline", { points: pts, fill: "none", stroke: COLORS[n % 10], "stroke-width": 1.6, class: "series", "data-island": k }));
     svg.append(svgEl("text", { x: L + 6 + 52 * n, y: T + 10, fill: COLORS[n % 10], "font-size": 10 }, "island " + k));
   });
@@ -131,6 +132,9 @@ function lineChart(svg, field, yMax) {
 function drawCharts() {
   lineChart(document.getElementById("chart-score"), "best_score", 100);
   lineChart(document.getElementById("chart-steps"), "best_steps");
+  const validated = Object.values(state.series).some(s => s.some(p => p.champion_score != null));
+  document.getElementById("validation-figure").hidden = !validated;
+  if (validated) lineChart(document.getElementById("chart-validation"), "champion_score", 100);
 }
 
 function drawFlow() {
@@ -164,8 +168,11 @@ async function loadBest(final) {
     const best = await getJSON("/api/v1/jobs/" + state.job + "/best");
     state.best = best;
     document.getElementById("best-text").textContent = best.program;
-    document.getElementById("best-figures").textContent =
-      "score " + best.score.toFixed(2) + ", " + best.steps + " steps, island " + best.island + (final ? " (final)" : " (so far)");
+    const where = best.validated ? "validation score " : "score ";
+    let figures = where + best.score.toFixed(2) + ", " + best.steps + " steps, island " + best.island;
+    if (best.learning_score != null) figures += ", learning " + best.learning_score.toFixed(2);
+    if (best.test_score != null) figures += ", held-out " + best.test_score.toFixed(2);
+    document.getElementById("best-figures").textContent = figures + (final ? " (final)" : " (so far)");
     document.getElementById("best-tree").replaceChildren(tree(parse(best.program)));
     const sel = document.getElementById("room");
     const rooms = (best.rooms || []).map(r => r.room);

@@ -2,7 +2,7 @@
 
 Commands by group: `evolve` (islandgp.cli.evolve); `eval`, `render`, `rooms`
 (islandgp.cli.engine); `island`, `worker`, `router`, `coordinator`, `run`
-(islandgp.cli.service); `submit`, `jobs`, `watch`, `cancel` (islandgp.cli.client);
+(islandgp.cli.service); `submit`, `jobs`, `watch`, `fetch`, `cancel` (islandgp.cli.client);
 `experiment` (islandgp.cli.experiment).
 
 User mistakes (unknown room, bad program text, a bad setting or ISLANDGP_* variable, an
@@ -58,6 +58,8 @@ def configure_logging() -> None:
     logging.basicConfig(
         level=getattr(logging, level, logging.INFO), format=LOG_FORMAT, stream=sys.stderr
     )
+    if level != "DEBUG":  # one line per HTTP request of the client is debugging detail
+        logging.getLogger("httpx").setLevel(logging.WARNING)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,4 +1,5 @@
-"""`islandgp submit`, `jobs`, `watch` and `cancel`: the coordinator from the command line."""
+"""`islandgp submit`, `jobs`, `watch`, `fetch` and `cancel`: the coordinator from the
+command line."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import json
 
 from islandgp.cli.connect import load_job_file
 from islandgp.cli.options import add, choice, count
+from islandgp.cli.show import scores_line
 from islandgp.coordinator.client import Client
 from islandgp.wire.status import JOB_TERMINAL, JobStatus
 
@@ -33,6 +35,12 @@ def add_parsers(sub) -> None:
     p.add_argument("job", help="job id")
     _add_url(p)
     p.set_defaults(func=cmd_watch)
+
+    p = sub.add_parser("fetch", help="download a job's run folder (history, pictures, best)")
+    p.add_argument("job", help="job id")
+    add(p, "--out", help="the folder to write (default: the job id)")
+    _add_url(p)
+    p.set_defaults(func=cmd_fetch)
 
     p = sub.add_parser("cancel", help="cancel a queued or running job")
     p.add_argument("job", help="job id")
@@ -71,6 +79,13 @@ def cmd_cancel(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_fetch(args: argparse.Namespace) -> int:
+    with Client(args.url, args.token) as client:
+        out = client.fetch(args.job, args.out or args.job)
+    print(f"job {args.job}: run folder in {out}")
+    return 0
+
+
 def cmd_watch(args: argparse.Namespace) -> int:
     return watch_job(args.job, args.url, args.token)
 
@@ -87,7 +102,7 @@ def watch_job(job_id: str, url: str, token: str | None) -> int:
             TextColumn(
                 "gen {task.completed:>4.0f}/{task.total:.0f}  best "
                 "{task.fields[best]:6.2f}  steps {task.fields[steps]:>6}  "
-                "{task.fields[state]}"
+                "{task.fields[validation]}{task.fields[state]}"
             ),
         ]
         with Progress(*columns) as progress:
@@ -99,6 +114,7 @@ def watch_job(job_id: str, url: str, token: str | None) -> int:
                     best=i["best_score"] or 0.0,
                     steps=i["best_steps"] or 0,
                     state=i["status"],
+                    validation="",
                     completed=max(0, i["generation"]),
                 )
                 for i in job["islands"]
@@ -107,11 +123,13 @@ def watch_job(job_id: str, url: str, token: str | None) -> int:
                 for ev in client.events(job_id):
                     data = ev.data
                     if ev.event == "generation" and data["island"] in tasks:
+                        champion = data.get("champion_score")
                         progress.update(
                             tasks[data["island"]],
                             completed=data["generation"],
                             best=data["best_score"],
                             steps=data["best_steps"],
+                            validation=f"validation {champion:6.2f}  " if champion else "",
                         )
                     elif ev.event == "island" and data.get("island") in tasks:
                         progress.update(tasks[data["island"]], state=data["state"])
@@ -125,4 +143,5 @@ def watch_job(job_id: str, url: str, token: str | None) -> int:
     print(line)
     if best:
         print(best["program"])
+        print(scores_line(best))
     return 0 if job["status"] == "finished" else 3

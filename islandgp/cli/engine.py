@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from islandgp.cli.evolve import add_rooms_args, add_world_args, world_fields
-from islandgp.cli.options import add
+from islandgp.cli.options import add, number
 from islandgp.common.errors import IslandGPError, ProgramError, SettingsError
 
 
@@ -32,11 +32,30 @@ def add_parsers(sub) -> None:
     add_world_args(p)
     p.set_defaults(func=cmd_render)
 
-    p = sub.add_parser("rooms", help="list, check or show rooms")
-    p.add_argument("action", choices=["list", "check", "show"], help="what to do")
-    p.add_argument("names", nargs="*", help="room names, set names, room files or gen: sets")
+    p = sub.add_parser(
+        "rooms",
+        help="list, check, show or import rooms",
+        description="list / check / show rooms (names, sets, room files, gen: sets), or "
+        "import an occupancy-grid map (a ROS map_server YAML, or a PGM/PNG with "
+        "--resolution) as a room file",
+    )
+    p.add_argument("action", choices=["list", "check", "show", "import"], help="what to do")
+    p.add_argument(
+        "names", nargs="*", help="room names, set names, room files or gen: sets; import: MAP"
+    )
     add(p, "--behaviour", "--behavior", dest="behaviour", default="wall", help="wall or coverage")
-    add(p, "--out", env=False, help="show: output PNG (or folder for several rooms)")
+    add(p, "--out", env=False, help="show: output PNG (or folder); import: the room file")
+    add(
+        p,
+        "--start",
+        env=False,
+        type=start_pose,
+        metavar="X,Y,HEADING",
+        help="import: the start (metres in the map frame, heading 0..11); default: the "
+        "clearest cell of the largest free region",
+    )
+    add(p, "--resolution", env=False, type=number(1e-4, 100), help="import: metres per pixel")
+    add(p, "--name", env=False, help="import: the room's name (default: the map's file name)")
     p.set_defaults(func=cmd_rooms)
 
 
@@ -78,7 +97,7 @@ def _read_programs(args: argparse.Namespace) -> list[tuple[str, np.ndarray]]:
 
 def cmd_eval(args: argparse.Namespace) -> int:
     from islandgp.common.evaluator import Evaluator
-    from islandgp.common.roomsets import grids_for
+    from islandgp.common.learning import grids_for
 
     settings = _settings(args, args.rooms)
     grids = grids_for(settings)
@@ -94,9 +113,9 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
 def cmd_render(args: argparse.Namespace) -> int:
     from islandgp.common.evaluator import Evaluator
+    from islandgp.common.learning import grids_for
     from islandgp.common.program import parse
     from islandgp.common.render import render_trace
-    from islandgp.common.roomsets import grids_for
 
     settings = _settings(args, args.room)
     grids = grids_for(settings)
@@ -114,8 +133,36 @@ def cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def start_pose(text: str) -> tuple[float, float, int]:
+    """X,Y,HEADING"""
+    try:
+        x, y, h = text.split(",")
+        return float(x), float(y), int(h)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be X,Y,HEADING, got {text!r}") from None
+
+
 def cmd_rooms(args: argparse.Namespace) -> int:
-    return {"list": _rooms_list, "check": _rooms_check, "show": _rooms_show}[args.action](args)
+    actions = {"list": _rooms_list, "check": _rooms_check, "show": _rooms_show}
+    return actions.get(args.action, _rooms_import)(args)
+
+
+def _rooms_import(args: argparse.Namespace) -> int:
+    from islandgp.common.room import build_grid
+    from islandgp.rooms.occupancy import import_map, write_room
+
+    if len(args.names) != 1:
+        raise SettingsError("rooms import needs one map: MAP.yaml, or MAP.png with --resolution")
+    room = import_map(args.names[0], start=args.start, resolution=args.resolution, name=args.name)
+    out = Path(args.out or f"{room.name}.json")
+    write_room(room, out)
+    grid = build_grid(room)
+    print(
+        f"{out}: {room.name}, {len(room.walls)} walls, {grid.ncols}x{grid.nrows} cells, "
+        f"{int(grid.targets('wall').sum())} wall targets, start ({room.start_x:g}, "
+        f"{room.start_y:g}) heading {room.start_heading}"
+    )
+    return 0
 
 
 def _rooms_list(args: argparse.Namespace) -> int:

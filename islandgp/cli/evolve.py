@@ -6,8 +6,8 @@ import argparse
 import threading
 from pathlib import Path
 
-from islandgp.cli.connect import load_job_file
-from islandgp.cli.options import add, choice, count, depth_range, number
+from islandgp.cli.options import add, choice, count, depth_range, number, read_json_file
+from islandgp.cli.show import scores_line
 from islandgp.common.errors import SettingsError
 from islandgp.common.settings import JobSpec, RunSettings, parse_settings
 
@@ -23,6 +23,15 @@ GP_FLAGS = {
     "mutation_depth": "mutation_depth",
     "grow_function_rate": "grow_function_rate",
     "elitism": "elitism",
+    "parsimony": "parsimony",
+}
+LEARNING_FLAGS = {
+    "resample": "resample",
+    "draw": "draw",
+    "starts": "starts",
+    "validation": "validation",
+    "hall_of_fame": "hall_of_fame",
+    "test": "test",
 }
 WORLD_FLAGS = {"budget": "budget"}
 MIGRATION_FLAGS = {
@@ -146,6 +155,26 @@ def add_parser(sub) -> None:
         help="grow: chance of a function above the limit (default 0.5)",
     )
     add(g, "--elitism", type=count(0), help="best programs copied unchanged (default 1)")
+    add(
+        g,
+        "--parsimony",
+        type=number(0, 10),
+        help="bloat control: selection takes this many points per node off the score (default 0)",
+    )
+    lg = p.add_argument_group(
+        "learning protocol (default without --rooms: fresh indoor floors every generation)"
+    )
+    add(
+        lg,
+        "--resample",
+        type=count(0),
+        help="draw fresh learning rooms every K generations (0: never)",
+    )
+    add(lg, "--draw", type=count(1, 200), help="rooms per draw (default 8)")
+    add(lg, "--starts", type=count(1, 16), help="start poses per learning room (default 1)")
+    add(lg, "--validation", metavar="ROOMS", help="held-out rooms that pick the result")
+    add(lg, "--hall-of-fame", type=count(1), help="programs per generation scored on them (10)")
+    add(lg, "--test", metavar="ROOMS", help="held-out rooms only scored at the end")
     w = p.add_argument_group("world")
     add_world_args(w)
     m = p.add_argument_group("migration (with --islands)")
@@ -172,11 +201,7 @@ def add_parser(sub) -> None:
 
 def job_from_args(args: argparse.Namespace) -> JobSpec:
     """The job spec: --config (or the defaults), then every flag that was given."""
-    data: dict = (
-        load_job_file(args.config).model_dump(mode="json", exclude_unset=True)
-        if args.config
-        else {}
-    )
+    data: dict = read_json_file(args.config, "a job spec") if args.config else {}
     for flag in RUN_FLAGS:
         value = getattr(args, flag)
         if value is not None:
@@ -189,6 +214,7 @@ def job_from_args(args: argparse.Namespace) -> JobSpec:
         ("gp", GP_FLAGS),
         ("world", WORLD_FLAGS),
         ("migration", MIGRATION_FLAGS),
+        ("learning", LEARNING_FLAGS),
     ):
         for flag, field in fields.items():
             value = getattr(args, flag)
@@ -196,7 +222,10 @@ def job_from_args(args: argparse.Namespace) -> JobSpec:
                 data.setdefault(section, {})[field] = (
                     list(value) if isinstance(value, tuple) else value
                 )
-    return parse_settings(JobSpec, data)
+    try:
+        return parse_settings(JobSpec, data)
+    except SettingsError as exc:
+        raise SettingsError(f"{args.config}: {exc}" if args.config else str(exc)) from None
 
 
 def cmd_evolve(args: argparse.Namespace) -> int:
@@ -285,6 +314,7 @@ def _print_result(result) -> int:
         f"score {best.score:.2f}, steps {best.steps}):"
     )
     print(best.program)
+    print(scores_line(result.folder.best_results))
     folder = result.folder.path
     print(f"run folder: {folder}")
     if result.pictures:
@@ -309,6 +339,7 @@ def _evolve_islands(args: argparse.Namespace, spec: JobSpec, out: Path) -> int:
         f"steps {best.steps}):"
     )
     print(best.program)
+    print(scores_line(result.folder.best_results))
     print(f"run folder: {out}  (job {result.job})")
     if result.pictures:
         print(

@@ -22,6 +22,13 @@ def add_parser(sub) -> None:
         type=count(1),
         help="local processes (default: every core) or jobs in flight",
     )
+    add(
+        p,
+        "--behaviour",
+        "--behavior",
+        default="wall",
+        help="the behaviour evolved (default wall, the study's; coverage or a plugin's)",
+    )
     add(p, "--out", required=True, env=False, help="output folder (resumable)")
     p.set_defaults(func=cmd_experiment)
 
@@ -49,7 +56,8 @@ def cmd_experiment(args: argparse.Namespace) -> int:
             args.token,
             args.workers,
             progress=lambda done, total: progress.update(task, completed=done, total=total),
+            behaviour=args.behaviour,
         )
-    report = write_report(args.study, args.scale, results, out)
+    report = write_report(args.study, args.scale, results, out, args.behaviour)
     print(f"{len(results)} runs; report: {report}")
     return 0

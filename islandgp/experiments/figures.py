@@ -83,3 +83,39 @@ def render_unseen(by_config: dict[str, list[dict]], out: Path) -> Path:
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path
+
+
+def render_held_out(by_config: dict[str, list[dict]], out: Path) -> Path:
+    """Generalisation: per configuration, box plots over the runs of the score on the
+    held-out indoor layouts and on the held-out occupancy maps."""
+    fig, ax = plt.subplots(figsize=(8, 4.2))
+    names = list(by_config)
+    pos = np.arange(len(names))
+    for key, shift, colour in (("indoor_score", -0.18, "#a1d99b"), ("maps_score", 0.18, "#bcbddc")):
+        ax.boxplot(
+            [[r[key] for r in by_config[c]] for c in names],
+            positions=pos + shift,
+            widths=0.3,
+            patch_artist=True,
+            boxprops={"facecolor": colour},
+            medianprops={"color": "black"},
+        )
+    ax.set_xticks(pos, names, rotation=15)
+    ax.set_xlabel("learning protocol")
+    ax.set_ylabel("share of wall targets visited (%)")
+    ax.set_ylim(0, 80)
+    ax.grid(alpha=0.3, axis="y")
+    from matplotlib.patches import Patch
+
+    ax.legend(
+        handles=[
+            Patch(facecolor="#a1d99b", label="held-out generated indoor layouts"),
+            Patch(facecolor="#bcbddc", label="held-out occupancy maps (imported)"),
+        ],
+        fontsize=8,
+        loc="upper left",
+    )
+    path = out / "held-out.png"
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return path

@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from islandgp.common.settings import DEFAULT_LEARNING, DEFAULT_POOL
+
 STUDIES = ("depth", "memory", "islands", "generalisation")
+POOL_DRAWN = "pool, drawn"  # generalisation: 8 pool rooms drawn every generation
+INDOOR_DRAWN = "indoor, drawn"  # generalisation: the default protocol
 
 # population, generations, repetitions, rooms used for learning
 SCALES: dict[str, dict[str, Any]] = {
@@ -47,17 +52,18 @@ class Run:
 
     @property
     def key(self) -> str:
-        return f"{self.config.replace(' ', '_')}-r{self.repetition}"
+        return f"{re.sub(r'[^A-Za-z0-9]+', '_', self.config)}-r{self.repetition}"
 
 
-def plan(study: str, scale: str, repetitions: int | None) -> list[Run]:
-    """Every run of a study at a scale (deterministic: seeds come from the repetition)."""
+def plan(study: str, scale: str, repetitions: int | None, behaviour: str = "wall") -> list[Run]:
+    """Every run of a study at a scale (deterministic: seeds come from the repetition),
+    evolving `behaviour` (the study's is wall-following)."""
     from islandgp.common.roomsets import read_set
 
     sc = SCALES[scale]
     reps = repetitions or sc["repetitions"]
     base = {
-        "behaviour": "wall",
+        "behaviour": behaviour,
         "rooms": sc["rooms"],
         "islands": 1,
         "population": sc["population"],
@@ -117,6 +123,38 @@ def plan(study: str, scale: str, repetitions: int | None) -> list[Run]:
                         test_room=test,
                     )
                 )
+            # the new protocols, beside the study's: rooms drawn afresh every generation
+            # from the same pool, and from the indoor generator (islandgp's default)
+            test = pool[int(rng.integers(len(pool)))]
+            rest = [r for r in pool if r != test]
+            runs.append(
+                Run(
+                    POOL_DRAWN,
+                    k,
+                    {
+                        **base,
+                        "seed": seed,
+                        "name": POOL_DRAWN,
+                        "rooms": rest[5:],
+                        "learning": {"resample": 1, "draw": 8, "validation": rest[:5]},
+                    },
+                    test_room=test,
+                )
+            )
+            runs.append(
+                Run(
+                    INDOOR_DRAWN,
+                    k,
+                    {
+                        **base,
+                        "seed": seed,
+                        "name": INDOOR_DRAWN,
+                        "rooms": DEFAULT_POOL,
+                        "learning": DEFAULT_LEARNING,
+                    },
+                    test_room=test,
+                )
+            )
         else:
             raise ValueError(f"unknown study {study!r}; known: {', '.join(STUDIES)}")
     return runs

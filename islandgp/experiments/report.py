@@ -5,98 +5,168 @@ from __future__ import annotations
 import json
 import os
 import platform
+from dataclasses import dataclass
 from pathlib import Path
 
 from islandgp.common.version import __version__
 from islandgp.experiments.plan import REFERENCE, REFERENCE_OF
+from islandgp.experiments.stats import a12, holm, magnitude, mann_whitney, summary
 
 
-def write_report(study: str, scale: str, results: list[dict], out: Path) -> Path:
-    """report.md (the table laid out like the study's, with p-values), figures, settings."""
-    from islandgp.experiments.figures import render_curves, render_unseen
-    from islandgp.experiments.stats import mann_whitney, summary
+@dataclass
+class Layout:
+    """What a study's report shows: its configurations, runs and measures."""
 
+    study: str
+    configs: list[str]
+    by: dict[str, list[dict]]
+    general: bool  # scored on every unseen pool room
+    held: bool  # scored on the held-out indoor layouts and maps
+
+    @property
+    def metric(self) -> str:
+        return "test_score" if self.study == "generalisation" else "best_score"
+
+    @property
+    def head(self) -> str:
+        return "unseen-room score" if self.study == "generalisation" else "best score"
+
+    def shape(self, c: str) -> str:
+        spec = self.by[c][0]["spec"]
+        return f"{spec.get('islands', 1)} x {spec['population']}"
+
+    def measures(self) -> list[tuple[str, str]]:
+        out = [(self.head, self.metric)]
+        if self.study == "islands":
+            out.append(("steps of the best", "best_steps"))
+        if self.general:
+            out.append(("all unseen pool rooms", "unseen_mean_score"))
+        if self.held:
+            out += [("held-out indoor layouts", "indoor_score"), ("held-out maps", "maps_score")]
+        return out
+
+
+def _table(lay: Layout) -> list[str]:
+    extra = " all unseen pool rooms: avg | worst room (avg) |" if lay.general else ""
+    extra += " held-out indoor layouts (avg) | held-out maps (avg) |" if lay.held else ""
+    lines = [
+        f"| configuration | runs as | {lay.head} min | avg | max | steps of the best (avg) | "
+        f"mean size (final, avg) |{extra} study's average ({REFERENCE_OF[lay.study]}) |",
+        "| --- " * (8 + 2 * lay.general + 2 * lay.held) + "|",
+    ]
+    steps_key = "test_steps" if lay.study == "generalisation" else "best_steps"
+    for c in lay.configs:
+        runs = lay.by[c]
+        s = summary([r[lay.metric] for r in runs])
+        steps = summary([r[steps_key] for r in runs])
+        size = summary([r["history"][-1]["mean_size"] for r in runs])
+        cells = ""
+        if lay.general:
+            every = summary([r["unseen_mean_score"] for r in runs])["mean"]
+            worst = summary([r["unseen_min_score"] for r in runs])["mean"]
+            cells = f" {every:.2f} | {worst:.2f} |"
+        if lay.held:
+            indoor = summary([r["indoor_score"] for r in runs])["mean"]
+            maps = summary([r["maps_score"] for r in runs])["mean"]
+            cells += f" {indoor:.2f} | {maps:.2f} |"
+        shape = f"{lay.shape(c)}, {runs[0]['spec']['generations']} gen."
+        lines.append(
+            f"| {c} | {shape} | {s['min']:.2f} | {s['mean']:.2f} | {s['max']:.2f} | "
+            f"{steps['mean']:.1f} | {size['mean']:.1f} |{cells} "
+            f"{REFERENCE[lay.study].get(c, '')} |"
+        )
+    return lines
+
+
+def _tests(lay: Layout) -> list[str]:
+    """Mann-Whitney U between consecutive configurations (and first against last), on
+    every measure, Holm-adjusted over all the report's tests, with A12."""
+    configs = lay.configs
+    pairs = list(zip(configs, configs[1:], strict=False))
+    if len(configs) > 2:
+        pairs.append((configs[0], configs[-1]))
+    tests = []
+    for a, b in pairs:
+        for name, key in lay.measures():
+            xa, xb = [r[key] for r in lay.by[a]], [r[key] for r in lay.by[b]]
+            tests.append((a, b, name, mann_whitney(xa, xb), a12(xb, xa)))
+    adjusted = holm([t[3]["p"] for t in tests])
+    lines = [
+        "",
+        "Mann-Whitney U (two-sided) between consecutive configurations"
+        + (" and between the first and the last" if len(configs) > 2 else "")
+        + ", on "
+        + ", ".join(name for name, _ in lay.measures())
+        + f"; p Holm-adjusted over the report's {len(tests)} tests; A12 (Vargha-Delaney) is "
+        "the chance that a run of B scores above a run of A (for steps: takes more steps):",
+        "",
+        "| A | B | measure | U | p | p (Holm) | A12 (B over A) |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for (a, b, name, t, effect), p_holm in zip(tests, adjusted, strict=True):
+        lines.append(
+            f"| {a} | {b} | {name} | {t['u']:.1f} | {t['p']:.4f} | {p_holm:.4f} | "
+            f"{effect:.2f} ({magnitude(effect)}) |"
+        )
+    return lines
+
+
+def _figures(lay: Layout, out: Path) -> list[Path]:
+    from islandgp.experiments.figures import render_curves, render_held_out, render_unseen
+
+    labels = {}
+    if lay.study == "islands":
+        labels = {c: f"{c} (ran as {lay.shape(c)})" for c in lay.configs if lay.shape(c) != c}
+    figures = render_curves(lay.by, out, labels)
+    if lay.general:
+        figures.append(render_unseen(lay.by, out))
+    if lay.held:
+        figures.append(render_held_out(lay.by, out))
+    return figures
+
+
+def write_report(
+    study: str, scale: str, results: list[dict], out: Path, behaviour: str = "wall"
+) -> Path:
+    """report.md (the table laid out like the study's, with p-values), figures, settings.
+    The study's figures are for wall-following: beside another behaviour they are shown
+    for orientation only."""
     configs = list(dict.fromkeys(r["config"] for r in results))
     by = {c: [r for r in results if r["config"] == c] for c in configs}
-    metric = "test_score" if study == "generalisation" else "best_score"
+    general = study == "generalisation" and all("unseen_mean_score" in r for r in results)
+    held = general and all("indoor_score" in r for r in results)
+    lay = Layout(study, configs, by, general, held)
     lines = [
-        f"# Experiment: {study} ({scale} scale)",
+        f"# Experiment: {study} ({scale} scale)"
+        + ("" if behaviour == "wall" else f", behaviour {behaviour}"),
         "",
+        *(
+            []
+            if behaviour == "wall"
+            else [
+                f"Scores are shares of the {behaviour} targets; the study's averages in the "
+                "last column are for wall-following and are not comparable.",
+                "",
+            ]
+        ),
         f"{len(results)} runs; {len(by[configs[0]])} repetitions per configuration. "
         f"islandgp {__version__}, Python {platform.python_version()}, "
         f"{platform.machine()}, {os.cpu_count()} cores.",
         "",
-    ]
-    head = "unseen-room score" if study == "generalisation" else "best score"
-    general = study == "generalisation" and all("unseen_mean_score" in r for r in results)
-    extra = " all unseen pool rooms: avg | worst room (avg) |" if general else ""
-    lines += [
-        f"| configuration | runs as | {head} min | avg | max | steps of the best (avg) | "
-        f"mean size (final, avg) |{extra} study's average ({REFERENCE_OF[study]}) |",
-        "| --- " * (8 + 2 * general) + "|",
-    ]
-    # what each row ran as (below paper scale the islands rows keep the study's names)
-    shapes = {
-        c: f"{by[c][0]['spec'].get('islands', 1)} x {by[c][0]['spec']['population']}"
-        for c in configs
-    }
-    for c in configs:
-        s = summary([r[metric] for r in by[c]])
-        steps = summary(
-            [r["test_steps" if study == "generalisation" else "best_steps"] for r in by[c]]
-        )
-        size = summary([r["history"][-1]["mean_size"] for r in by[c]])
-        ref = REFERENCE[study].get(c, "")
-        shape = f"{shapes[c]}, {by[c][0]['spec']['generations']} gen."
-        cells = ""
-        if general:
-            every = summary([r["unseen_mean_score"] for r in by[c]])
-            worst = summary([r["unseen_min_score"] for r in by[c]])
-            cells = f" {every['mean']:.2f} | {worst['mean']:.2f} |"
-        lines.append(
-            f"| {c} | {shape} | {s['min']:.2f} | {s['mean']:.2f} | {s['max']:.2f} | "
-            f"{steps['mean']:.1f} | {size['mean']:.1f} |{cells} {ref} |"
-        )
-    lines += [
+        *_table(lay),
+        *_tests(lay),
         "",
-        "Mann-Whitney U (two-sided) between consecutive configurations"
-        + (" and between the first and the last" if len(configs) > 2 else "")
-        + f", on {head}"
-        + (" and on steps of the best" if study == "islands" else "")
-        + (" and on the average over all unseen pool rooms" if general else "")
-        + ":",
+        "Figures (average over repetitions, band from min to max):",
         "",
-        "| A | B | U | p |",
-        "| --- | --- | --- | --- |",
     ]
-    pairs = list(zip(configs, configs[1:], strict=False))
-    if len(configs) > 2:
-        pairs.append((configs[0], configs[-1]))
-    for a, b in pairs:
-        t = mann_whitney([r[metric] for r in by[a]], [r[metric] for r in by[b]])
-        lines.append(f"| {a} | {b} | {t['u']:.1f} | {t['p']:.4f} |")
-        if study == "islands":
-            t = mann_whitney([r["best_steps"] for r in by[a]], [r["best_steps"] for r in by[b]])
-            lines.append(f"| {a} (steps) | {b} (steps) | {t['u']:.1f} | {t['p']:.4f} |")
-        if general:
-            t = mann_whitney(
-                [r["unseen_mean_score"] for r in by[a]], [r["unseen_mean_score"] for r in by[b]]
-            )
-            lines.append(f"| {a} (all unseen) | {b} (all unseen) | {t['u']:.1f} | {t['p']:.4f} |")
-    labels = {}
-    if study == "islands":
-        labels = {c: f"{c} (ran as {shapes[c]})" for c in configs if shapes[c] != c}
-    figures = render_curves(by, out, labels)
-    if general:
-        figures.append(render_unseen(by, out))
-    lines += ["", "Figures (average over repetitions, band from min to max):", ""]
-    lines += [f"![{f.stem}]({f.name})" for f in figures]
+    lines += [f"![{f.stem}]({f.name})" for f in _figures(lay, out)]
     (out / "report.md").write_text("\n".join(lines) + "\n")
     (out / "settings.json").write_text(
         json.dumps(
             {
                 "study": study,
                 "scale": scale,
+                "behaviour": behaviour,
                 "runs": [r["spec"] for r in results],
                 "software": {"islandgp": __version__, "python": platform.python_version()},
             },

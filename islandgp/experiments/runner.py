@@ -6,6 +6,7 @@ experiment resumes.
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import time
@@ -15,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from islandgp.common.errors import SettingsError
 from islandgp.experiments.plan import Run, plan
 
 
@@ -128,7 +130,12 @@ def _unseen(run: Run, program: str) -> dict:
     from islandgp.common.settings import JobSpec
 
     spec = JobSpec.model_validate(run.spec)
-    others = [r for r in read_set("pool") if r not in spec.rooms]
+
+    def items(rooms) -> set[str]:
+        return set(rooms) if isinstance(rooms, list) else {rooms} if rooms else set()
+
+    met = items(spec.rooms) | items(spec.learning.validation)
+    others = [r for r in read_set("pool") if r not in met]
     grids = [build_grid(r, spec.world) for r in resolve_rooms(others)]
     (result,) = Evaluator(grids, spec.behaviour, spec.world).results([parse(program)])
     by_room = {r.room: r for r in result.rooms}
@@ -140,6 +147,50 @@ def _unseen(run: Run, program: str) -> dict:
         "unseen_rooms": len(others),
         "unseen_mean_score": float(np.mean(every)),
         "unseen_min_score": float(np.min(every)),
+        **held_out(spec, parse(program)),
+    }
+
+
+def _claim(out: Path, what: dict) -> None:
+    record = out / "study.json"
+    if record.is_file():
+        held = json.loads(record.read_text())
+        if held != what:
+            have = ", ".join(f"{k} {v}" for k, v in held.items())
+            raise SettingsError(f"{out} holds another experiment ({have}); use another --out")
+    else:
+        record.write_text(json.dumps(what) + "\n")
+
+
+HELD_OUT_INDOOR = "gen:indoor?count=24&seed=4242&size=7-15"  # no run learns or picks on it
+HELD_OUT_MAPS = (12, 9001)  # noisy occupancy maps: count, seed (islandgp.experiments.maps)
+
+
+@functools.lru_cache(maxsize=1)
+def _held_out_grids() -> tuple[list, list]:
+    import tempfile
+
+    from islandgp.common.room import build_grid
+    from islandgp.common.roomsets import resolve_rooms
+    from islandgp.experiments.maps import noisy_maps
+
+    indoor = [build_grid(r) for r in resolve_rooms(HELD_OUT_INDOOR)]
+    with tempfile.TemporaryDirectory() as tmp:
+        maps = [build_grid(r) for r in noisy_maps(*HELD_OUT_MAPS, Path(tmp))]
+    return indoor, maps
+
+
+def held_out(spec, program) -> dict:
+    """Scores (the run's behaviour) on realistic rooms no run learns on or is picked on: generated
+    indoor layouts, and the same kind of floors as rough imported occupancy maps."""
+    from islandgp.common.evaluator import Evaluator
+
+    if spec.world != type(spec.world)():
+        return {}
+    indoor, maps = _held_out_grids()
+    return {
+        "indoor_score": float(Evaluator(indoor, spec.behaviour).evaluate([program]).score[0]),
+        "maps_score": float(Evaluator(maps, spec.behaviour).evaluate([program]).score[0]),
     }
 
 
@@ -152,11 +203,15 @@ def run_study(
     token: str | None = None,
     workers: int | None = None,
     progress=None,
+    behaviour: str = "wall",
 ) -> list[dict]:
-    """Run (or resume) every run of a study; returns all results, in plan order."""
+    """Run (or resume) every run of a study; returns all results, in plan order. The
+    folder remembers what it holds (study.json): resuming it as another study, scale or
+    behaviour is refused rather than mixed."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "runs").mkdir(exist_ok=True)
-    runs = plan(study, scale, repetitions)
+    _claim(out, {"study": study, "scale": scale, "behaviour": behaviour})
+    runs = plan(study, scale, repetitions, behaviour)
     todo = [r for r in runs if not (out / "runs" / f"{r.key}.json").is_file()]
     done_before = len(runs) - len(todo)
     if progress:

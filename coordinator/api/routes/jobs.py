@@ -11,9 +11,10 @@ from fastapi import APIRouter, Depends, Header, HTTPException, Query, Response, 
 from fastapi.sse import EventSourceResponse, ServerSentEvent
 
 from islandgp.common.errors import IslandGPError
-from islandgp.common.roomsets import grids_for
+from islandgp.common.learning import grids_for
 from islandgp.common.settings import JobSpec
 from islandgp.coordinator.api.deps import CoordinatorDep, require_reader, require_writer
+from islandgp.coordinator.export import export_zip
 from islandgp.coordinator.results import best_path, best_render, best_so_far, job_best
 from islandgp.coordinator.schemas import JobCreate, JobPublic, JobsPublic, Message
 from islandgp.coordinator.service import new_job_id
@@ -291,6 +292,25 @@ def get_best_render(
     except KeyError as exc:
         raise HTTPException(status.HTTP_404_NOT_FOUND, str(exc.args[0])) from None
     return Response(blob, media_type="image/png" if format == "png" else "image/svg+xml")
+
+
+@router.get(
+    "/{job_id}/export",
+    dependencies=[Depends(require_reader), Heavy],
+    responses={**NOT_FOUND, **BUSY, 200: {"content": {"application/zip": {}}}},
+    response_class=Response,
+)
+def export_job(job_id: str, coordinator: CoordinatorDep) -> Response:
+    """The job's run folder as a zip: the job spec, settings, the combined and per-island
+    history (CSV and JSON), the migration log, the latest checkpoints, the best program
+    with its figures, and the convergence and path pictures (`islandgp fetch` unpacks it)."""
+    _job_or_404(coordinator, job_id)
+    blob = export_zip(coordinator.store, job_id)
+    return Response(
+        blob,
+        media_type="application/zip",
+        headers={"Content-Disposition": f'attachment; filename="{job_id}.zip"'},
+    )
 
 
 @router.get(

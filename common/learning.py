@@ -1,0 +1,192 @@
+"""Which rooms a population learns on, generation by generation (the learning protocol).
+
+- `resample = 0` (the study's protocol): every generation learns on `rooms`, as named.
+- `resample = K`: every K generations the population learns on `draw` rooms drawn
+  afresh from `rooms`, which is then a *pool*: a generator without count and seed
+  (`gen:indoor?size=6-16`: draw k is `gen:indoor?count=<draw>&seed=<s_k>&size=6-16`),
+  or a room set or list, sampled without replacement. Every program of a generation
+  meets the same rooms, elites and immigrants included (they are scored again).
+- `starts`: each learning room is run from its own start and `starts - 1` more poses
+  drawn among its reachable cell centres (a random heading each).
+- `validation`: held-out rooms that pick the run's result: each generation the
+  `hall_of_fame` best distinct programs are scored on them, and the best so far (the
+  *champion*) is what the run reports. `test`: rooms scored only at the end, never used
+  to choose anything. Rooms of either are never drawn for learning.
+
+Everything is seeded from (job seed, draw index), not from the island: every island,
+resume and rerun of a job draws the same rooms.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from islandgp.common.errors import RoomSetError
+from islandgp.common.geometry import HEADINGS
+from islandgp.common.room import Room, RoomGrid, build_grid
+from islandgp.common.roomsets import expand, is_generated, parse_gen, resolve_item, resolve_rooms
+from islandgp.common.settings import RunSettings, evaluation_hash
+
+_DRAW = 0x647261  # purposes of the seed streams
+_STARTS = 0x737461
+
+
+def _stream(settings: RunSettings, purpose: int, *more: int) -> np.random.Generator:
+    return np.random.default_rng([settings.seed, purpose, *more])
+
+
+def pool_item(pool: str, count: int, seed: int) -> str:
+    """The gen item of one draw from a generator pool (`gen:kind?params`)."""
+    base, _, query = pool.strip().partition("?")
+    return f"{base}?count={count}&seed={seed}" + (f"&{query}" if query else "")
+
+
+def generators(rooms: str | list[str]) -> list[str]:
+    """The generator items of a pool (gen: items without count and seed); a pool is
+    either all generators or all named rooms."""
+    items = [rooms] if isinstance(rooms, str) else rooms
+    return [i for i in items if is_generated(i) and "count=" not in i]
+
+
+def is_generator_pool(rooms: str | list[str]) -> bool:
+    items = [rooms] if isinstance(rooms, str) else rooms
+    return bool(items) and len(generators(rooms)) == len(items)
+
+
+def check_pool(settings: RunSettings) -> None:
+    """The pool of a resampling run can be drawn from (RoomSetError naming the fault)."""
+    if is_generator_pool(settings.rooms):
+        for g in generators(settings.rooms):
+            parse_gen(pool_item(g, settings.learning.draw, 0))
+    else:
+        expand(settings.rooms)
+
+
+class LearningRooms:
+    """The rooms of a run: learning rooms by generation, validation and test rooms."""
+
+    def __init__(self, settings: RunSettings, *, allow_paths: bool = True):
+        self.settings = settings
+        self.learning = settings.learning
+        self.allow_paths = allow_paths
+        self.validation = self._fixed(self.learning.validation)
+        self.test = self._fixed(self.learning.test)
+        self._held_out = {g.room.digest for g in (self.validation or []) + (self.test or [])}
+        self._pool: list[Room] | None = None
+        self._draws: dict[int, list[RoomGrid]] = {}  # the latest draws (a run moves on)
+
+    # --- fixed sets -----------------------------------------------------------------------
+
+    def _grids(self, rooms: list[Room]) -> list[RoomGrid]:
+        grids = [build_grid(r, self.settings.world) for r in rooms]
+        for g in grids:
+            g.targets(self.settings.behaviour)  # checks the room has targets
+        return grids
+
+    def _fixed(self, spec: str | list[str] | None) -> list[RoomGrid] | None:
+        if spec is None:
+            return None
+        return self._grids(resolve_rooms(spec, allow_paths=self.allow_paths))
+
+    # --- learning -------------------------------------------------------------------------
+
+    @property
+    def resampled(self) -> bool:
+        return self.learning.resample > 0
+
+    def draw_index(self, generation: int) -> int:
+        return generation // self.learning.resample if self.resampled else 0
+
+    def at(self, generation: int) -> list[RoomGrid]:
+        """The rooms generation `generation` learns on (start poses included)."""
+        return self._draw(self.draw_index(generation))
+
+    def _draw(self, k: int) -> list[RoomGrid]:
+        if k not in self._draws:
+            while len(self._draws) >= 2:
+                self._draws.pop(next(iter(self._draws)))
+            self._draws[k] = self._make_draw(k)
+        return self._draws[k]
+
+    def _make_draw(self, k: int) -> list[RoomGrid]:
+        if not self.resampled:
+            rooms = resolve_rooms(self.settings.rooms, allow_paths=self.allow_paths)
+        elif is_generator_pool(self.settings.rooms):
+            rooms = self._generate(k)
+        else:
+            rooms = self._sample(k)
+        grids = self._grids(rooms)
+        return [pose for q, g in enumerate(grids) for pose in self._poses(g, k, q)]
+
+    def _generate(self, k: int) -> list[Room]:
+        """Draw k from generators: `draw` rooms shared among them in turn (a mixture)."""
+        gens = generators(self.settings.rooms)
+        rng = _stream(self.settings, _DRAW, k)
+        rooms: list[Room] = []
+        for j, gen in enumerate(gens):
+            count = len(range(j, self.learning.draw, len(gens)))
+            seed = int(rng.integers(0, 2**63 - 1))
+            if count:
+                rooms += resolve_item(pool_item(gen, count, seed))
+        return [r for r in rooms if r.digest not in self._held_out]
+
+    def _sample(self, k: int) -> list[Room]:
+        if self._pool is None:
+            items = expand(self.settings.rooms, allow_paths=self.allow_paths)
+            rooms = [r for item in items for r in resolve_item(item)]
+            self._pool = [r for r in rooms if r.digest not in self._held_out]
+        pool = self._pool
+        if not pool:
+            raise RoomSetError("the learning pool holds no room that is not held out")
+        rng = _stream(self.settings, _DRAW, k)
+        pick = rng.choice(len(pool), size=min(self.learning.draw, len(pool)), replace=False)
+        return [pool[int(i)] for i in sorted(pick)]
+
+    def _poses(self, grid: RoomGrid, k: int, q: int) -> list[RoomGrid]:
+        """The room from its own start, and `starts - 1` more poses."""
+        out = [grid]
+        if self.learning.starts > 1:
+            rng = _stream(self.settings, _STARTS, k, q)
+            cells = np.flatnonzero(grid.reachable)
+            for s in range(1, self.learning.starts):
+                c = int(cells[rng.integers(len(cells))])
+                out.append(
+                    with_start(
+                        grid,
+                        float(grid.centre_x[c]),
+                        float(grid.centre_y[c]),
+                        int(rng.integers(HEADINGS)),
+                        f"{grid.room.name}@{s}",
+                    )
+                )
+        return out
+
+    def hash_at(self, generation: int) -> str:
+        """What the scores of generation `generation` depend on (see evaluation_hash)."""
+        s = self.settings
+        return evaluation_hash(s.behaviour, [g.room.digest for g in self.at(generation)], s.world)
+
+    def shown(self) -> list[RoomGrid]:
+        """The rooms a run's result is shown on: its rooms when it learns on fixed rooms,
+        else its validation rooms (or its first draw)."""
+        if self.resampled:
+            return self.validation or self.at(0)
+        return self.at(0)
+
+
+def with_start(grid: RoomGrid, x: float, y: float, heading: int, name: str) -> RoomGrid:
+    """The room from another start in a cell it reaches: the same cells and targets."""
+    cell = grid.cell_of(x, y)
+    index = cell[1] * grid.ncols + cell[0]
+    if not grid.reachable[index]:
+        raise ValueError(f"({x}, {y}) is not in a reachable cell of {grid.room.name}")
+    room = dataclasses.replace(grid.room, name=name, start_x=x, start_y=y, start_heading=heading)
+    return dataclasses.replace(grid, room=room, start_cell=index, _targets=grid._targets)
+
+
+def grids_for(settings: RunSettings, *, allow_paths: bool = True) -> list[RoomGrid]:
+    """The rooms a run is shown on, gridded with its world settings and checked to have
+    targets for its behaviour (RoomSetError or RoomError on any fault)."""
+    return LearningRooms(settings, allow_paths=allow_paths).shown()

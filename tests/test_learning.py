@@ -1,0 +1,224 @@
+"""The learning protocol: fresh rooms every few generations, start poses, a validation
+set that picks the result, a test set that only reports, parsimony, and islands that
+learn on different rooms."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from islandgp.common.evolution import Evolution, selection_order
+from islandgp.common.learning import LearningRooms, grids_for
+from islandgp.common.settings import JobSpec, RunSettings
+
+ISLANDGP = shutil.which("islandgp", path=str(Path(sys.executable).parent))
+SMALL = {
+    "resample": 2,
+    "draw": 2,
+    "validation": "gen:indoor?count=2&seed=5&size=5-7",
+    "test": "gen:indoor?count=2&seed=6&size=5-7",
+    "hall_of_fame": 4,
+}
+
+
+def small(**over) -> RunSettings:
+    data = {
+        "rooms": "gen:indoor?size=5-8",
+        "learning": SMALL,
+        "population": 24,
+        "generations": 6,
+        "seed": 3,
+        "world": {"budget": 150},
+        **over,
+    }
+    return RunSettings.model_validate(data)
+
+
+def digests(grids) -> list[str]:
+    return [g.room.digest for g in grids]
+
+
+def test_named_rooms_learn_as_the_study_did_and_no_rooms_gets_the_default():
+    assert RunSettings(rooms="learning").learning.resample == 0
+    default = RunSettings()
+    assert default.learning.resample == 1 and default.learning.validation is not None
+    assert default.rooms.startswith("gen:indoor")
+    # a spec that sets some learning fields keeps the default protocol's others
+    assert RunSettings(learning={"starts": 2}).learning.resample == 1
+    with pytest.raises(ValueError, match="is a pool"):
+        RunSettings(rooms="gen:indoor?size=5-8")
+
+
+def test_draws_are_seeded_by_job_and_draw_not_by_island_or_run():
+    s = small()
+    a, b = LearningRooms(s), LearningRooms(s)
+    assert digests(a.at(0)) == digests(b.at(1))  # resample every 2: generations 0, 1 share
+    assert digests(a.at(0)) != digests(a.at(2))
+    assert digests(a.at(4)) == digests(b.at(5))
+    assert len(a.at(0)) == 2
+    other = LearningRooms(small(seed=4))
+    assert digests(other.at(0)) != digests(a.at(0))
+
+
+def test_held_out_rooms_are_never_drawn():
+    s = small(rooms="learning", learning={**SMALL, "draw": 3, "validation": "rect-01,u-shape-02"})
+    rooms = LearningRooms(s)
+    held = set(digests(rooms.validation))
+    drawn = {d for g in range(0, 40, 2) for d in digests(rooms.at(g))}
+    assert drawn and not drawn & held
+    assert len(drawn) == 8  # the rest of the learning set
+
+
+def test_start_poses_are_valid_and_seeded():
+    s = small(learning={**SMALL, "starts": 3})
+    grids = LearningRooms(s).at(0)
+    assert len(grids) == 2 * 3 and len(set(digests(grids))) == 6
+    for g in grids:
+        i, j = g.cell_of(g.room.start_x, g.room.start_y)
+        assert g.reachable[j * g.ncols + i]
+    assert digests(LearningRooms(s).at(0)) == digests(grids)
+
+
+def test_every_program_of_a_generation_meets_the_same_rooms_elites_rescored():
+    s = small(gp={"elitism": 2})
+    engine = Evolution(s)
+    state, _ = engine.init()
+    state, _ = engine.step(state)  # generation 1: rooms of draw 0
+    state2, _ = engine.step(state)  # generation 2: a new draw
+    assert digests(engine.evaluator_at(2).grids) == digests(LearningRooms(s).at(2))
+    # the elites are the previous best, scored again on generation 2's rooms
+    elite = state.population[state.best_index()]
+    fresh = engine.evaluator_at(2).fitness([elite])[0][0]
+    assert state2.scores[0] == fresh
+
+
+def test_the_champion_is_picked_on_validation_and_reported(tmp_path):
+    from islandgp.island.evolve import evolve
+
+    result = evolve(small(), out=tmp_path / "run")
+    best = result.best
+    assert best.validated
+    reports = [r.champion_score for r in result.history]
+    assert all(r is not None for r in reports) and reports == sorted(reports)
+    assert best.score == result.history[-1].champion_score
+    doc = json.loads((tmp_path / "run" / "best.json").read_text())
+    assert doc["validation_score"] == best.score and "test_score" in doc
+    assert doc["test_rooms"] == 2
+    # best.json's rooms are the validation rooms, where the champion was chosen
+    val = LearningRooms(small()).validation
+    assert [r["room"] for r in doc["rooms"]] == [g.room.name for g in val]
+    assert doc["score"] == pytest.approx(best.score)
+
+
+def test_a_resampled_run_resumes_bit_identically(tmp_path):
+    import threading
+
+    from islandgp.island.evolve import evolve, resume
+
+    whole = evolve(small(), out=tmp_path / "a", pictures=False)
+    stop = threading.Event()
+
+    def stop_at_3(report):
+        if report.generation == 3:
+            stop.set()
+
+    part = evolve(small(), out=tmp_path / "b", stop=stop, on_generation=stop_at_3, pictures=False)
+    assert part.interrupted
+    again = resume(tmp_path / "b", pictures=False)
+
+    def same(h):
+        return [
+            {k: v for k, v in r.model_dump().items() if k not in ("seconds", "evaluations")}
+            for r in h
+        ]
+
+    assert same(again.history) == same(whole.history)
+    assert again.best == whole.best
+
+
+def test_parsimony_ranks_smaller_programs_first_on_equal_scores():
+    s = small(gp={"parsimony": 0.5})
+    engine = Evolution(s)
+    state, _ = engine.init()
+    order = selection_order(state, 0.5)
+    sizes = np.array([p.shape[0] for p in state.population])
+    adjusted = state.scores - 0.5 * sizes
+    assert list(adjusted[order]) == sorted(adjusted, reverse=True)
+    assert list(selection_order(state, 0.0)) == list(np.lexsort((state.steps, -state.scores)))
+
+
+def test_islands_can_learn_on_other_room_families(tmp_path):
+    """Per-island overrides: island 1 learns on other rooms with another function set;
+    the job runs, and immigrants between the two worlds are scored again on arrival."""
+    from islandgp.island.archipelago import run_local
+
+    spec = JobSpec.model_validate(
+        {
+            "rooms": "gen:indoor?size=5-8",
+            "learning": SMALL,
+            "islands": 2,
+            "population": 20,
+            "generations": 4,
+            "seed": 2,
+            "world": {"budget": 150},
+            "migration": {"interval": 2, "mode": "sync", "sync_timeout": 60},
+            "overrides": [
+                {"islands": [1], "rooms": "gen:rect?count=3&seed=1", "gp": {"functions": "MEM2"}}
+            ],
+        }
+    )
+    assert spec.run_settings(1).gp.functions == "MEM2"
+    assert spec.run_settings(0).gp.functions == "MEM3"
+    assert LearningRooms(spec.run_settings(1)).at(0)[0].room.name.startswith("rect-")
+    result = run_local(spec, tmp_path / "run", quiet=True)
+    assert result.finished
+    islands = {
+        i: json.loads((tmp_path / "run" / "islands" / f"island-{i}.json").read_text())
+        for i in (0, 1)
+    }
+    assert sum(h["migrants_in"] for h in islands[0][-1:]) > 0
+    assert all(not h["rejected"] for i in (0, 1) for h in islands[i])
+
+
+def test_overrides_name_islands_of_the_job():
+    with pytest.raises(ValueError, match="outside"):
+        JobSpec(islands=2, overrides=[{"islands": [3], "gp": {"functions": "MEM2"}}])
+    with pytest.raises(ValueError, match="twice"):
+        JobSpec(islands=3, overrides=[{"islands": [1]}, {"islands": [1]}])
+
+
+def test_the_shown_rooms_are_the_validation_rooms_of_a_resampled_run():
+    assert digests(grids_for(small())) == digests(LearningRooms(small()).validation)
+    assert [g.room.name for g in grids_for(RunSettings(rooms="rect-01"))] == ["rect-01"]
+
+
+def test_rooms_import_writes_a_room_file(tmp_path):
+    from islandgp.experiments.maps import write_map
+    from islandgp.rooms.indoor import indoor_room
+
+    floor = indoor_room(4, size=(6, 8))
+    yaml = write_map(floor, tmp_path / "maps", np.random.default_rng(1))
+    out = tmp_path / "floor.json"
+    proc = subprocess.run(
+        [ISLANDGP, "rooms", "import", str(yaml), "--out", str(out)],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "wall targets" in proc.stdout
+    proc = subprocess.run(
+        [ISLANDGP, "eval", "--program", "(PROGN2 MF TL)", "--rooms", str(out), "--json"],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 0 and json.loads(proc.stdout)["targets"] > 0
+    bad = subprocess.run(
+        [ISLANDGP, "rooms", "import", str(tmp_path / "nope.yaml")], capture_output=True, text=True
+    )
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
