@@ -45,12 +45,14 @@ test: $(STAMP) browser
 verify: $(STAMP)
 	$(BIN)/pytest -q -m slow
 
-## bench: speed figures, printed (never asserted)
+## bench: speed figures, printed (never asserted); benchmarks.scale: 5, 20 and 50 islands
+## (message volume, coordinator CPU, ingest lag; see docs/scaling.md)
 bench: $(STAMP) wrk
 	$(PY) -m benchmarks.engine
 	$(PY) -m benchmarks.islands
 	$(PY) -m benchmarks.protocol
 	$(PY) -m benchmarks.coordinator
+	$(PY) -m benchmarks.scale
 
 ## lint: ruff (style, complexity, no print outside the CLI), mypy, and the layer contracts
 lint: $(STAMP)

@@ -52,10 +52,12 @@ services:
 
   island:
     <<: *image
-    # an idle worker: it runs whichever island the coordinator assigns it (scale it)
+    # an idle worker: it runs whichever islands the coordinator assigns it, one island
+    # per container by default (scale it); ISLANDGP_SLOTS=5 runs 5 at once in each
     command: ["worker", "--connect", "tcp/router:7447", "--user", "worker"]
     environment:
       ISLANDGP_PASSWORD: ${ISLANDGP_WORKER_PASSWORD:?set ISLANDGP_WORKER_PASSWORD}
+      ISLANDGP_SLOTS: ${ISLANDGP_SLOTS:-1}
     depends_on:
       coordinator:
         condition: service_healthy

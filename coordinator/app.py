@@ -15,6 +15,7 @@ from fastapi.staticfiles import StaticFiles
 
 from islandgp.common.version import __version__
 from islandgp.coordinator.api.routes import jobs, system
+from islandgp.coordinator.metrics import Metrics, RequestTimer
 from islandgp.coordinator.service import Coordinator
 from islandgp.coordinator.settings import CoordinatorSettings
 from islandgp.coordinator.store import Store
@@ -27,10 +28,11 @@ def create_app(settings: CoordinatorSettings) -> FastAPI:
     """The app; its store is opened here (a bad database file is a one-line StoreError
     before any server starts), its Zenoh session when the server starts."""
     store = Store(settings.db)
+    metrics = Metrics()
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
-        coordinator = Coordinator(settings, store)
+        coordinator = Coordinator(settings, store, metrics)
         coordinator.start()
         app.state.coordinator = coordinator
         # everything loaded so far lives as long as the process: keep it out of the
@@ -71,6 +73,7 @@ def create_app(settings: CoordinatorSettings) -> FastAPI:
             headers={"Retry-After": "5"},
         )
 
+    app.add_middleware(RequestTimer, metrics=metrics)
     app.include_router(jobs.router)
     app.include_router(system.router)
     if not settings.open_reads:

@@ -15,21 +15,25 @@ the secret of one assignment (see `islandgp.wire.trust`). The gate checks, in or
    (`bad_transition`); a checkpoint decodes, is of this island and generation, within
    0..G, made with the job's own settings and population (`bad_checkpoint`).
 
-Anything refused is counted by channel and reason (exported in /metrics) and never
-stored. A message that proves to come from a superseded assignment (a worker that was
-frozen or cut off and came back) makes the service tell that worker to stop.
+Anything refused is counted by channel and reason (exported in /metrics), logged (the
+first of each channel and reason, then at most once a minute each, with the count so
+far: a flood of forgeries cannot flood the log) and never stored. A message that
+proves to come from a superseded assignment (a worker that was frozen or cut off and
+came back) makes the service tell that worker to stop.
 """
 
 from __future__ import annotations
 
+import logging
 import threading
+import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 from islandgp.common.checkpoint import decode_checkpoint
-from islandgp.common.settings import JobSpec
+from islandgp.common.settings import JobSpec, settings_document
 from islandgp.coordinator.store import Store
 from islandgp.wire import keys
 from islandgp.wire.messages import (
@@ -40,6 +44,10 @@ from islandgp.wire.messages import (
 )
 from islandgp.wire.status import IslandStatus, JobStatus
 from islandgp.wire.trust import TrustError, open_hmac, peek_signer
+
+log = logging.getLogger(__name__)
+
+REFUSAL_LOG_EVERY = 60.0  # seconds between log lines of one kind of refusal
 
 CHANNEL_MESSAGES: dict[str, Any] = {
     keys.STATS: GenerationMessage,
@@ -76,6 +84,7 @@ class Gate:
         # reads that hold until the store's next write (a batch shares them)
         self._version = -1
         self._rows: dict[tuple, object] = {}
+        self._logged: dict[tuple[str, str], float] = {}  # refusal -> when last logged
 
     # --- caches ---------------------------------------------------------------------------
 
@@ -131,10 +140,20 @@ class Gate:
         try:
             return self._check(channel, blob)
         except Refused as exc:
-            self.rejected[(channel, exc.reason)] += 1
+            kind = (channel, exc.reason)
+            self.rejected[kind] += 1
+            self._log(kind, exc.assignment)
             if exc.reason == "superseded" and exc.assignment is not None:
                 self.on_superseded(exc.assignment)
             return None
+
+    def _log(self, kind: tuple[str, str], a: AssignmentInfo | None) -> None:
+        now = time.monotonic()
+        if now - self._logged.get(kind, -REFUSAL_LOG_EVERY) < REFUSAL_LOG_EVERY:
+            return
+        self._logged[kind] = now
+        who = f" (job {a.job} island {a.island}, worker {a.worker})" if a is not None else ""
+        log.warning("refused a %s message: %s%s; %d such so far", *kind, who, self.rejected[kind])
 
     def _check(self, channel: str, blob: bytes) -> dict:
         try:
@@ -195,7 +214,8 @@ class Gate:
         if (
             data["island"] != msg.island
             or data["generation"] != msg.generation
-            or data["settings"] != spec.run_settings().model_dump(mode="json")
+            or settings_document(data["settings"])
+            != settings_document(spec.run_settings(msg.island))
             or len(data["population"]) != spec.population
         ):
             raise Refused("bad_checkpoint")

@@ -43,7 +43,8 @@ class ServiceError(IslandGPError):
 
 class LocalService:
     """A coordinator on loopback (its SQLite file and logs in `out`, a fresh token) and
-    `workers` worker processes; a context manager that stops them all."""
+    one worker of `workers` slots (each slot a process running one island at a time,
+    the cores shared among them); a context manager that stops them all."""
 
     def __init__(self, out: str | Path, workers: int = 2, start_timeout: float = 60.0):
         self.out = Path(out)
@@ -95,8 +96,10 @@ class LocalService:
                 self.close()
                 raise ServiceError(f"the coordinator did not start: {log.strip()[-500:]}")
             time.sleep(0.1)
-        for i in range(self.n_workers):
-            self._spawn(["worker", "--connect", self.router], f"worker-{i}")
+        # one worker, a slot per island; each island gets its share of the cores
+        # (--threads' default, max(1, cores // slots): 1 here whenever there are at least
+        # as many islands as cores) instead of all of them each
+        self._spawn(["worker", "--connect", self.router, "--slots", str(self.n_workers)], "worker")
         return self
 
     def close(self) -> None:

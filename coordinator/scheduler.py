@@ -1,7 +1,11 @@
 """Placing islands on workers: queued jobs, and islands of running jobs that lost theirs.
 
 A queued job starts, oldest first, when enough idle workers are connected for all its
-islands (one island per worker). Each island is sent as an `Assignment` query that the
+islands (one island per worker: a worker of several slots is one worker process per
+slot, so here a worker is a slot, and a host is what runs several). Until then each
+pass gives every queued job its *placement*, why it waits ("needs 5 slots, 3 free on 2
+workers (4 busy, 1 suspect)", workers meaning hosts), stored when it changes and
+logged then. Each island is sent as an `Assignment` query that the
 worker must accept with an answer signed by its key; the assignment carries a fresh
 secret sealed to that key (see `islandgp.wire.trust`). An island of a running job whose
 worker is gone (or says
@@ -48,7 +52,21 @@ class Workers:
         self.keys: dict[str, bytes] = {}  # worker -> its public key (proven by its state)
         self.suspects: set[str] = set()  # workers that accepted an island and never ran it
         self.resting: dict[str, float] = {}  # worker -> until when it gets no assignment
+        self.hosts: dict[str, str] = {}  # worker -> the host it is a slot of (from its state)
         self.lock = threading.Lock()
+
+    def host(self, wid: str) -> str:
+        """The host the worker is a slot of (a worker of one slot is its own host)."""
+        return self.hosts.get(wid, wid)
+
+    def slot_use(self) -> dict[str, dict[str, int]]:
+        """Connected slots per host, busy or idle by what each last said."""
+        out: dict[str, dict[str, int]] = {}
+        with self.lock:
+            for wid in self.alive:
+                use = out.setdefault(self.hosts.get(wid, wid), {"busy": 0, "idle": 0})
+                use["idle" if self.state.get(wid) == WorkerState.IDLE else "busy"] += 1
+        return out
 
     def seen(self, wid: str, alive: bool) -> None:
         with self.lock:
@@ -91,10 +109,13 @@ class Scheduler:
         self.session: zenoh.Session | None = None
         self.started_at = time.time()
         self.wake_at: float | None = None  # a queued job may start then
+        self.placements: dict[str, str] = {}  # queued job -> why it waits, as stored
+        self._islands: dict[str, int] = {}  # queued job -> its islands
+        self._holding: set[str] = set()  # workers holding an island, this pass
 
     def idle_workers(self) -> list[str]:
         """Connected idle workers that hold no island, longest-connected first."""
-        busy = self.store.workers_holding_islands()
+        self._holding = busy = self.store.workers_holding_islands()
         w = self.workers
         with w.lock:
             return [
@@ -180,20 +201,30 @@ class Scheduler:
 
     def _start_queued(self, idle: list[str]) -> None:
         """Start queued jobs, oldest first, while enough workers are idle for all their
-        islands. The job is claimed (queued -> running) before any island is sent, in
-        one transaction, so a cancel either comes first (the job never starts) or finds
-        it running (its islands are told to stop)."""
-        for job in self.store.jobs_with_status(JobStatus.QUEUED):
+        islands; the others get their placement (why they wait). The job is claimed
+        (queued -> running) before any island is sent, in one transaction, so a cancel
+        either comes first (the job never starts) or finds it running (its islands are
+        told to stop)."""
+        queued = self.store.jobs_with_status(JobStatus.QUEUED)
+        self._forget({job["id"] for job in queued})
+        ahead: str | None = None  # the oldest job that waits: no later one overtakes it
+        for job in queued:
             if time.time() - job["created_at"] < self.settings.start_grace:
                 self.wake_at = job["created_at"] + self.settings.start_grace
-                return  # too fresh: a cancel may be on its way
-            spec = JobSpec.model_validate_json(job["spec"])
-            if len(idle) < spec.islands:
-                return
+                return  # too fresh: a cancel may be on its way (and the rest are fresher)
+            if job["id"] not in self._islands:  # parsed once per job, not once per pass
+                self._islands[job["id"]] = JobSpec.model_validate_json(job["spec"]).islands
+            islands = self._islands[job["id"]]
+            if ahead is not None or len(idle) < islands:
+                why = self.placement(islands, idle)
+                self._place(job["id"], f"behind {ahead} in the queue; {why}" if ahead else why)
+                ahead = ahead or job["id"]
+                continue
             if not self.store.start_job(job["id"]):
                 continue  # cancelled in the meantime
+            self.placements.pop(job["id"], None)
             placed = []
-            for i in range(spec.islands):
+            for i in range(islands):
                 while idle and not self.assign(job, i, idle[0], None):
                     idle.pop(0)
                 if not idle:
@@ -203,11 +234,45 @@ class Scheduler:
                 "job %s started: %d of %d islands placed on %s",
                 job["id"],
                 len(placed),
-                spec.islands,
+                islands,
                 ", ".join(placed) or "none",
             )
-            if len(placed) != spec.islands:
+            if len(placed) != islands:
                 return  # the others are placed as workers become idle
+
+    def placement(self, need: int, idle: list[str]) -> str:
+        """Why a job of `need` islands cannot start with these idle workers."""
+        w = self.workers
+        free = set(idle)
+        now = time.monotonic()
+        others = {"busy": 0, "suspect": 0, "resting": 0, "starting": 0}
+        with w.lock:
+            for wid in w.alive:
+                if wid in free:
+                    continue
+                if wid in w.suspects:
+                    others["suspect"] += 1
+                elif w.resting.get(wid, 0.0) > now:
+                    others["resting"] += 1
+                elif w.state.get(wid) == WorkerState.BUSY or wid in self._holding:
+                    others["busy"] += 1
+                else:  # connected, not yet proven by a signed state
+                    others["starting"] += 1
+        return placement_text(need, len(idle), len({w.host(wid) for wid in idle}), others)
+
+    def _place(self, job_id: str, why: str) -> None:
+        """Store and log a queued job's placement when it changed."""
+        if self.placements.get(job_id) == why:
+            return
+        self.placements[job_id] = why
+        if self.store.set_placement(job_id, why):
+            log.info("job %s queued: %s", job_id, why)
+
+    def _forget(self, queued: set[str]) -> None:
+        """Drop what was kept of jobs no longer queued."""
+        for kept in (self.placements, self._islands):
+            for job_id in [j for j in kept if j not in queued]:
+                del kept[job_id]
 
     def assign(self, job, island: int, worker: str, checkpoint: tuple[int, bytes] | None) -> bool:
         """Send the island to the worker with a fresh assignment secret sealed to its key;
@@ -231,9 +296,14 @@ class Scheduler:
         )
         if not self._accepted(worker, key, a):
             log.info(
-                "job %s island %d: worker %s refused or did not answer", job["id"], island, worker
+                "job %s island %d: worker %s refused or did not answer; it rests %g s",
+                job["id"],
+                island,
+                worker,
+                self.settings.refused_rest,
             )
             self.workers.set_state(worker, WorkerState.UNAVAILABLE)
+            self.workers.resting[worker] = time.monotonic() + self.settings.refused_rest
             return False
         self.workers.set_state(worker, WorkerState.BUSY)
         if not self.store.assign(job["id"], island, worker, gen + 1, aid, secret):
@@ -265,3 +335,20 @@ class Scheduler:
             if reply.worker == worker and reply.assignment == a.assignment:
                 return reply.accepted
         return False
+
+
+def _count(n: int, what: str) -> str:
+    return f"{n} {what}{'' if n == 1 else 's'}"
+
+
+def placement_text(need: int, free: int, hosts: int, others: dict[str, int]) -> str:
+    """Why a job waits, e.g. `needs 5 slots, 3 free on 2 workers (4 busy, 1 suspect)`:
+    the slots it needs, the idle ones and the hosts they are on, and what the other
+    connected slots are doing (`others`: label -> slots; none connected is said so)."""
+    text = f"needs {_count(need, 'slot')}, {free} free"
+    if free:
+        text += f" on {_count(hosts, 'worker')}"
+    notes = [f"{n} {label}" for label, n in others.items() if n]
+    if not free and not notes:
+        notes = ["no workers connected"]
+    return text + (f" ({', '.join(notes)})" if notes else "")

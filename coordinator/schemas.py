@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import json
+from datetime import UTC, datetime
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, computed_field
 
 from islandgp.common.settings import JobSpec
 
@@ -21,6 +22,17 @@ EXAMPLE_JOB: dict[str, Any] = {
     "gp": {"functions": "MEM2", "init_depth": [2, 4], "max_depth": 17, "tournament": 7},
     "world": {"budget": 600},
 }
+
+
+def iso(t: float | None) -> str | None:
+    """An epoch time as ISO 8601 in UTC, to the microsecond
+    (`2026-12-15T04:19:07.123456+00:00`); None stays None."""
+    if t is None:
+        return None
+    return datetime.fromtimestamp(t, UTC).isoformat(timespec="microseconds")
+
+
+ISO = "as ISO 8601 in UTC (the same instant as the epoch seconds)"
 
 
 class JobCreate(JobSpec):
@@ -48,6 +60,10 @@ EXAMPLE_PUBLIC: dict[str, Any] = {
     "created_at": 1797150000.0,
     "started_at": 1797150001.2,
     "finished_at": None,
+    "created_at_iso": "2026-12-13T08:20:00.000000+00:00",
+    "started_at_iso": "2026-12-13T08:20:01.200000+00:00",
+    "finished_at_iso": None,
+    "placement": None,
     "error": None,
     "spec": EXAMPLE_JOB,
     "islands": [
@@ -86,6 +102,26 @@ class JobPublic(BaseModel):
     islands: list[IslandPublic]
     best: dict[str, Any] | None = Field(None, description="the best program over the islands")
     progress: float = Field(description="share of all islands' generations done, 0..1")
+    placement: str | None = Field(
+        None,
+        description="why a queued job waits, e.g. 'needs 5 slots, 3 free on 2 workers "
+        "(4 busy)' (workers: hosts, each of one or more slots); None once it is placed",
+    )
+
+    @computed_field(description="created_at " + ISO)  # type: ignore[prop-decorator]
+    @property
+    def created_at_iso(self) -> str:
+        return iso(self.created_at) or ""
+
+    @computed_field(description="started_at " + ISO)  # type: ignore[prop-decorator]
+    @property
+    def started_at_iso(self) -> str | None:
+        return iso(self.started_at)
+
+    @computed_field(description="finished_at " + ISO)  # type: ignore[prop-decorator]
+    @property
+    def finished_at_iso(self) -> str | None:
+        return iso(self.finished_at)
 
     @classmethod
     def from_rows(cls, job, islands, best) -> JobPublic:
@@ -115,6 +151,7 @@ class JobPublic(BaseModel):
             ],
             best=best,
             progress=min(1.0, done / total) if total else 0.0,
+            placement=job["placement"] if job["status"] == "queued" else None,
         )
 
 
@@ -135,6 +172,12 @@ class WorkerPublic(BaseModel):
                     "island": 0,
                     "first_seen": 1797149990.0,
                     "last_seen": 1797150001.2,
+                    "first_seen_iso": "2026-12-13T08:19:50.000000+00:00",
+                    "last_seen_iso": "2026-12-13T08:20:01.200000+00:00",
+                    "host": "w-host-4240-9f3e",
+                    "slot": 0,
+                    "slots": 3,
+                    "threads": 1,
                 }
             ]
         }
@@ -147,11 +190,38 @@ class WorkerPublic(BaseModel):
     island: int | None
     first_seen: float | None
     last_seen: float | None
+    host: str = Field(description="the worker (supervisor) this process is a slot of")
+    slot: int = Field(description="its slot, 0..slots-1")
+    slots: int = Field(description="the slots of its host")
+    threads: int | None = Field(description="evaluator threads of each of its islands")
+
+    @computed_field(description="first_seen " + ISO)  # type: ignore[prop-decorator]
+    @property
+    def first_seen_iso(self) -> str | None:
+        return iso(self.first_seen)
+
+    @computed_field(description="last_seen " + ISO)  # type: ignore[prop-decorator]
+    @property
+    def last_seen_iso(self) -> str | None:
+        return iso(self.last_seen)
+
+
+class HostPublic(BaseModel):
+    """One host (a worker of one or more slots) with a connected slot."""
+
+    host: str
+    slots: int = Field(description="the slots it runs")
+    connected: int = Field(description="its slots connected now")
+    busy: int = Field(description="connected slots running an island")
+    idle: int = Field(description="connected slots waiting for one")
 
 
 class WorkersPublic(BaseModel):
-    data: list[WorkerPublic]
+    data: list[WorkerPublic] = Field(description="every worker process seen: one per slot")
     count: int
+    hosts: list[HostPublic] = Field(
+        default_factory=list, description="hosts with a connected slot, and their slots' use"
+    )
 
 
 class Health(BaseModel):

@@ -25,7 +25,8 @@ from typing import cast
 import zenoh
 
 from islandgp.common.settings import JobSpec
-from islandgp.coordinator.gate import AssignmentInfo, Gate
+from islandgp.coordinator.gate import REFUSAL_LOG_EVERY, AssignmentInfo, Gate
+from islandgp.coordinator.metrics import Metrics
 from islandgp.coordinator.read_cache import ReadCache
 from islandgp.coordinator.scheduler import Scheduler, Workers
 from islandgp.coordinator.settings import CoordinatorSettings
@@ -58,9 +59,10 @@ def new_job_id() -> str:
 
 
 class Coordinator:
-    def __init__(self, settings: CoordinatorSettings, store: Store):
+    def __init__(self, settings: CoordinatorSettings, store: Store, metrics: Metrics | None = None):
         self.settings = settings
         self.store = store
+        self.metrics = metrics or Metrics()
         self.reads = ReadCache(store)
         self.inbox: queue.Queue = queue.Queue()
         self.stop = threading.Event()
@@ -72,6 +74,7 @@ class Coordinator:
         self.scheduler = Scheduler(settings, store, self.workers, self._control_island)
         self.gate = Gate(store, self._stop_superseded)
         self.refused_workers: Counter[str] = Counter()  # worker messages without proof
+        self.refusals_logged: dict[str, float] = {}
         self.stopped: dict[str, float] = {}
         # heavy reads (evaluations, pictures) take a place here (see api.routes.jobs)
         self.heavy = threading.BoundedSemaphore(settings.limits.heavy_reads)
@@ -80,6 +83,7 @@ class Coordinator:
         self.wake = threading.Event()
         self.failures: dict[tuple[str, int], int] = {}
         self.recancelled: dict[str, float] = {}
+        self.metrics.watch(self)
 
     # --- life -----------------------------------------------------------------------------
 
@@ -167,6 +171,10 @@ class Coordinator:
         reports, statuses = island_msgs[keys.STATS], island_msgs[keys.STATUS]
         if reports or statuses or island_msgs[keys.CHECKPOINTS]:
             self.ingested += self.store.ingest(reports, statuses, island_msgs[keys.CHECKPOINTS])
+            now = time.time()
+            for r in reports:
+                if r.get("sent_at"):
+                    self.metrics.ingest_lag.observe(max(0.0, now - r["sent_at"]))
         self._recancel({r["job"] for r in reports})
         # a finished island's last report may come after its status (they travel on
         # separate subscriptions): check completion on either
@@ -180,19 +188,37 @@ class Coordinator:
             ws = WorkerStateMessage.decode(Envelope.decode(blob).body)
             env = open_signed_by_worker(blob, ws.public_key)
         except MessageError:
-            self.refused_workers["unsigned"] += 1
+            self._refuse_worker("unsigned")
             return
         known = self.workers.keys.get(ws.worker)
         if env.signer != ws.worker or (known is not None and known != ws.public_key):
-            self.refused_workers["signer"] += 1
+            self._refuse_worker("signer", ws.worker)
             return
         if known is None:
             self.workers.keys[ws.worker] = ws.public_key
             self.store.worker_seen(ws.worker, True)
             self.store.set_worker_key(ws.worker, ws.public_key)
+        host = ws.host or ws.worker
+        self.workers.hosts[ws.worker] = host
         self.workers.set_state(ws.worker, ws.state)
-        self.store.set_worker(ws.worker, ws.state, ws.job, ws.island)
+        self.store.set_worker(
+            ws.worker, ws.state, ws.job, ws.island, (host, ws.slot, ws.slots, ws.threads)
+        )
         self.wake.set()
+
+    def _refuse_worker(self, reason: str, worker: str = "") -> None:
+        """Count a worker state without a valid proof; log the first of each reason, then
+        at most once a minute."""
+        self.refused_workers[reason] += 1
+        now = time.monotonic()
+        if now - self.refusals_logged.get(reason, -REFUSAL_LOG_EVERY) >= REFUSAL_LOG_EVERY:
+            self.refusals_logged[reason] = now
+            log.warning(
+                "refused a worker state: %s%s; %d such so far",
+                reason,
+                f" (claims to be {worker})" if worker else "",
+                self.refused_workers[reason],
+            )
 
     def _recancel(self, jobs: set[str]) -> None:
         """An island still reporting for a cancelled job missed the cancel (it may not have

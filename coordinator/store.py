@@ -33,7 +33,7 @@ def _sql(*values: str) -> str:
 
 HELD = _sql(*ISLAND_HELD)
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 
 
 class StoreError(IslandGPError):
@@ -97,6 +97,14 @@ MIGRATIONS: dict[int, str] = {
     ALTER TABLE workers ADD COLUMN suspect INTEGER NOT NULL DEFAULT 0;
     CREATE TABLE health (id INTEGER PRIMARY KEY, at REAL NOT NULL);
     """,
+    # slots: a queued job says why it waits; a worker process is one slot of a host
+    3: """
+    ALTER TABLE jobs ADD COLUMN placement TEXT;
+    ALTER TABLE workers ADD COLUMN host TEXT;
+    ALTER TABLE workers ADD COLUMN slot INTEGER;
+    ALTER TABLE workers ADD COLUMN slots INTEGER;
+    ALTER TABLE workers ADD COLUMN threads INTEGER;
+    """,
 }
 
 
@@ -118,11 +126,18 @@ class Store:
         self._local = threading.local()
         self._readers: list[sqlite3.Connection] = []
         self.writes = 0  # committed write transactions so far, in this process
+        # figures for /metrics, kept here so a scrape costs no table scan: reports stored
+        # now (counted once at start), and migrants stored since start; a transaction's
+        # changes count once it commits
+        self.report_rows = 0
+        self.migrants_stored = 0
+        self._delta = [0, 0]
         try:
             self._db = self._connect()
             self._db.execute("PRAGMA journal_mode=WAL")
             self._db.execute("PRAGMA synchronous=NORMAL")
             self._migrate()
+            self.report_rows = self._db.execute("SELECT COUNT(*) FROM generations").fetchone()[0]
         except sqlite3.Error as exc:
             raise StoreError(f"{self.path}: cannot be used as the store: {exc}") from None
 
@@ -178,6 +193,7 @@ class Store:
         """Run fn(db) in one immediate transaction; returns its result."""
         with self._lock:
             self._db.execute("BEGIN IMMEDIATE")
+            self._delta = [0, 0]
             try:
                 out = fn(self._db)
             except BaseException:
@@ -185,6 +201,8 @@ class Store:
                 raise
             self._db.execute("COMMIT")
             self.writes += 1  # after the commit: see coordinator.read_cache
+            self.report_rows += self._delta[0]
+            self.migrants_stored += self._delta[1]
             return out
 
     @staticmethod
@@ -328,6 +346,8 @@ class Store:
         if old is not None and old["data"] == data:
             return False  # seen before (a backfill or a resend): no change, no event
         db.execute("INSERT OR REPLACE INTO generations VALUES (?, ?, ?, ?)", (job, isl, gen, data))
+        self._delta[0] += old is None
+        self._delta[1] += sum(m["count"] for m in r.get("applied", []))
         db.execute(
             "UPDATE islands SET generation = MAX(generation, ?), best_score = ?, "
             "best_steps = ?, best_program = ?, updated_at = ? "
@@ -453,11 +473,21 @@ class Store:
 
         self.write(fn)
 
-    def set_worker(self, worker: str, state: str, job: str | None, island: int | None) -> None:
+    def set_worker(
+        self,
+        worker: str,
+        state: str,
+        job: str | None,
+        island: int | None,
+        slot: tuple[str, int, int, int | None] | None = None,
+    ) -> None:
+        """The worker's state and assignment; `slot`: (host, slot, slots, threads)."""
+        host, index, slots, threads = slot or (worker, 0, 1, None)
         self.write(
             lambda db: db.execute(
-                "UPDATE workers SET state = ?, job = ?, island = ?, last_seen = ? WHERE id = ?",
-                (state, job, island, time.time(), worker),
+                "UPDATE workers SET state = ?, job = ?, island = ?, last_seen = ?, host = ?, "
+                "slot = ?, slots = ?, threads = ? WHERE id = ?",
+                (state, job, island, time.time(), host, index, slots, threads, worker),
             )
         )
 
@@ -498,10 +528,11 @@ class Store:
             )
             # the new assignment replays from its checkpoint: what the island's earlier
             # lineage stored after it goes, so the stored history stays one lineage
-            db.execute(
+            gone = db.execute(
                 "DELETE FROM generations WHERE job = ? AND island = ? AND generation >= ?",
                 (job_id, island, from_generation),
             )
+            self._delta[0] -= gone.rowcount
             db.execute(
                 "DELETE FROM migrations WHERE job = ? AND destination = ? "
                 "AND applied_generation >= ?",
@@ -593,11 +624,27 @@ class Store:
 
         def fn(db):
             cur = db.execute(
-                "UPDATE jobs SET status = ?, started_at = ? WHERE id = ? AND status = ?",
+                "UPDATE jobs SET status = ?, started_at = ?, placement = NULL "
+                "WHERE id = ? AND status = ?",
                 (JobStatus.RUNNING, time.time(), job_id, JobStatus.QUEUED),
             )
             if cur.rowcount:
                 self.event(db, job_id, "status", {"job": job_id, "status": JobStatus.RUNNING})
+            return cur.rowcount == 1
+
+        return bool(self.write(fn))
+
+    def set_placement(self, job_id: str, placement: str | None) -> bool:
+        """Why a queued job waits (None: it does not); an event when it changes. False
+        when nothing changed (or the job is no longer queued)."""
+
+        def fn(db):
+            cur = db.execute(
+                "UPDATE jobs SET placement = ? WHERE id = ? AND status = ? AND placement IS NOT ?",
+                (placement, job_id, JobStatus.QUEUED, placement),
+            )
+            if cur.rowcount:
+                self.event(db, job_id, "placement", {"job": job_id, "placement": placement})
             return cur.rowcount == 1
 
         return bool(self.write(fn))
@@ -681,16 +728,15 @@ class Store:
     # --- figures for /metrics ------------------------------------------------------------
 
     def counts(self) -> dict:
-        jobs = {
-            r["status"]: r["n"]
-            for r in self.read("SELECT status, COUNT(*) AS n FROM jobs GROUP BY status")
-        }
-        gens = self.read("SELECT COUNT(*) AS n FROM generations")[0]["n"]
-        migrants = self.read("SELECT COALESCE(SUM(count), 0) AS n FROM migrations")[0]["n"]
-        workers = {
-            r["state"]: r["n"]
-            for r in self.read(
-                "SELECT state, COUNT(*) AS n FROM workers WHERE alive = 1 GROUP BY state"
-            )
-        }
-        return {"jobs": jobs, "generations": gens, "migrants": migrants, "workers": workers}
+        """Jobs by status and workers by state (`gone`: seen, and their token vanished),
+        in one query over the two small tables; reports and migrants are counted in
+        memory (`report_rows`, `migrants_stored`)."""
+        rows = self.read(
+            "SELECT 'job' AS kind, status AS name, COUNT(*) AS n FROM jobs GROUP BY status "
+            "UNION ALL SELECT 'worker', CASE WHEN alive = 1 THEN state ELSE ? END, COUNT(*) "
+            "FROM workers GROUP BY 2",
+            (WorkerState.GONE,),
+        )
+        jobs = {r["name"]: r["n"] for r in rows if r["kind"] == "job"}
+        workers = {r["name"]: r["n"] for r in rows if r["kind"] == "worker"}
+        return {"jobs": jobs, "workers": workers}

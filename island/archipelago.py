@@ -271,7 +271,15 @@ class Archipelago:
         for i in range(self.spec.islands):
             st = self.status.get(i)
             last = self.latest(i)
-            if st is not None and st.state == IslandStatus.FINISHED and st.best_program:
+            reported = report_best(last, i) if last is not None else None
+            if (
+                st is not None
+                and st.state == IslandStatus.FINISHED
+                and st.best_program
+                and not (reported is not None and reported.program == st.best_program)
+            ):
+                # the status names the result; its last report (with the champion's
+                # learning score and generation) is used when it names the same program
                 cands.append(
                     BestProgram(
                         program=st.best_program,
@@ -282,8 +290,8 @@ class Archipelago:
                         validated=st.validated,
                     )
                 )
-            elif last is not None:
-                cands.append(report_best(last, i))
+            elif reported is not None:
+                cands.append(reported)
         return best_of(cands)
 
     def migrations(self) -> list[dict]:

@@ -11,6 +11,7 @@ import json
 import threading
 from pathlib import Path
 
+from islandgp.common.logs import island_context
 from islandgp.common.settings import JobSpec
 from islandgp.island.processes import stop_on_signals
 from islandgp.island.runner import IslandRunner, IslandSummary
@@ -31,7 +32,7 @@ def run_island_process(
     stop = threading.Event()
     stop_on_signals(stop)
     job = job or spec.job_id()
-    with open_session(zenoh) as session:
+    with island_context(job, island), open_session(zenoh) as session:
         runner = IslandRunner(
             spec,
             island,

@@ -2,11 +2,27 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import socket
 import subprocess
 import threading
+import uuid
 from collections.abc import Iterable
+
+
+def cores() -> int:
+    """The cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def worker_prefix() -> str:
+    """A fresh worker id's prefix, `w-HOST-PID-RANDOM` (the id adds the fingerprint of
+    the worker's key)."""
+    return f"w-{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:4]}"
 
 
 def free_ports(count: int) -> list[int]:

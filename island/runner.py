@@ -4,8 +4,9 @@
 liveliness token `islandgp/J/islands/<i>`, status on change, a generation report on
 `islandgp/J/stats/<i>` every generation, a checkpoint on `islandgp/J/checkpoints/<i>`
 every K generations, emigrants on `islandgp/J/migrants/<i>` at every migration point,
-and immigrants from `islandgp/J/migrants/*` through a bounded ring channel (a slow
-island drops stale batches instead of blocking anybody).
+and immigrants from `islandgp/J/migrants/*` (or, with a ring or random_k topology, from
+the keys of its senders only) through bounded ring channels (a slow island drops stale
+batches instead of blocking anybody).
 
 Every incoming batch is checked (size, schema, version, job, sender, each program) and
 dropped and counted when it fails; nothing a peer sends can crash or corrupt an island.
@@ -133,6 +134,7 @@ class IslandRunner:
         self.emigrant_count = m.emigrant_count(spec.population)
         self.ring_size = ring_size or max(16, 4 * spec.islands)
         self.inbox = _Inbox()
+        self.subs: list = []  # migrant subscribers (see _declare)
         self.migrants_in = 0
         self.migrants_out = 0
         self.sync_timeouts = 0
@@ -159,17 +161,29 @@ class IslandRunner:
         self.pub_checkpoint = s.declare_publisher(
             island_key(job, keys.CHECKPOINTS, me), congestion_control=block
         )
-        self.sub = s.declare_subscriber(
-            island_key(job, keys.MIGRANTS), zenoh.handlers.RingChannel(self.ring_size)
-        )
+        # Subscribe to the batches of the islands this one accepts: with a ring or
+        # random_k topology the router then forwards each island k batches a migration
+        # instead of every island's N - 1 (it filters by key; the island would drop the
+        # rest unread). Fully connected is one wildcard subscription.
+        if len(self.accepts) < self.spec.islands - 1:
+            wanted = [island_key(job, keys.MIGRANTS, j) for j in sorted(self.accepts)]
+        else:
+            wanted = [island_key(job, keys.MIGRANTS)]
+        self.subs = [
+            s.declare_subscriber(key, zenoh.handlers.RingChannel(self.ring_size)) for key in wanted
+        ]
         self.control = s.declare_subscriber(
             island_key(job, keys.CONTROL, me), zenoh.handlers.RingChannel(8)
         )
 
     def _undeclare(self) -> None:
+        for sub in getattr(self, "subs", []):
+            try:
+                sub.undeclare()
+            except Exception:  # the session may already be closed
+                pass
         for name in (
             "token",
-            "sub",
             "control",
             "pub_migrants",
             "pub_stats",
@@ -333,17 +347,18 @@ class IslandRunner:
         inbox.pending.append(batch)
 
     def _drain(self) -> None:
-        while True:
-            try:
-                sample = self.sub.try_recv()
-            except zenoh.ZError:
-                return
-            if sample is None:
-                return
-            try:
-                self._accept(sample)
-            except Exception:  # never let a peer's bytes crash the island
-                self.inbox.rejected["error"] += 1
+        for sub in self.subs:
+            while True:
+                try:
+                    sample = sub.try_recv()
+                except zenoh.ZError:
+                    break
+                if sample is None:
+                    break
+                try:
+                    self._accept(sample)
+                except Exception:  # never let a peer's bytes crash the island
+                    self.inbox.rejected["error"] += 1
 
     def _collect(self, generation: int) -> list[MigrantBatch]:
         """The batches to apply at this migration point."""

@@ -8,27 +8,30 @@
   `islandgp/<job>/history/<island>` queries with them, so a coordinator that was down
   can backfill what it missed.
 
-One island at a time per worker process. SIGTERM or Ctrl-C stops the island in progress
-after its current generation and exits.
+One island at a time per worker process: a worker of several slots is a supervisor with
+one such process per slot (`islandgp.island.supervisor`), and each says which slot of
+which host it is in its state. SIGTERM or Ctrl-C stops the island in progress after its
+current generation and exits.
 """
 
 from __future__ import annotations
 
 import logging
-import os
 import queue
 import signal
-import socket
 import threading
 import time
-import uuid
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import zenoh
 
+from islandgp.common import jit
 from islandgp.common.errors import IslandGPError
+from islandgp.common.logs import island_context
 from islandgp.common.settings import JobSpec
+from islandgp.island.processes import worker_prefix
 from islandgp.island.runner import IslandRunner
 from islandgp.wire import keys
 from islandgp.wire.keys import island_key, worker_assign_key, worker_key, worker_state_key
@@ -51,8 +54,20 @@ HEARTBEAT = 5.0  # seconds between repeats of the worker's state (a restarted co
 # learns of idle workers within this)
 
 
-def worker_prefix() -> str:
-    return f"w-{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:4]}"
+def _threads(n: int | None) -> str:
+    return f"{n} evaluator thread{'' if n == 1 else 's'}"
+
+
+@dataclass(frozen=True)
+class Slot:
+    """Where a worker process sits: slot `index` of the `count` slots of worker `host`
+    (None: it is a worker of its own), and the evaluator threads of its islands (None:
+    leave them as they are)."""
+
+    host: str | None = None
+    index: int = 0
+    count: int = 1
+    threads: int | None = None
 
 
 @dataclass
@@ -75,11 +90,17 @@ class Worker:
         zenoh_settings: ZenohSettings,
         ident: str | None = None,
         max_islands: int | None = None,
+        slot: Slot | None = None,
+        on_ready: Callable[[str], None] | None = None,
     ):
+        """`on_ready(id)` is called once its session is open and it is announced."""
         self.settings = zenoh_settings
         # the id ends with the fingerprint of the worker's public key (see wire.trust)
         self.identity = WorkerIdentity(ident or worker_prefix())
         self.id = self.identity.id
+        self.slot = slot or Slot()
+        self.threads = self.slot.threads
+        self.on_ready = on_ready
         self.stop = threading.Event()
         self.island_stop = threading.Event()
         self.assignments: queue.Queue[Assignment] = queue.Queue(maxsize=1)
@@ -89,6 +110,17 @@ class Worker:
         self.max_islands = max_islands
         self.done = 0
         self.current: tuple[WorkerState, Assignment | None] = (WorkerState.IDLE, None)
+
+    def stop_on_signals(self) -> None:
+        """SIGTERM and SIGINT stop the island in progress after its generation, then the
+        worker (call from the main thread)."""
+
+        def handler(signum, frame):
+            self.stop.set()
+            self.island_stop.set()
+
+        signal.signal(signal.SIGTERM, handler)
+        signal.signal(signal.SIGINT, handler)
 
     # --- queries -------------------------------------------------------------------------
 
@@ -158,6 +190,10 @@ class Worker:
             job=a.job if a else None,
             island=a.island if a else None,
             at=time.time(),
+            host=self.slot.host,
+            slot=self.slot.index,
+            slots=self.slot.count,
+            threads=self.threads,
         )
         pub.put(self.identity.sign(msg.encode()))
 
@@ -169,6 +205,8 @@ class Worker:
                 return
 
     def run(self) -> int:
+        # islands run on this thread: its numba thread count is theirs
+        self.threads = jit.set_threads(self.slot.threads) if self.slot.threads else jit.threads()
         with open_session(self.settings) as session:
             token = session.liveliness().declare_token(worker_key(self.id))
             state_pub = session.declare_publisher(
@@ -181,27 +219,19 @@ class Worker:
                 island_key(keys.ANY, keys.HISTORY), self._on_history
             )
             try:
-                log.info("worker %s ready", self.id)
+                log.info("worker %s ready%s", self.id, self._where())
                 self._state(state_pub, WorkerState.IDLE)
                 threading.Thread(target=self._heartbeat, args=(state_pub,), daemon=True).start()
+                if self.on_ready is not None:
+                    self.on_ready(self.id)
                 while not self.stop.is_set():
                     try:
                         a = self.assignments.get(timeout=0.2)
                     except queue.Empty:
                         continue
                     self._state(state_pub, WorkerState.BUSY, a)
-                    log.info(
-                        "job %s island %d: assigned%s",
-                        a.job,
-                        a.island,
-                        " (resuming)" if a.checkpoint else "",
-                    )
-                    try:
-                        self._run_island(session, a)
-                    except IslandGPError as exc:
-                        log.error("job %s island %d failed: %s", a.job, a.island, exc)
-                    except Exception as exc:  # reported as the island's failed status
-                        log.exception("job %s island %d failed: %s", a.job, a.island, exc)
+                    with island_context(a.job, a.island):
+                        self._island(session, a)
                     self.done += 1
                     self.busy.clear()
                     if self.stop.is_set():
@@ -216,6 +246,27 @@ class Worker:
                     except Exception:
                         pass
         return 0
+
+    def _where(self) -> str:
+        s = self.slot
+        parts = [f"slot {s.index} of {s.count} of {s.host}"] if s.count > 1 else []
+        parts.append(f"{_threads(self.threads)} per island")
+        return " (" + "; ".join(parts) + ")"
+
+    def _island(self, session, a: Assignment) -> None:
+        """Run one island; its failure is logged (the island reports it as its status)."""
+        log.info(
+            "assigned to %s%s, running with %s",
+            self.id,
+            " (resuming)" if a.checkpoint else "",
+            _threads(self.threads),
+        )
+        try:
+            self._run_island(session, a)
+        except IslandGPError as exc:
+            log.error("failed: %s", exc)
+        except Exception as exc:  # reported as the island's failed status
+            log.exception("failed: %s", exc)
 
     def _run_island(self, session, a: Assignment) -> None:
         credentials = Credentials(
@@ -238,24 +289,17 @@ class Worker:
         )
         self.island_stop.clear()
         summary = runner.run()
-        log.info(
-            "job %s island %d: %s at generation %d",
-            a.job,
-            a.island,
-            summary.state,
-            summary.generation,
-        )
+        log.info("%s at generation %d", summary.state, summary.generation)
 
 
 def run_worker(
-    settings: ZenohSettings, ident: str | None = None, max_islands: int | None = None
+    settings: ZenohSettings,
+    ident: str | None = None,
+    max_islands: int | None = None,
+    threads: int | None = None,
 ) -> int:
-    w = Worker(settings, ident, max_islands)
-
-    def handler(signum, frame):
-        w.stop.set()
-        w.island_stop.set()
-
-    signal.signal(signal.SIGTERM, handler)
-    signal.signal(signal.SIGINT, handler)
+    """A worker of one slot in this process, until SIGTERM or Ctrl-C (or `max_islands`)."""
+    prefix = ident or worker_prefix()
+    w = Worker(settings, prefix, max_islands, Slot(host=prefix, threads=threads))
+    w.stop_on_signals()
     return w.run()

@@ -72,14 +72,17 @@ class Cluster:
         raise AssertionError("the coordinator did not come up")
 
     def start_workers(
-        self, n: int, env: dict | None = None, nice: int = 0
+        self, n: int, env: dict | None = None, nice: int = 0, slots: int = 1, extra=()
     ) -> list[subprocess.Popen]:
+        """`n` worker processes of `slots` slots each (one: the worker runs its island
+        itself, as every worker did before slots)."""
         new = []
         for _ in range(n):
             log = self._log(f"worker-{len(self.workers)}")
             prefix = ["nice", "-n", str(nice)] if nice else []
+            args = ["worker", "--connect", self.router, "--slots", str(slots), *extra]
             p = subprocess.Popen(
-                [*prefix, ISLANDGP, "worker", "--connect", self.router, *self.worker_extra],
+                [*prefix, ISLANDGP, *args, *self.worker_extra],
                 stdout=log,
                 stderr=subprocess.STDOUT,
                 env=env,

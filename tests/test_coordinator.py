@@ -91,7 +91,7 @@ def test_reads_are_served_from_the_cache_but_never_stale(api):
         line = [
             ln
             for ln in api.get("/metrics").text.splitlines()
-            if ln.startswith(f'islandgp_read_cache{{result="{result}"}}')
+            if ln.startswith(f'islandgp_read_cache_total{{result="{result}"}}')
         ]
         return float(line[0].split()[-1])
 

@@ -80,6 +80,47 @@ def test_ring_islands_hear_only_their_neighbour(tmp_path):
         assert {r["source"] for r in rows if r["destination"] == d} == {(d - 1) % 4}
 
 
+def test_a_ring_island_is_sent_only_its_senders_batches():
+    """With a ring topology an island subscribes to its sender's key alone, so Zenoh never
+    delivers it the other islands' batches (the router's fan-out is one per batch, not
+    N - 1); a fully connected island still hears every island."""
+    from islandgp.common.learning import grids_for
+    from islandgp.island.runner import IslandRunner
+
+    (port,) = free_ports(1)
+    ep = f"tcp/127.0.0.1:{port}"
+    ring = spec(islands=5, migration={"topology": "ring"})
+    full = spec(islands=5)
+    grids = grids_for(ring)
+    with (
+        open_session(ZenohSettings(mode="peer", listen=[ep])) as mine,
+        open_session(ZenohSettings(mode="peer", connect=[ep])) as others,
+    ):
+        r = IslandRunner(ring, 2, mine, "jr", grids)
+        f = IslandRunner(full, 2, mine, "jr", grids)
+        r._declare()
+        f._declare()
+        try:
+            assert [str(s.key_expr) for s in r.subs] == [key("jr", "migrants", 1)]
+            time.sleep(1.0)  # the subscriptions reach the other session
+            for src in (0, 1, 3, 4):
+                others.put(key("jr", "migrants", src), msgpack.packb({"src": src}))
+            time.sleep(1.0)
+
+            def heard(runner):
+                got = []
+                for sub in runner.subs:
+                    while (sample := sub.try_recv()) is not None:
+                        got.append(int(str(sample.key_expr).rsplit("/", 1)[1]))
+                return sorted(got)
+
+            assert heard(r) == [1]
+            assert heard(f) == [0, 1, 3, 4]
+        finally:
+            r._undeclare()
+            f._undeclare()
+
+
 def test_sync_mode_is_bit_identical(tmp_path):
     """Synchronous mode: a seeded 3-island run gives identical results twice."""
     s = spec(islands=3, generations=8, migration={"mode": "sync"})

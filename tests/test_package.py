@@ -36,6 +36,8 @@ def wheel(tmp_path_factory) -> Path:
 
 
 def test_the_wheel_holds_one_top_level_package_with_its_data(wheel):
+    """One top-level package, every module of the folders, the rooms and the dashboard
+    with its vendored dygraphs files."""
     names = zipfile.ZipFile(wheel).namelist()
     tops = {n.split("/", 1)[0] for n in names}
     assert {t for t in tops if not t.endswith(".dist-info")} == {"islandgp"}, tops
@@ -44,6 +46,11 @@ def test_the_wheel_holds_one_top_level_package_with_its_data(wheel):
     assert "islandgp/rooms/rect-01.json" in names and "islandgp/rooms/sets/learning.txt" in names
     assert "islandgp/dashboards/index.html" in names
     assert any(n.startswith("islandgp/dashboards/static/") for n in names)
+    # the vendored charting library, served by the coordinator (no CDN), with its licence
+    vendored = ROOT / "dashboards" / "static" / "vendor" / "dygraphs"
+    for name in ("dygraph.min.js", "dygraph.min.css", "LICENSE"):
+        assert (vendored / name).is_file(), name
+        assert f"islandgp/dashboards/static/vendor/dygraphs/{name}" in names, name
     # every module of the checkout's folders is in the wheel
     for folder, part in (("common", "common"), ("wire", "wire"), ("coordinator", "coordinator")):
         for py in (ROOT / folder).rglob("*.py"):

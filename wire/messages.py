@@ -180,7 +180,12 @@ class AssignmentReply(Message):
 
 
 class WorkerStateMessage(Message):
-    """A worker's state, published on every change."""
+    """A worker's state, published on every change (and every few seconds).
+
+    A worker of several slots is one process per slot, each with its own id and key;
+    `host` names the worker they belong to (its supervisor), `slot` is this one's index
+    among `slots`, and `threads` the evaluator threads its islands use. Messages of
+    workers that predate slots decode with the defaults (a host of one slot)."""
 
     TYPE: ClassVar[str] = "worker-state"
     worker: str
@@ -189,6 +194,10 @@ class WorkerStateMessage(Message):
     job: str | None = None
     island: int | None = None
     at: float = 0.0
+    host: str | None = Field(None, max_length=200)  # None: the worker is its own host
+    slot: int = Field(0, ge=0, le=4096)
+    slots: int = Field(1, ge=1, le=4096)
+    threads: int | None = Field(None, ge=1, le=4096)
 
 
 class HistoryMessage(Message):

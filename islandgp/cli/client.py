@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import time
 
 from islandgp.cli.connect import load_job_file
 from islandgp.cli.options import add, choice, count
@@ -68,6 +69,8 @@ def cmd_jobs(args: argparse.Namespace) -> int:
             f"{len(j['islands'])} islands  best {best.get('score', float('nan')):6.2f}  "
             f"{j['name'] or ''}"
         )
+        if j.get("placement"):
+            print(f"    waits: {j['placement']}")
     print(f"{doc['count']} jobs")
     return 0
 
@@ -90,12 +93,29 @@ def cmd_watch(args: argparse.Namespace) -> int:
     return watch_job(args.job, args.url, args.token)
 
 
+def wait_queued(client: Client, job: dict, poll: float = 0.5) -> dict:
+    """While the job is queued, say why it waits, and again whenever that changes;
+    returns the job once it is not queued."""
+    shown: str | None = None
+    while job["status"] == JobStatus.QUEUED:
+        why = job.get("placement")
+        if why and why != shown:
+            print(f"job {job['id']} queued: {why}", flush=True)
+            shown = why
+        time.sleep(poll)
+        job = client.job(job["id"])
+    return job
+
+
 def watch_job(job_id: str, url: str, token: str | None) -> int:
-    """Per-island progress bars from the job's event stream, then the best program."""
+    """While the job is queued, why it waits; then per-island progress bars from its
+    event stream, then the best program."""
     from rich.progress import BarColumn, Progress, TextColumn
 
     with Client(url, token) as client:
         job = client.job(job_id)
+        if job["status"] == JobStatus.QUEUED:
+            job = wait_queued(client, job)
         columns = [
             TextColumn("island {task.fields[island]}"),
             BarColumn(),

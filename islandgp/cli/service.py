@@ -9,6 +9,7 @@ from pathlib import Path
 from islandgp.cli.connect import add_zenoh_args, load_job_file, zenoh_settings
 from islandgp.cli.options import add, choice, count, number
 from islandgp.common.errors import SettingsError
+from islandgp.island.processes import cores
 from islandgp.wire.trust import CREDENTIALS_ENV, Credentials
 
 
@@ -28,9 +29,35 @@ def add_parsers(sub) -> None:
     add_zenoh_args(p)
     p.set_defaults(func=cmd_island)
 
-    p = sub.add_parser("worker", help="an idle worker that runs the islands it is assigned")
+    p = sub.add_parser(
+        "worker",
+        help="an idle worker that runs the islands it is assigned",
+        description="Run up to --slots islands at once, one process per slot (each a worker "
+        "of its own to the coordinator), each island with --threads evaluator threads, so "
+        "the worker never runs more threads than the machine has cores. A slot process "
+        "that dies is started again; SIGTERM or Ctrl-C stops every slot after the "
+        "generation in progress.",
+    )
     add(p, "--id", help="worker id (default: random)")
-    add(p, "--max-islands", type=count(1), help="exit after this many islands")
+    add(
+        p,
+        "--slots",
+        type=count(1, 4096),
+        default=cores(),
+        help=f"islands run at once (default: this machine's cores, {cores()})",
+    )
+    add(
+        p,
+        "--threads",
+        type=count(1, 4096),
+        help="evaluator threads per island (default: max(1, cores // slots))",
+    )
+    add(
+        p,
+        "--max-islands",
+        type=count(1),
+        help="each slot ends after this many islands; the worker exits when all have",
+    )
     add_zenoh_args(p)
     p.set_defaults(func=cmd_worker)
 
@@ -86,7 +113,13 @@ def add_parsers(sub) -> None:
     p.set_defaults(func=cmd_coordinator)
 
     p = sub.add_parser("run", help="coordinator + local workers + one job, with live progress")
-    add(p, "--workers", type=count(1, 64), default=5, help="local workers to start (default 5)")
+    add(
+        p,
+        "--workers",
+        type=count(1, 64),
+        default=5,
+        help="islands at once: one local worker of this many slots (default 5)",
+    )
     add(p, "--job-file", env=False, help="job spec (default: the built-in demo job)")
     add(p, "--out", default="runs/make-run", help="folder for the database, logs and results")
     p.set_defaults(func=cmd_run)
@@ -125,11 +158,21 @@ def cmd_island(args: argparse.Namespace) -> int:
 
 
 def cmd_worker(args: argparse.Namespace) -> int:
+    from islandgp.island.supervisor import default_threads, run_supervisor
     from islandgp.island.worker import run_worker
 
     z = zenoh_settings(args)
     z.check_exposure()
-    return run_worker(z, args.id, args.max_islands)
+    threads = args.threads or default_threads(args.slots)
+    fixed = [ep for ep in z.listen if not ep.endswith(":0")]
+    if args.slots > 1 and fixed:
+        raise SettingsError(
+            f"--listen {fixed[0]}: each of the {args.slots} slots is a session of its own and "
+            "cannot share a port; listen on port 0, connect to a router, or use --slots 1"
+        )
+    if args.slots == 1:  # the worker itself runs the island: no supervisor
+        return run_worker(z, args.id, args.max_islands, threads)
+    return run_supervisor(z, args.slots, threads, args.id, args.max_islands)
 
 
 def cmd_router(args: argparse.Namespace) -> int:

@@ -16,7 +16,7 @@ from islandgp.common.settings import JobSpec
 from islandgp.coordinator.api.deps import CoordinatorDep, require_reader, require_writer
 from islandgp.coordinator.export import export_zip
 from islandgp.coordinator.results import best_path, best_render, best_so_far, job_best
-from islandgp.coordinator.schemas import JobCreate, JobPublic, JobsPublic, Message
+from islandgp.coordinator.schemas import JobCreate, JobPublic, JobsPublic, Message, iso
 from islandgp.coordinator.service import new_job_id
 from islandgp.wire.status import JOB_TERMINAL, JobStatus
 from islandgp.wire.trust import new_secret
@@ -227,9 +227,12 @@ def get_migrations(
     limit: Annotated[int, Query(ge=1, le=100_000)] = 10_000,
     offset: Annotated[int, Query(ge=0, le=1_000_000_000)] = 0,
 ) -> list[dict]:
-    """The migration log: one row per batch applied."""
+    """The migration log: one row per batch applied (its times also as ISO 8601 UTC)."""
     _job_or_404(coordinator, job_id)
-    return coordinator.store.migrations(job_id, limit, offset)
+    rows = coordinator.store.migrations(job_id, limit, offset)
+    for m in rows:
+        m["sent_at_iso"], m["applied_at_iso"] = iso(m["sent_at"]), iso(m["applied_at"])
+    return rows
 
 
 def _best(coordinator, job_id: str) -> tuple[JobSpec, dict]:
@@ -325,8 +328,9 @@ async def job_events(
     cursor: Annotated[int, Depends(event_cursor)],
 ):
     """Server-Sent Events: every generation report (`generation`), migration
-    (`migration`), island change (`island`, `assignment`) and job status change
-    (`status`), as they arrive. Resumable: send `Last-Event-ID` (or `?after=`). The
+    (`migration`), island change (`island`, `assignment`), job status change
+    (`status`) and, while it is queued, each change of why it waits (`placement`), as
+    they arrive. Resumable: send `Last-Event-ID` (or `?after=`). The
     stream ends after the job ends."""
     store = coordinator.store
     idle_after_end = 0
