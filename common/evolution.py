@@ -30,11 +30,11 @@ from islandgp.common.codec import MessageError
 from islandgp.common.evaluator import Evaluator
 from islandgp.common.learning import LearningRooms
 from islandgp.common.migration import migration_rng, replacements, selections
-from islandgp.common.program import check_program, to_text
+from islandgp.common.program import check_program, terminals_for, to_text
 from islandgp.common.ranking import rank_order
 from islandgp.common.report import BestProgram, GenerationReport
 from islandgp.common.room import RoomGrid
-from islandgp.common.settings import RunSettings, evaluation_hash
+from islandgp.common.settings import RunSettings, evaluation_hash, settings_document
 
 
 def make_rng(seed: int, island: int = 0) -> np.random.Generator:
@@ -125,14 +125,23 @@ class Evolution:
         self._evaluators: dict[int, Evaluator] = {}
         self.evaluator = self.evaluator_at(0)
         valid = self.rooms.validation if self.rooms is not None else None
-        self.validator = Evaluator(valid, settings.behaviour, settings.world) if valid else None
+        self.validator = (
+            Evaluator(valid, settings.behaviour, settings.world, seed=settings.seed)
+            if valid
+            else None
+        )
+        # the robot's terminals (None: the spec's robot, the operators' default)
+        n = settings.world.sensor_count
+        self.sensors = n
+        self.terminals = None if n == 12 else terminals_for(n)
 
     def evaluator_at(self, generation: int) -> Evaluator:
         """The evaluator of generation `generation`'s learning rooms."""
         k = self.rooms.draw_index(generation) if self.rooms is not None else 0
         if k not in self._evaluators:
             grids = self.rooms.at(generation) if self.rooms is not None else self.grids
-            self._evaluators = {k: Evaluator(grids, self.settings.behaviour, self.settings.world)}
+            s = self.settings
+            self._evaluators = {k: Evaluator(grids, s.behaviour, s.world, seed=s.seed)}
         return self._evaluators[k]
 
     def rooms_hash(self, generation: int) -> str:
@@ -140,7 +149,9 @@ class Evolution:
         if self.rooms is not None:
             return self.rooms.hash_at(generation)
         s = self.settings
-        return evaluation_hash(s.behaviour, [g.room.digest for g in self.grids], s.world)
+        return evaluation_hash(
+            s.behaviour, [g.room.digest for g in self.grids], s.world, generation
+        )
 
     # --- the loop --------------------------------------------------------------------------
 
@@ -150,8 +161,10 @@ class Evolution:
         t0 = time.perf_counter()
         seed = self.settings.seed if seed is None else seed
         rng = make_rng(seed, island)
-        population = operators.init_ramped(rng, self.settings.gp, self.settings.population)
-        scores, steps, counts = self.evaluator_at(0).fitness(population)
+        population = operators.init_ramped(
+            rng, self.settings.gp, self.settings.population, self.terminals
+        )
+        scores, steps, counts = self.evaluator_at(0).fitness(population, generation=0)
         state = IslandState(0, population, scores, steps, rng, counts["evaluated"], seed, island)
         return self._finish(state, counts, t0)
 
@@ -164,19 +177,32 @@ class Evolution:
         rank = np.empty(n, dtype=np.int64)
         rank[selection_order(state, gp.parsimony)] = np.arange(n)
         pop = state.population
+        if gp.selection == "lexicase":
+            cases = self.evaluator_at(state.generation).cases(pop, generation=state.generation)
+
+            def select(count: int) -> np.ndarray:
+                return operators.sel_lexicase(rng, cases, count)
+
+        else:
+
+            def select(count: int) -> np.ndarray:
+                return operators.sel_tournament(rng, rank, gp.tournament, count)
+
         children = [pop[i].copy() for i in order[: gp.elitism]]
         while len(children) < n:
             u = rng.random()
             if u < gp.crossover_rate:
-                a, b = operators.sel_tournament(rng, rank, gp.tournament, 2)
+                a, b = select(2)
                 children.append(operators.cx_subtree(rng, pop[a], pop[b], gp))
             elif u < gp.crossover_rate + gp.mutation_rate:
-                (a,) = operators.sel_tournament(rng, rank, gp.tournament, 1)
-                children.append(operators.mut_subtree(rng, pop[a], gp))
+                (a,) = select(1)
+                children.append(operators.mut_subtree(rng, pop[a], gp, self.terminals))
             else:
-                (a,) = operators.sel_tournament(rng, rank, gp.tournament, 1)
+                (a,) = select(1)
                 children.append(pop[a].copy())
-        scores, steps, counts = self.evaluator_at(state.generation + 1).fitness(children)
+        scores, steps, counts = self.evaluator_at(state.generation + 1).fitness(
+            children, generation=state.generation + 1
+        )
         new = IslandState(
             state.generation + 1,
             children,
@@ -213,7 +239,9 @@ class Evolution:
                 chosen.append(int(i))
                 if len(chosen) == self.settings.learning.hall_of_fame:
                     break
-        vs, vsteps, _ = self.validator.fitness([state.population[i] for i in chosen])
+        vs, vsteps, _ = self.validator.fitness(
+            [state.population[i] for i in chosen], generation=state.generation
+        )
         j = int(rank_order(vs, vsteps)[0])
         i = chosen[j]
         return Champion(
@@ -284,7 +312,8 @@ class Evolution:
             return state
         gp = self.settings.gp
         programs = [
-            check_program(p, functions=gp.functions, max_depth=gp.max_depth) for p in programs
+            check_program(p, functions=gp.functions, max_depth=gp.max_depth, sensors=self.sensors)
+            for p in programs
         ]
         n = len(state.population)
         k = min(len(programs), n - gp.elitism)
@@ -292,7 +321,9 @@ class Evolution:
             return state
         evaluated = 0
         if scores is None or steps is None:
-            s_arr, st_arr, counts = self.evaluator_at(state.generation).fitness(programs[:k])
+            s_arr, st_arr, counts = self.evaluator_at(state.generation).fitness(
+                programs[:k], generation=state.generation
+            )
             scores_in, steps_in = s_arr.tolist(), st_arr.tolist()
             evaluated = counts["evaluated"]
         else:
@@ -338,7 +369,7 @@ class Evolution:
             steps=state.steps,
             rng_state=dict(state.rng.bit_generator.state),
             evaluations=state.evaluations,
-            settings=self.settings.model_dump(mode="json"),
+            settings=settings_document(self.settings),
             seed=state.seed,
             island=state.island,
             champion=_champion_record(state.champion),
@@ -346,11 +377,11 @@ class Evolution:
 
     def restore(self, blob: bytes) -> IslandState:
         data = decode_checkpoint(blob)
-        if data["settings"] != self.settings.model_dump(mode="json"):
+        if settings_document(data["settings"]) != settings_document(self.settings):
             raise MessageError("checkpoint was made with other settings")
         gp = self.settings.gp
         population = [
-            check_program(p, functions=gp.functions, max_depth=gp.max_depth)
+            check_program(p, functions=gp.functions, max_depth=gp.max_depth, sensors=self.sensors)
             for p in data["population"]
         ]
         rng = np.random.Generator(np.random.PCG64())
@@ -362,7 +393,7 @@ class Evolution:
         if data["champion"] is not None:
             c = data["champion"]
             champion = Champion(
-                program=check_program(c["program"], functions=gp.functions),
+                program=check_program(c["program"], functions=gp.functions, sensors=self.sensors),
                 score=c["score"],
                 steps=c["steps"],
                 learning_score=c["learning_score"],

@@ -33,3 +33,8 @@ def set_threads(count: int | None) -> int:
     limit = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
     numba.set_num_threads(limit if count is None else max(1, min(count, limit)))
     return numba.get_num_threads()
+
+
+def threads() -> int:
+    """The threads parallel kernels launched from this thread use now."""
+    return int(numba.get_num_threads())

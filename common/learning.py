@@ -166,7 +166,8 @@ class LearningRooms:
     def hash_at(self, generation: int) -> str:
         """What the scores of generation `generation` depend on (see evaluation_hash)."""
         s = self.settings
-        return evaluation_hash(s.behaviour, [g.room.digest for g in self.at(generation)], s.world)
+        digests = [g.room.digest for g in self.at(generation)]
+        return evaluation_hash(s.behaviour, digests, s.world, generation)
 
     def shown(self) -> list[RoomGrid]:
         """The rooms a run's result is shown on: its rooms when it learns on fixed rooms,

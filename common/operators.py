@@ -27,15 +27,23 @@ _MOTORS = np.array(MOTORS, dtype=np.int8)
 _TERMINALS = np.array(TERMINALS, dtype=np.int8)
 
 
+def _terminal_array(terminals: tuple[int, ...] | None) -> np.ndarray:
+    """The terminals to draw from: the spec's robot's by default, else a robot's
+    (`program.terminals_for`), in that order."""
+    return _TERMINALS if terminals is None else np.array(terminals, dtype=np.int8)
+
+
 def _gen_tree(
     rng: np.random.Generator,
     functions: tuple[int, ...],
     depth: int,
     full: bool,
     function_rate: float,
+    terminals: tuple[int, ...] | None = None,
 ) -> np.ndarray:
     """A random tree of depth at most `depth` (exactly `depth` for full trees)."""
     funcs = np.array(functions, dtype=np.int8)
+    _TERMINALS = _terminal_array(terminals)
     out: list[int] = []
     pending = [0]  # depths of the slots still to fill, last first
     while pending:
@@ -56,27 +64,42 @@ def _gen_tree(
     return np.array(out, dtype=np.int8)
 
 
-def init_full(rng: np.random.Generator, functions: str, depth: int) -> np.ndarray:
-    return _gen_tree(rng, FUNCTION_SETS[functions], depth, True, 1.0)
+def init_full(
+    rng: np.random.Generator,
+    functions: str,
+    depth: int,
+    terminals: tuple[int, ...] | None = None,
+) -> np.ndarray:
+    return _gen_tree(rng, FUNCTION_SETS[functions], depth, True, 1.0, terminals)
 
 
 def init_grow(
-    rng: np.random.Generator, functions: str, depth: int, function_rate: float = 0.5
+    rng: np.random.Generator,
+    functions: str,
+    depth: int,
+    function_rate: float = 0.5,
+    terminals: tuple[int, ...] | None = None,
 ) -> np.ndarray:
-    return _gen_tree(rng, FUNCTION_SETS[functions], depth, False, function_rate)
+    return _gen_tree(rng, FUNCTION_SETS[functions], depth, False, function_rate, terminals)
 
 
-def init_ramped(rng: np.random.Generator, gp: GPSettings, count: int) -> list[np.ndarray]:
-    """Ramped half-and-half: depths cycle over gp.init_depth, methods alternate full/grow."""
+def init_ramped(
+    rng: np.random.Generator,
+    gp: GPSettings,
+    count: int,
+    terminals: tuple[int, ...] | None = None,
+) -> list[np.ndarray]:
+    """Ramped half-and-half: depths cycle over gp.init_depth, methods alternate full/grow.
+    `terminals`: a robot's terminal set (default: the spec's robot's)."""
     low, high = gp.init_depth
     depths = list(range(low, high + 1))
     out = []
     for k in range(count):
         depth = depths[(k // 2) % len(depths)]
         if k % 2 == 0:
-            out.append(init_full(rng, gp.functions, depth))
+            out.append(init_full(rng, gp.functions, depth, terminals))
         else:
-            out.append(init_grow(rng, gp.functions, depth, gp.grow_function_rate))
+            out.append(init_grow(rng, gp.functions, depth, gp.grow_function_rate, terminals))
     return out
 
 
@@ -121,7 +144,12 @@ def cx_subtree(
     return _replace(parent1, p1, e1, donor)
 
 
-def mut_subtree(rng: np.random.Generator, parent: np.ndarray, gp: GPSettings) -> np.ndarray:
+def mut_subtree(
+    rng: np.random.Generator,
+    parent: np.ndarray,
+    gp: GPSettings,
+    terminals: tuple[int, ...] | None = None,
+) -> np.ndarray:
     """Subtree mutation: a random node's subtree is replaced by a new grow tree.
 
     The new subtree's depth is at most gp.mutation_depth and never takes the whole
@@ -132,7 +160,7 @@ def mut_subtree(rng: np.random.Generator, parent: np.ndarray, gp: GPSettings) ->
     end = int(subtree_ends(parent)[point])
     room = gp.max_depth - int(node_depths(parent)[point])
     depth = min(gp.mutation_depth, room)
-    donor = init_grow(rng, gp.functions, depth, gp.grow_function_rate)
+    donor = init_grow(rng, gp.functions, depth, gp.grow_function_rate, terminals)
     return _replace(parent, point, end, donor)
 
 
@@ -142,3 +170,29 @@ def sel_tournament(rng: np.random.Generator, rank: np.ndarray, size: int, count:
     entrants = rng.integers(rank.shape[0], size=(count, size))
     best = np.argmin(rank[entrants], axis=1)
     return entrants[np.arange(count), best]
+
+
+def lexicase_epsilons(cases: np.ndarray) -> np.ndarray:
+    """Each case's epsilon: the median absolute deviation of the population's values."""
+    median = np.median(cases, axis=0)
+    return np.median(np.abs(cases - median), axis=0)
+
+
+def sel_lexicase(rng: np.random.Generator, cases: np.ndarray, count: int) -> np.ndarray:
+    """`count` epsilon-lexicase winners over `cases` (P programs x C cases, higher is
+    better): for each winner the cases are taken in a fresh random order, and each keeps
+    the candidates within that case's epsilon (`lexicase_epsilons`) of the best among
+    them; the winner is drawn uniformly from those left."""
+    n, c = cases.shape
+    eps = lexicase_epsilons(cases)
+    winners = np.empty(count, dtype=np.int64)
+    everyone = np.arange(n)
+    for w in range(count):
+        pool = everyone
+        for case in rng.permutation(c):
+            values = cases[pool, case]
+            pool = pool[values >= values.max() - eps[case]]
+            if pool.shape[0] == 1:
+                break
+        winners[w] = pool[rng.integers(pool.shape[0])]
+    return winners

@@ -13,16 +13,55 @@ from islandgp.common.errors import ProgramError
 from islandgp.common.jit import jit
 
 # --- the primitive set ---------------------------------------------------------------------
+# The spec's robot has S00..S11. A robot of more sensors (docs/robot-world.md, robot
+# settings) reads S12..S31, whose opcodes follow IMEM2 so that every program of the
+# spec's robot keeps its encoding (checkpoints, the wire).
+MAX_SENSORS = 32
 SENSORS = tuple(f"S{k:02d}" for k in range(12))
-NAMES = (*SENSORS, "SS", "MF", "MB", "TL", "TR", "PROGN2", "IFLTE", "IMEM1", "IMEM2")
+MORE_SENSORS = tuple(f"S{k:02d}" for k in range(12, MAX_SENSORS))
+NAMES = (
+    *SENSORS,
+    "SS",
+    "MF",
+    "MB",
+    "TL",
+    "TR",
+    "PROGN2",
+    "IFLTE",
+    "IMEM1",
+    "IMEM2",
+    *MORE_SENSORS,
+)
 OPCODE = {name: code for code, name in enumerate(NAMES)}
 SS = OPCODE["SS"]
 MF, MB, TL, TR = OPCODE["MF"], OPCODE["MB"], OPCODE["TL"], OPCODE["TR"]
 PROGN2, IFLTE, IMEM1, IMEM2 = OPCODE["PROGN2"], OPCODE["IFLTE"], OPCODE["IMEM1"], OPCODE["IMEM2"]
+S12 = OPCODE["S12"]
 MOTORS = (MF, MB, TL, TR)
-TERMINALS = tuple(range(IMEM2 - 3))  # S00..S11, SS, MF, MB, TL, TR (17)
-ARITY = np.array([0] * len(TERMINALS) + [2, 4, 2, 3], dtype=np.int64)
+TERMINALS = tuple(range(IMEM2 - 3))  # the spec's robot: S00..S11, SS, MF, MB, TL, TR (17)
+ARITY = np.array([0] * len(TERMINALS) + [2, 4, 2, 3] + [0] * len(MORE_SENSORS), dtype=np.int64)
 N_OPCODES = len(NAMES)
+
+
+def sensor_opcode(k: int) -> int:
+    """The opcode of terminal Sk (k = 0..31)."""
+    return k if k < 12 else S12 + k - 12
+
+
+def sensor_of(op: int) -> int:
+    """The sensor index k of a sensor opcode, or -1 for any other opcode."""
+    if op < SS:
+        return op
+    if op >= S12:
+        return op - S12 + 12
+    return -1
+
+
+def terminals_for(sensors: int = 12) -> tuple[int, ...]:
+    """The terminals of a robot with `sensors` sensors: S00.., then SS and the motors
+    (for 12, exactly `TERMINALS`, so the spec's runs draw the same programs)."""
+    return (*(sensor_opcode(k) for k in range(sensors)), SS, *MOTORS)
+
 
 FUNCTION_SETS = {
     "MEM0": (PROGN2, IFLTE),
@@ -122,9 +161,11 @@ def check_program(
     functions: str | None = None,
     max_depth: int | None = None,
     max_nodes: int | None = None,
+    sensors: int | None = None,
 ) -> np.ndarray:
     """Validate an opcode array (from the wire, a checkpoint or an operator).
 
+    `sensors`: the robot's sensor count; a sensor terminal it lacks is an error.
     Raises ProgramError whose offset is the index of the first offending node.
     Returns the array as contiguous int8.
     """
@@ -139,7 +180,20 @@ def check_program(
             raise ProgramError(bad, f"unknown opcode {int(code[bad])}")
         raise ProgramError(bad, "extra nodes after a complete tree")
     _check_typing(code, functions, max_depth)
+    if sensors is not None:
+        check_sensors(code, sensors)
     return code
+
+
+def check_sensors(code: np.ndarray, sensors: int) -> None:
+    """ProgramError at the first sensor terminal that a robot of `sensors` sensors lacks."""
+    k = np.where(code < SS, code, np.where(code >= S12, code.astype(np.int64) - S12 + 12, -1))
+    bad = np.flatnonzero(k >= sensors)
+    if bad.size:
+        i = int(bad[0])
+        raise ProgramError(
+            i, f"{NAMES[code[i]]}: the robot has {sensors} sensors (S00..S{sensors - 1:02d})"
+        )
 
 
 def _as_opcodes(code: np.ndarray) -> np.ndarray:
@@ -163,7 +217,7 @@ def _check_typing(code: np.ndarray, functions: str | None, max_depth: int | None
             raise ProgramError(int(i) + 1, "the first argument of IMEM2 must be MF, MB, TL or TR")
     if functions is not None:
         allowed = set(FUNCTION_SETS[functions])
-        for i in np.flatnonzero(code >= PROGN2):
+        for i in np.flatnonzero((code >= PROGN2) & (code <= IMEM2)):
             if int(code[i]) not in allowed:
                 raise ProgramError(int(i), f"{NAMES[code[i]]} is not in function set {functions}")
     if max_depth is not None:

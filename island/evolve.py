@@ -138,7 +138,7 @@ def _continue(
         folder.write_convergence(history, _title(engine))
         best = parse(result.best.program)
         result.pictures = folder.write_best(
-            Evaluator(shown_grids(engine), settings.behaviour, settings.world),
+            Evaluator(shown_grids(engine), settings.behaviour, settings.world, seed=settings.seed),
             best,
             settings,
             {
@@ -166,7 +166,9 @@ def held_out_scores(
         out["validation_score"] = best.score
     test = (rooms or LearningRooms(settings)).test
     if test:
-        (res,) = Evaluator(test, settings.behaviour, settings.world).results([program])
+        (res,) = Evaluator(test, settings.behaviour, settings.world, seed=settings.seed).results(
+            [program]
+        )
         out["test_score"] = res.score
         out["test_rooms"] = len(test)
     return out

@@ -13,12 +13,21 @@ Deliberately naive choices, so that the oracle is easy to trust:
 
 Readings of the spec that needed a choice are marked "READING:" below.
 
+The robot as settings and its noise (docs/robot-world.md, "The robot as settings" and
+"Noise") are read here from that text, again naively: every heading is an angle in
+degrees, every direction comes from `direction_of` (the table on multiples of 30
+degrees, the written-out polynomials elsewhere), every ray is cast against every wall,
+and each noisy number is drawn from scratch from its (seed, generation, room, trial,
+step, channel) counter with Python integers.
+
 Public API
 ----------
 parse_program(text) -> tree            (tree: nested tuples, see parse_program)
 format_program(tree) -> str
 OracleWorld(radius=0.2, step_length=0.3, cell_size=0.5, budget=600,
-            no_hit_reading=100.0, memory_offset=1e-6)
+            no_hit_reading=100.0, memory_offset=1e-6, sensors=None, sensor_range=None,
+            turn=30.0, sensor_relative=0, sensor_absolute=0, turn_noise=0,
+            step_noise=0, slip=0, trials=1, seed=0, generation=0)
 room_targets(room, behaviour, **world) -> dict
 run_room(program_text, room, behaviour, **world) -> dict
 run_rooms(program_text, rooms, behaviour, **world) -> dict
@@ -53,7 +62,7 @@ DIRECTIONS = (
     (C, -0.5),
 )
 
-SENSORS = tuple(f"S{k:02d}" for k in range(12))  # S00 .. S11
+SENSORS = tuple(f"S{k:02d}" for k in range(32))  # S00 .. S31 (a robot has the first n)
 MOTORS = ("MF", "MB", "TL", "TR")
 TERMINALS = SENSORS + ("SS",) + MOTORS
 FUNCTIONS = {"PROGN2": 2, "IFLTE": 4, "IMEM1": 2, "IMEM2": 3}
@@ -80,7 +89,30 @@ class OracleWorld:
         budget=600,
         no_hit_reading=100.0,
         memory_offset=1e-6,
+        sensors=None,
+        sensor_range=None,
+        turn=30.0,
+        sensor_relative=0.0,
+        sensor_absolute=0.0,
+        turn_noise=0.0,
+        step_noise=0.0,
+        slip=0.0,
+        trials=1,
+        seed=0,
+        generation=0,
     ):
+        # the robot (defaults: the spec's 12 sensors 30 degrees apart, 30-degree turns)
+        self.sensors = [30.0 * k for k in range(12)] if sensors is None else list(sensors)
+        self.sensor_range = None if sensor_range is None else float(sensor_range)
+        self.turn = float(turn)
+        self.sensor_relative = float(sensor_relative)
+        self.sensor_absolute = float(sensor_absolute)
+        self.turn_noise = float(turn_noise)
+        self.step_noise = float(step_noise)
+        self.slip = float(slip)
+        self.trials = int(trials)
+        self.seed = int(seed)
+        self.generation = int(generation)
         self.radius = float(radius)
         self.step_length = float(step_length)
         self.cell_size = float(cell_size)
@@ -93,12 +125,14 @@ class OracleWorld:
         """r + g: the range of wall-memory marks and of wall-following targets."""
         return self.radius + self.cell_size
 
+    @property
+    def largest_reading(self):
+        """M: the range when the robot has one, else the no-hit reading."""
+        return self.no_hit_reading if self.sensor_range is None else self.sensor_range
+
     def __repr__(self):
-        return (
-            f"OracleWorld(radius={self.radius!r}, step_length={self.step_length!r}, "
-            f"cell_size={self.cell_size!r}, budget={self.budget!r}, "
-            f"no_hit_reading={self.no_hit_reading!r}, memory_offset={self.memory_offset!r})"
-        )
+        fields = ", ".join(f"{k}={v!r}" for k, v in sorted(vars(self).items()))
+        return f"OracleWorld({fields})"
 
 
 # --------------------------------------------------------------------------------------
@@ -315,6 +349,106 @@ def segment_wall_distance(p1x, p1y, p2x, p2y, wall):
 
 
 # --------------------------------------------------------------------------------------
+# The robot as settings: angles, directions, and the noise's random numbers
+# --------------------------------------------------------------------------------------
+
+
+def normalised_angle(a):
+    """a degrees in [0, 360): fmod, +360 below 0, 0 at 360 or more, and -0.0 -> 0.0."""
+    a = math.fmod(a, 360.0)
+    if a < 0.0:
+        a = a + 360.0
+    if a >= 360.0:
+        a = 0.0
+    return a + 0.0
+
+
+def _inverse_factorial(n):
+    return 1.0 / float(math.factorial(n))
+
+
+def _poly_sin(x):
+    """x + x*(x2*P): Horner over (-1)^k / (2k+1)! for k = 8 down to 1."""
+    x2 = x * x
+    p = _inverse_factorial(17)
+    for k in range(7, 0, -1):
+        p = p * x2 + (-1.0) ** k * _inverse_factorial(2 * k + 1)
+    return x + x * (x2 * p)
+
+
+def _poly_cos(x):
+    """1 + x2*Q: Horner over (-1)^k / (2k)! for k = 8 down to 1."""
+    x2 = x * x
+    p = _inverse_factorial(16)
+    for k in range(7, 0, -1):
+        p = p * x2 + (-1.0) ** k * _inverse_factorial(2 * k)
+    return 1.0 + x2 * p
+
+
+def direction_of(angle):
+    """The unit vector of an absolute angle in [0, 360) degrees: the spec's table on a
+    multiple of 30, else the written-out polynomials of the quadrant's remainder."""
+    if math.fmod(angle, 30.0) == 0.0:
+        return DIRECTIONS[int(angle / 30.0)]
+    rest = math.fmod(angle, 90.0)
+    quadrant = int((angle - rest) / 90.0)
+    if rest <= 45.0:
+        x = rest * 0.017453292519943295
+        c, s = _poly_cos(x), _poly_sin(x)
+    else:
+        x = (90.0 - rest) * 0.017453292519943295
+        c, s = _poly_sin(x), _poly_cos(x)
+    return [(c, s), (-s, c), (-c, -s), (s, -c)][quadrant]
+
+
+def written_log(u):
+    """ln u for 0 < u < 1: frexp, a mantissa in [sqrt(1/2), sqrt(2)), the atanh series."""
+    m, e = math.frexp(u)
+    if m < 0.7071067811865476:
+        m = m * 2.0
+        e = e - 1
+    s = (m - 1.0) / (m + 1.0)
+    s2 = s * s
+    p = 1.0 / 23.0
+    for k in range(10, 0, -1):
+        p = p * s2 + 1.0 / (2 * k + 1)
+    p = p * s2 + 1.0
+    return float(e) * 0.6931471805599453 + (2.0 * s) * p
+
+
+_M64 = (1 << 64) - 1
+
+
+def _absorb(z, v):
+    """SplitMix64's finaliser of z + (v + 1) * golden gamma, modulo 2**64."""
+    z = (z + (v + 1) * 0x9E3779B97F4A7C15) & _M64
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _M64
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _M64
+    return z ^ (z >> 31)
+
+
+def run_key(seed, generation, room, trial):
+    z = 0
+    for v in (seed, generation, room, trial):
+        z = _absorb(z, v)
+    return z
+
+
+def uniform_at(key, step, channel):
+    """The odd 53-bit integer of the mixed counter, times 2**-53: in (0, 1)."""
+    w = _absorb(_absorb(key, step), channel)
+    return float((w >> 11) | 1) * 2.0**-53
+
+
+def normal_at(key, step, channel):
+    """Box-Muller's cosine branch over channels `channel` and `channel + 1`."""
+    u1 = uniform_at(key, step, channel)
+    u2 = uniform_at(key, step, channel + 1)
+    cosine = direction_of(normalised_angle(360.0 * u2))[0]
+    return math.sqrt(-2.0 * written_log(u1)) * cosine
+
+
+# --------------------------------------------------------------------------------------
 # Rooms: grid, free cells, links, reachability, targets
 # --------------------------------------------------------------------------------------
 
@@ -465,23 +599,33 @@ def room_targets(room, behaviour, **world):
 
 
 class RoomRun:
-    """One program in one room: the robot's state, both memories, and the evaluator."""
+    """One program in one room: the robot's state, both memories, and the evaluator.
 
-    def __init__(self, tree, room, behaviour, world=None):
+    `room_index` and `trial` pick the run's noise (with the world's seed and generation)."""
+
+    def __init__(self, tree, room, behaviour, world=None, room_index=0, trial=0):
         if isinstance(tree, str):
             tree = parse_program(tree)
         self.tree = tree
         self.world = world or OracleWorld()
         self.room = Room(room)
         self.grid = Grid(self.room, behaviour, self.world)
+        self.key = run_key(self.world.seed, self.world.generation, room_index, trial)
+        n = len(self.world.sensors)
+        for name in _names(tree):
+            if name in SENSORS and int(name[1:]) >= n:
+                raise ValueError(f"{name}: the robot has only {n} sensors")
         self.x = self.room.start_x
         self.y = self.room.start_y
-        self.h = self.room.start_h
+        self.angle = 30.0 * self.room.start_h  # the heading in degrees
         self.steps = 0
         self.nodes = 0
         self.wall_memory = set()  # known-wall cells (i, j), only cells inside the grid
         self.action_memory = {}  # cell (i, j) -> set of motor names performed from it
-        self.trajectory = [(self.x, self.y, self.h)]
+        self.trajectory = [self._pose_h()]
+        self.poses = [(self.x, self.y, self.angle)]
+        self.seen_readings = []  # before each action: the readings the program saw
+        self.actions = []
         self.read_sensors()  # time 0: read the sensors, but do not mark the wall memory
         # The start cell is visited at time 0.
         self.visited = set()
@@ -489,23 +633,56 @@ class RoomRun:
         self.ended = False
         self.check_end()
 
+    @property
+    def h(self):
+        """The heading as the spec's index 0..11 (for the spec's robot)."""
+        return int(self.angle / 30.0) % 12
+
+    def _pose_h(self):
+        """(x, y, heading): the spec's index when the angle is a multiple of 30 degrees,
+        else the angle in units of 30 degrees."""
+        h = self.angle / 30.0
+        return (self.x, self.y, int(h) if h == int(h) else h)
+
     # -- state ----------------------------------------------------------------------
 
+    def sensor_direction(self, k):
+        return direction_of(normalised_angle(self.angle + self.world.sensors[k]))
+
     def read_sensors(self):
-        """Recompute all 12 readings and whether each ray met a wall."""
+        """Recompute every reading as the program sees it (noise of this step included)
+        and whether each sensor sees a wall."""
+        w = self.world
         self.readings = []
         self.hits = []
-        for k in range(12):
-            dx, dy = DIRECTIONS[(self.h + k) % 12]
+        largest = w.largest_reading
+        noisy = w.sensor_relative > 0 or w.sensor_absolute > 0
+        for k in range(len(w.sensors)):
+            dx, dy = self.sensor_direction(k)
             hit, t = ray_reading(self.room.walls, self.x, self.y, dx, dy)
-            self.hits.append(hit)
-            self.readings.append(t if hit else self.world.no_hit_reading)
+            if not hit:
+                self.hits.append(False)
+                self.readings.append(largest)
+                continue
+            if noisy:
+                sd = math.sqrt(
+                    (w.sensor_relative * t) * (w.sensor_relative * t)
+                    + w.sensor_absolute * w.sensor_absolute
+                )
+                t = t + sd * normal_at(self.key, self.steps, 2 * k)
+                t = max(t, 0.0)
+            if (w.sensor_range is not None or noisy) and t >= largest:
+                self.hits.append(False)  # saturated: no wall seen
+                self.readings.append(largest)
+                continue
+            self.hits.append(True)
+            self.readings.append(t)
 
     def memory_point_cell(self, k):
-        """The cell of p + (t - offset) * d for sensor k, or None if its ray met no wall."""
+        """The cell of p + (t - offset) * d for sensor k, or None if it sees no wall."""
         if not self.hits[k]:
             return None  # a ray that met no wall is unknown (whatever its reading)
-        dx, dy = DIRECTIONS[(self.h + k) % 12]
+        dx, dy = self.sensor_direction(k)
         s = self.readings[k] - self.world.memory_offset
         px = self.x + s * dx
         py = self.y + s * dy
@@ -513,7 +690,7 @@ class RoomRun:
 
     def mark_wall_memory(self):
         """Each reading t <= r + g of a ray that hit marks its short-of-hit point's cell."""
-        for k in range(12):
+        for k in range(len(self.world.sensors)):
             if self.hits[k] and self.readings[k] <= self.world.near_wall:
                 cell = self.memory_point_cell(k)
                 # READING: a point whose cell falls outside the grid is never marked.
@@ -534,27 +711,40 @@ class RoomRun:
             self.ended = True
 
     def front_value(self):
-        """What a motor terminal returns: the smallest of S11, S00, S01."""
-        return min(self.readings[11], self.readings[0], self.readings[1])
+        """What a motor terminal returns: the smallest of the last, first and second
+        readings (S11, S00, S01 for the spec's robot; S00 alone for one sensor)."""
+        r = self.readings
+        return min(r[-1], r[0], r[1] if len(r) > 1 else r[0])
 
     # -- actions --------------------------------------------------------------------
 
     def act(self, motor):
-        """Perform one action (if the room has not ended) and return min(S11, S00, S01)."""
+        """Perform one action (if the room has not ended) and return the front value."""
         if self.ended:
             return self.front_value()
+        w = self.world
+        self.seen_readings.append(list(self.readings))
+        self.actions.append(motor)
         start_cell = self.current_cell()
         # READING: like the wall memory, the action memory holds only cells inside the
         # grid (the robot's centre is always inside the grid of a valid, closed room).
         if self.grid.in_grid(start_cell):
             self.action_memory.setdefault(start_cell, set()).add(motor)
-        if motor == "TL":
-            self.h = (self.h + 1) % 12
-        elif motor == "TR":
-            self.h = (self.h - 1) % 12
-        else:
-            dx, dy = DIRECTIONS[self.h]
-            step = self.world.step_length
+        number = self.steps + 1  # this action's step, which keys its noise
+        if motor in ("TL", "TR"):
+            turn = w.turn
+            if w.turn_noise > 0:
+                turn = turn * (1.0 + w.turn_noise * normal_at(self.key, number, 64))
+            if motor == "TL":
+                self.angle = normalised_angle(self.angle + turn)
+            else:
+                self.angle = normalised_angle(self.angle - turn)
+        elif not (w.slip > 0 and uniform_at(self.key, number, 68) < w.slip):
+            step = w.step_length
+            if w.step_noise > 0:
+                step = step * (1.0 + w.step_noise * normal_at(self.key, number, 66))
+                step = min(max(step, 0.0), max(w.step_length, 0.9999 * (2.0 * w.radius)))
+            dx, dy = direction_of(self.angle)
             if motor == "MF":
                 nx = self.x + step * dx
                 ny = self.y + step * dy
@@ -568,7 +758,8 @@ class RoomRun:
                 self.x = nx
                 self.y = ny
         self.steps += 1
-        self.trajectory.append((self.x, self.y, self.h))
+        self.trajectory.append(self._pose_h())
+        self.poses.append((self.x, self.y, self.angle))
         # After every action, in this order: sensors, wall memory, visit, end check.
         self.read_sensors()
         self.mark_wall_memory()
@@ -627,25 +818,48 @@ class RoomRun:
             "visited_cells": sorted([i, j] for i, j in self.visited),
             "nodes": self.nodes,
             "trajectory": list(self.trajectory),
+            "poses": list(self.poses),
+            "readings": list(self.seen_readings),
+            "actions": list(self.actions),
         }
 
 
-def run_room(program_text, room, behaviour, **world):
+def _names(tree):
+    yield tree[0]
+    for child in tree[1:]:
+        yield from _names(child)
+
+
+def run_room(program_text, room, behaviour, room_index=0, trial=0, **world):
     """Run one program in one room; see the module docstring for the result's keys."""
     w = _world(dict(world))
     tree = parse_program(program_text) if isinstance(program_text, str) else program_text
-    return RoomRun(tree, room, behaviour, w).run()
+    return RoomRun(tree, room, behaviour, w, room_index, trial).run()
 
 
 def run_rooms(program_text, rooms, behaviour, **world):
-    """Run one program in each room (memories start empty in each) and score it."""
+    """Run one program in each room (memories start empty in each) and score it: with
+    trials K, each room K times, each with its own noise; the score is then the mean
+    trial score, and visited, targets, steps and nodes add up every trial."""
     w = _world(dict(world))
     tree = parse_program(program_text) if isinstance(program_text, str) else program_text
-    results = [RoomRun(tree, room, behaviour, w).run() for room in rooms]
+    results = [
+        RoomRun(tree, room, behaviour, w, q, j).run()
+        for j in range(w.trials)
+        for q, room in enumerate(rooms)
+    ]
     visited = sum(r["visited"] for r in results)
     targets = sum(r["targets"] for r in results)
+    per_trial = [
+        100
+        * sum(r["visited"] for r in results[j * len(rooms) : (j + 1) * len(rooms)])
+        / sum(r["targets"] for r in results[j * len(rooms) : (j + 1) * len(rooms)])
+        for j in range(w.trials)
+    ]
     return {
         "score": 100 * visited / targets,
+        "score_min": min(per_trial),
+        "trial_scores": per_trial,
         "steps": sum(r["steps"] for r in results),
         "visited": visited,
         "targets": targets,

@@ -182,3 +182,43 @@ def test_holm_and_a12_against_known_values():
     assert a12([1, 2], [1, 2]) == 0.5  # ties count half
     assert a12([3, 1], [2, 2]) == 0.5
     assert magnitude(0.5) == "none" and magnitude(0.8) == "large" and magnitude(0.36) == "medium"
+
+
+def test_noise_experiment_scores_both_controllers_at_every_level(tmp_path):
+    """`islandgp experiment noise` at smoke scale, end to end: controllers evolved without
+    and with noise (same seeds), each scored at every noise level over several trials;
+    the report has the robustness table, the tests per level and the figure."""
+    from islandgp.experiments.plan import EVOLVED_NOISE, NOISE_FREE, NOISE_LEVELS, NOISY
+
+    out = tmp_path / "noise"
+    proc = subprocess.run(
+        [ISLANDGP, "experiment", "noise", "--scale", "smoke", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    report = (out / "report.md").read_text()
+    for config in (NOISE_FREE, NOISY):
+        assert f"| {config} | mean trial score |" in report
+        assert f"| {config} | worst trial |" in report
+    assert "| 0% | 5% | 10% | 15% | 20% |" in report and "p (Holm)" in report
+    assert (out / "robustness.png").read_bytes()[:4] == b"\x89PNG"
+    runs = {p.stem: json.loads(p.read_text()) for p in (out / "runs").glob("*.json")}
+    assert len(runs) == 4
+    for doc in runs.values():
+        points = doc["robustness"]
+        assert [p["level"] for p in points] == list(NOISE_LEVELS)
+        assert points[0]["trials"] == 1 and points[0]["score_spread"] == 0.0
+        assert all(p["trials"] == 3 for p in points[1:])
+        assert all(p["score_min"] <= p["score"] <= 100 for p in points)
+        if doc["config"] == NOISE_FREE:
+            # noise-free and on its learning rooms: the evolved score, exactly
+            assert points[0]["score"] == doc["best_score"]
+            assert "robot" not in doc["spec"]["world"]
+        else:
+            noise = doc["spec"]["world"]["robot"]["noise"]
+            assert noise["sensor_relative"] == EVOLVED_NOISE and doc["spec"]["world"]["trials"] == 2
+    # the two configurations of a repetition share its seed
+    seeds = {(d["repetition"], d["config"]): d["spec"]["seed"] for d in runs.values()}
+    assert seeds[(0, NOISE_FREE)] == seeds[(0, NOISY)] != seeds[(1, NOISY)]

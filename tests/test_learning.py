@@ -184,6 +184,11 @@ def test_islands_can_learn_on_other_room_families(tmp_path):
     }
     assert sum(h["migrants_in"] for h in islands[0][-1:]) > 0
     assert all(not h["rejected"] for i in (0, 1) for h in islands[i])
+    # the islands' result says where its champion was found and what it scored there
+    best = json.loads((tmp_path / "run" / "best.json").read_text())
+    found = islands[best["island"]][-1]
+    assert best["learning_score"] == found["champion_learning_score"] is not None
+    assert best["generation"] == found["champion_generation"]
 
 
 def test_overrides_name_islands_of_the_job():
@@ -222,3 +227,45 @@ def test_rooms_import_writes_a_room_file(tmp_path):
         [ISLANDGP, "rooms", "import", str(tmp_path / "nope.yaml")], capture_output=True, text=True
     )
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_lexicase_picks_specialists_and_never_a_generalist_beaten_on_every_case():
+    from islandgp.common.operators import lexicase_epsilons, sel_lexicase
+
+    # a is best in room 0, b in room 1; c is second in both (the best mean of the three),
+    # d is worst everywhere; the rest of the population ties low so that epsilon is 0
+    cases = np.array([[1.0, 0.0], [0.0, 1.0], [0.6, 0.6], [0.0, 0.0]] + [[0.0, 0.0]] * 6)
+    assert lexicase_epsilons(cases).tolist() == [0.0, 0.0]
+    picked = sel_lexicase(np.random.default_rng(1), cases, 400)
+    counts = np.bincount(picked, minlength=len(cases))
+    assert counts[2] == 0 and counts[3:].sum() == 0
+    assert 150 < counts[0] < 250 and counts[0] + counts[1] == 400
+    # within epsilon of the best, candidates survive: with a wide spread c is kept too
+    wide = np.array([[1.0, 0.9], [0.95, 1.0], [0.97, 0.97], [0.0, 0.0], [0.1, 0.1]])
+    eps = lexicase_epsilons(wide)
+    assert (eps > 0.03).all()
+    assert 2 in set(sel_lexicase(np.random.default_rng(2), wide, 200).tolist())
+
+
+def test_lexicase_runs_are_seeded_and_resume_bit_identically(tmp_path):
+    import threading
+
+    from islandgp.island.evolve import evolve, resume
+
+    lex = small(gp={"selection": "lexicase"})
+    whole = evolve(lex, out=tmp_path / "a", pictures=False)
+    twice = evolve(lex, out=tmp_path / "c", pictures=False)
+    assert twice.best == whole.best
+    # lexicase is a different search from the tournament on the same seed
+    tour = evolve(small(), out=tmp_path / "t", pictures=False)
+    assert [r.best_score for r in tour.history] != [r.best_score for r in whole.history]
+    stop = threading.Event()
+
+    def stop_at_3(report):
+        if report.generation == 3:
+            stop.set()
+
+    evolve(lex, out=tmp_path / "b", stop=stop, on_generation=stop_at_3, pictures=False)
+    again = resume(tmp_path / "b", pictures=False)
+    assert [r.best_score for r in again.history] == [r.best_score for r in whole.history]
+    assert again.best == whole.best

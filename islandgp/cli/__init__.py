@@ -1,9 +1,9 @@
 """The `islandgp` command. It parses arguments and prints; the work is in the library.
 
 Commands by group: `evolve` (islandgp.cli.evolve); `eval`, `render`, `rooms`
-(islandgp.cli.engine); `island`, `worker`, `router`, `coordinator`, `run`
-(islandgp.cli.service); `submit`, `jobs`, `watch`, `fetch`, `cancel` (islandgp.cli.client);
-`experiment` (islandgp.cli.experiment).
+(islandgp.cli.engine); `trace`, `export` (islandgp.cli.robot); `island`, `worker`, `router`,
+`coordinator`, `run` (islandgp.cli.service); `submit`, `jobs`, `watch`, `fetch`, `cancel`
+(islandgp.cli.client); `experiment` (islandgp.cli.experiment).
 
 User mistakes (unknown room, bad program text, a bad setting or ISLANDGP_* variable, an
 unreachable coordinator or Zenoh endpoint) print one line starting with
@@ -19,8 +19,8 @@ import os
 import sys
 
 from islandgp.common.errors import IslandGPError
-
-LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
+from islandgp.common.logs import LOG_FORMAT as LOG_FORMAT  # kept here for importers
+from islandgp.common.logs import configure_logging as _configure
 
 
 class UsageError(IslandGPError):
@@ -36,7 +36,7 @@ class Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from islandgp.cli import client, engine, evolve, experiment, service
+    from islandgp.cli import client, engine, evolve, experiment, robot, service
     from islandgp.common.version import __version__
 
     parser = Parser(
@@ -46,6 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     evolve.add_parser(sub)
     engine.add_parsers(sub)
+    robot.add_parsers(sub)
     service.add_parsers(sub)
     client.add_parsers(sub)
     experiment.add_parser(sub)
@@ -55,9 +56,7 @@ def build_parser() -> argparse.ArgumentParser:
 def configure_logging() -> None:
     """Timestamped, levelled log lines on stderr (ISLANDGP_LOG_LEVEL, default info)."""
     level = os.environ.get("ISLANDGP_LOG_LEVEL", "info").upper()
-    logging.basicConfig(
-        level=getattr(logging, level, logging.INFO), format=LOG_FORMAT, stream=sys.stderr
-    )
+    _configure(level)  # lines of island-running code name their job and island
     if level != "DEBUG":  # one line per HTTP request of the client is debugging detail
         logging.getLogger("httpx").setLevel(logging.WARNING)
 

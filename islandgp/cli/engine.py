@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from islandgp.cli.evolve import add_rooms_args, add_world_args, world_fields
-from islandgp.cli.options import add, number
+from islandgp.cli.options import add, count, number
 from islandgp.common.errors import IslandGPError, ProgramError, SettingsError
 
 
@@ -21,6 +21,8 @@ def add_parsers(sub) -> None:
     g.add_argument("--programs", help="file with one program per line ('-' for stdin)")
     add_rooms_args(p)
     add(p, "--json", action="store_true", help="one JSON line per program")
+    add(p, "--seed", type=count(0), default=0, help="the noise seed (a run's seed; default 0)")
+    add(p, "--generation", type=count(0), default=0, help="the generation whose noise (0)")
     add_world_args(p)
     p.set_defaults(func=cmd_eval)
 
@@ -29,6 +31,7 @@ def add_parsers(sub) -> None:
     add(p, "--room", required=True, env=False, help="room name or room file path")
     add(p, "--behaviour", "--behavior", dest="behaviour", default="wall", help="wall or coverage")
     add(p, "--out", required=True, env=False, help="FILE.png or FILE.svg")
+    add(p, "--seed", type=count(0), default=0, help="the noise seed (default 0)")
     add_world_args(p)
     p.set_defaults(func=cmd_render)
 
@@ -102,7 +105,11 @@ def cmd_eval(args: argparse.Namespace) -> int:
     settings = _settings(args, args.rooms)
     grids = grids_for(settings)
     programs = _read_programs(args)
-    results = Evaluator(grids, settings.behaviour, settings.world).results([p for _, p in programs])
+    ev = Evaluator(grids, settings.behaviour, settings.world, seed=args.seed)
+    try:
+        results = ev.results([p for _, p in programs], generation=args.generation)
+    except ProgramError as exc:
+        raise SettingsError(f"bad program for this robot: {exc}") from None
     for r in results:
         if args.json:
             print(json.dumps(r.to_json()))
@@ -127,7 +134,11 @@ def cmd_render(args: argparse.Namespace) -> int:
         raise SettingsError(f"--program: bad program {exc}") from None
     if Path(args.out).suffix.lower() not in (".png", ".svg"):
         raise SettingsError(f"--out {args.out}: must end in .png or .svg")
-    trace = Evaluator(grids, settings.behaviour, settings.world).trace(program, 0)
+    seed = getattr(args, "seed", 0)
+    try:
+        trace = Evaluator(grids, settings.behaviour, settings.world, seed=seed).trace(program, 0)
+    except ProgramError as exc:
+        raise SettingsError(f"--program: {exc}") from None
     out = render_trace(trace, grids[0], args.out)
     print(f"{out}: {trace.visited}/{trace.targets} targets visited in {trace.steps} steps")
     return 0

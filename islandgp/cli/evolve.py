@@ -17,6 +17,7 @@ GP_FLAGS = {
     "init_depth": "init_depth",
     "max_depth": "max_depth",
     "tournament": "tournament",
+    "parent_selection": "selection",
     "crossover_rate": "crossover_rate",
     "internal_node_rate": "internal_node_rate",
     "mutation_rate": "mutation_rate",
@@ -33,7 +34,7 @@ LEARNING_FLAGS = {
     "hall_of_fame": "hall_of_fame",
     "test": "test",
 }
-WORLD_FLAGS = {"budget": "budget"}
+WORLD_FLAGS = {"budget": "budget", "trials": "trials"}
 MIGRATION_FLAGS = {
     "interval": "interval",
     "fraction": "fraction",
@@ -69,15 +70,39 @@ def add_rooms_args(
 
 
 def add_world_args(p: argparse.ArgumentParser) -> None:
+    add(
+        p,
+        "--world",
+        metavar="FILE",
+        help="world settings as JSON (the robot, its noise, trials...; a job spec's "
+        '"world" is read too); the flags below win',
+    )
     add(p, "--budget", type=count(1), help="step budget per room (default 600)")
+    add(
+        p,
+        "--trials",
+        type=count(1, 1000),
+        help="runs of each program in each room, each with its own noise (default 1)",
+    )
+
+
+def read_world_file(path: str) -> dict:
+    """The world settings of a --world file: a world object, or a job spec's "world"."""
+    data = read_json_file(path, "world settings")
+    inner = data.get("world")
+    return dict(inner) if isinstance(inner, dict) else data
 
 
 def world_fields(args: argparse.Namespace) -> dict:
-    return {
-        field: getattr(args, flag)
-        for flag, field in WORLD_FLAGS.items()
-        if getattr(args, flag) is not None
-    }
+    data = read_world_file(args.world) if getattr(args, "world", None) else {}
+    data.update(
+        {
+            field: getattr(args, flag)
+            for flag, field in WORLD_FLAGS.items()
+            if getattr(args, flag) is not None
+        }
+    )
+    return data
 
 
 def add_parser(sub) -> None:
@@ -132,6 +157,12 @@ def add_parser(sub) -> None:
     )
     add(g, "--max-depth", type=count(0, 64), help="maximum tree depth in edges (default 17)")
     add(g, "--tournament", type=count(1), help="tournament size (default 7)")
+    add(
+        g,
+        "--parent-selection",
+        choices=("tournament", "lexicase"),
+        help="parents by tournament or by epsilon-lexicase over the learning rooms",
+    )
     add(
         g, "--crossover-rate", type=number(0, 1), help="subtree crossover probability (default 0.9)"
     )
@@ -210,6 +241,12 @@ def job_from_args(args: argparse.Namespace) -> JobSpec:
         data["islands"] = 1
     if data["islands"] == 1 and "population" not in data:
         data["population"] = RunSettings.model_fields["population"].default
+    if args.world:
+        world = data.get("world")
+        data["world"] = {
+            **(world if isinstance(world, dict) else {}),
+            **read_world_file(args.world),
+        }
     for section, fields in (
         ("gp", GP_FLAGS),
         ("world", WORLD_FLAGS),

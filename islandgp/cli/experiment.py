@@ -1,4 +1,5 @@
-"""`islandgp experiment`: reproduce one of the source study's experiments."""
+"""`islandgp experiment`: reproduce one of the source study's experiments, or run the
+noise study its further work names."""
 
 from __future__ import annotations
 
@@ -10,7 +11,9 @@ from islandgp.experiments import SCALES, STUDIES
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("experiment", help="reproduce one of the source study's experiments")
+    p = sub.add_parser(
+        "experiment", help="reproduce one of the source study's experiments (or the noise study)"
+    )
     p.add_argument("study", type=choice(*STUDIES), help=", ".join(STUDIES))
     add(p, "--scale", type=choice(*SCALES), default="smoke", help=", ".join(SCALES))
     add(p, "--repetitions", type=count(2), help="runs per configuration (default: the scale's)")

@@ -1,6 +1,8 @@
-"""`islandgp experiment`: the source study's four experiments, with reports and figures.
+"""`islandgp experiment`: the source study's four experiments, and the noise study its
+further work names (docs/results.md, Noise), with reports and figures.
 
-    islandgp experiment depth|memory|islands|generalisation --scale smoke|standard|paper \\
+    islandgp experiment depth|memory|islands|generalisation|noise \\
+        --scale smoke|small|standard|paper \\
         [--repetitions N] [--coordinator URL --token T] --out DIR
 
 Each run is a JobSpec (the same JSON as `POST /api/v1/jobs`). Without `--coordinator`

@@ -1,4 +1,5 @@
-"""Figures of an experiment: convergence of the average best score and steps, with bands."""
+"""Figures of an experiment: convergence of the average best score and steps, with bands;
+the noise study's robustness."""
 
 from __future__ import annotations
 
@@ -116,6 +117,28 @@ def render_held_out(by_config: dict[str, list[dict]], out: Path) -> Path:
         loc="upper left",
     )
     path = out / "held-out.png"
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def render_robustness(by_config: dict[str, list[dict]], path: Path) -> Path:
+    """The noise study: score against noise level per configuration, the mean trial score
+    averaged over the runs (band: min to max over the runs), and the worst trial's score
+    averaged over the runs (dashed)."""
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    for config, runs in by_config.items():
+        levels = 100 * np.array([p["level"] for p in runs[0]["robustness"]])
+        scores = np.array([[p["score"] for p in r["robustness"]] for r in runs], float)
+        worst = np.array([[p["score_min"] for p in r["robustness"]] for r in runs], float)
+        line = ax.plot(levels, scores.mean(axis=0), marker="o", label=f"{config}: mean trial")[0]
+        colour = line.get_color()
+        ax.fill_between(levels, scores.min(axis=0), scores.max(axis=0), color=colour, alpha=0.15)
+        ax.plot(levels, worst.mean(axis=0), ls="--", color=colour, label=f"{config}: worst trial")
+    ax.set_xlabel("noise level (% relative sd of sensors, turns and steps; slips half that)")
+    ax.set_ylabel("score on the learning rooms (average over runs)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path

@@ -1,4 +1,5 @@
-"""The study's four experiments as runs: every run a job spec, seeded by its repetition."""
+"""The study's four experiments, and the noise study its further work names, as runs:
+every run a job spec, seeded by its repetition."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import numpy as np
 
 from islandgp.common.settings import DEFAULT_LEARNING, DEFAULT_POOL
 
-STUDIES = ("depth", "memory", "islands", "generalisation")
+STUDIES = ("depth", "memory", "islands", "generalisation", "noise")
 POOL_DRAWN = "pool, drawn"  # generalisation: 8 pool rooms drawn every generation
 INDOOR_DRAWN = "indoor, drawn"  # generalisation: the default protocol
 
@@ -22,9 +23,24 @@ SCALES: dict[str, dict[str, Any]] = {
         "repetitions": 2,
         "rooms": ["rect-01", "doors-04"],
     },
+    # a first look in minutes on a laptop (docs/results.md's noise study ran at it)
+    "small": {"population": 100, "generations": 25, "repetitions": 6, "rooms": "learning"},
     "standard": {"population": 300, "generations": 100, "repetitions": 10, "rooms": "learning"},
     "paper": {"population": 1000, "generations": 500, "repetitions": 10, "rooms": "learning"},
 }
+
+# The noise study (docs/results.md, Noise): controllers evolved without noise and with
+# noise of level EVOLVED_NOISE, each scored at every level of NOISE_LEVELS over
+# NOISE_TRIALS[scale] trials per learning room. A level l is sensor noise of relative
+# standard deviation l, turn and step noise of relative standard deviation l, and slips
+# of probability l / 2 (`noise_world`).
+NOISE_LEVELS = (0.0, 0.05, 0.1, 0.15, 0.2)
+EVOLVED_NOISE = 0.1
+EVOLVED_TRIALS = 2  # trials per room while evolving with noise
+NOISE_TRIALS = {"smoke": 3, "small": 40, "standard": 40, "paper": 100}
+NOISE_SEED = 4242  # the scoring noise: the same for every controller (a fair comparison)
+NOISE_FREE = "evolved noise-free"
+NOISY = f"evolved with {round(100 * EVOLVED_NOISE)}% noise"
 
 # the study's averages of the best score (or steps), for the report
 REFERENCE = {
@@ -32,6 +48,7 @@ REFERENCE = {
     "memory": {"MEM0": 95.8, "MEM1": 93.6, "MEM2": 98.7, "MEM3": 98.6},
     "islands": {"1 x 2000": 536.95, "5 x 400": 359.55},
     "generalisation": {"1 room": 68.2, "2 rooms": 83.9, "5 rooms": 85.7, "10 rooms": 86.4},
+    "noise": {},  # the study names noise as further work only
 }
 
 # what the study's figure in REFERENCE measures
@@ -40,6 +57,7 @@ REFERENCE_OF = {
     "memory": "best score",
     "islands": "steps of the best",
     "generalisation": "unseen-room score",
+    "noise": "none: further work",
 }
 
 
@@ -49,6 +67,7 @@ class Run:
     repetition: int
     spec: dict  # a JobSpec as JSON
     test_room: str | None = None  # generalisation: the unseen room
+    noise_trials: int | None = None  # noise: trials per room at each level of NOISE_LEVELS
 
     @property
     def key(self) -> str:
@@ -155,6 +174,25 @@ def plan(study: str, scale: str, repetitions: int | None, behaviour: str = "wall
                     test_room=test,
                 )
             )
+        elif study == "noise":
+            for label, world in (
+                (NOISE_FREE, {}),
+                (NOISY, {**noise_world(EVOLVED_NOISE), "trials": EVOLVED_TRIALS}),
+            ):
+                spec = {**base, "seed": seed, "name": label, "world": world}
+                runs.append(Run(label, k, spec, noise_trials=NOISE_TRIALS[scale]))
         else:
             raise ValueError(f"unknown study {study!r}; known: {', '.join(STUDIES)}")
     return runs
+
+
+def noise_world(level: float) -> dict:
+    """The world settings of a noise level: sensor, turn and step noise of relative
+    standard deviation `level`, slips of probability `level / 2` (no noise at 0)."""
+    if level == 0:
+        return {}
+    return {
+        "robot": {
+            "noise": {"sensor_relative": level, "turn": level, "step": level, "slip": level / 2}
+        }
+    }

@@ -111,6 +111,71 @@ def _tests(lay: Layout) -> list[str]:
     return lines
 
 
+ROBUSTNESS_FIGURE = "robustness.png"
+
+
+def _noise(lay: Layout, out: Path) -> list[str]:
+    """The noise study: each configuration's best programs scored at every noise level
+    (the mean trial score and the worst trial's, averaged over the runs), a two-sided
+    Mann-Whitney U test per level between the configurations (Holm-adjusted), and the
+    robustness figure."""
+    from islandgp.experiments.figures import render_robustness
+
+    levels = [p["level"] for p in lay.by[lay.configs[0]][0]["robustness"]]
+    trials = max(p["trials"] for p in lay.by[lay.configs[0]][0]["robustness"])
+
+    def at(runs: list[dict], k: int, key: str) -> list[float]:
+        return [r["robustness"][k][key] for r in runs]
+
+    pct = " | ".join(f"{round(100 * v)}%" for v in levels)
+    lines = [
+        "",
+        f"Robustness: each run's best program scored on its learning rooms at every noise "
+        f"level (level l: sensor, turn and step noise of relative standard deviation l, "
+        f"slips of probability l/2), {trials} trials per room with noisy levels, the same "
+        "noise for every program. Cells: the mean trial score, averaged over the runs "
+        "(min..max over the runs); then the worst trial's score, averaged over the runs.",
+        "",
+        f"| configuration | measure | {pct} |",
+        "| --- " * (2 + len(levels)) + "|",
+    ]
+    for c in lay.configs:
+        runs = lay.by[c]
+        cells = []
+        for k in range(len(levels)):
+            s = summary(at(runs, k, "score"))
+            cells.append(f"{s['mean']:.2f} ({s['min']:.1f}..{s['max']:.1f})")
+        lines.append(f"| {c} | mean trial score | {' | '.join(cells)} |")
+        worst = [f"{summary(at(runs, k, 'score_min'))['mean']:.2f}" for k in range(len(levels))]
+        lines.append(f"| {c} | worst trial | {' | '.join(worst)} |")
+        spread = [f"{summary(at(runs, k, 'score_spread'))['mean']:.2f}" for k in range(len(levels))]
+        lines.append(f"| {c} | spread (sd of trials) | {' | '.join(spread)} |")
+    if len(lay.configs) == 2:
+        a, b = lay.configs
+        tests = [
+            (level, mann_whitney(at(lay.by[a], k, "score"), at(lay.by[b], k, "score")), k)
+            for k, level in enumerate(levels)
+        ]
+        adjusted = holm([t["p"] for _, t, _ in tests])
+        lines += [
+            "",
+            f"Mann-Whitney U (two-sided) per level between {a} (A) and {b} (B) on the mean "
+            f"trial score; p Holm-adjusted over the {len(tests)} levels; A12 is the chance "
+            "that a run of B scores above a run of A:",
+            "",
+            "| level | U | p | p (Holm) | A12 (B over A) |",
+            "| --- | --- | --- | --- | --- |",
+        ]
+        for (level, t, k), p_holm in zip(tests, adjusted, strict=True):
+            effect = a12(at(lay.by[b], k, "score"), at(lay.by[a], k, "score"))
+            lines.append(
+                f"| {round(100 * level)}% | {t['u']:.1f} | {t['p']:.4f} | {p_holm:.4f} | "
+                f"{effect:.2f} ({magnitude(effect)}) |"
+            )
+    render_robustness(lay.by, out / ROBUSTNESS_FIGURE)
+    return lines
+
+
 def _figures(lay: Layout, out: Path) -> list[Path]:
     from islandgp.experiments.figures import render_curves, render_held_out, render_unseen
 
@@ -154,12 +219,14 @@ def write_report(
         f"{platform.machine()}, {os.cpu_count()} cores.",
         "",
         *_table(lay),
-        *_tests(lay),
+        *(_noise(lay, out) if study == "noise" else _tests(lay)),
         "",
         "Figures (average over repetitions, band from min to max):",
         "",
     ]
     lines += [f"![{f.stem}]({f.name})" for f in _figures(lay, out)]
+    if study == "noise":
+        lines.append(f"![robustness]({ROBUSTNESS_FIGURE})")
     (out / "report.md").write_text("\n".join(lines) + "\n")
     (out / "settings.json").write_text(
         json.dumps(

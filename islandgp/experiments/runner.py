@@ -115,7 +115,45 @@ def _result(
     if run.test_room:
         doc["test_room"] = run.test_room
         doc.update(_unseen(run, program))
+    if run.noise_trials:
+        doc["robustness"] = robustness(run.spec, program, run.noise_trials)
     return doc
+
+
+def robustness(spec_doc: dict, program: str, trials: int) -> list[dict]:
+    """The noise study's measure: the program scored on its learning rooms at every
+    level of NOISE_LEVELS, over `trials` trials per room, all with the noise of
+    NOISE_SEED (every controller meets the same noise). Per level: the mean trial score,
+    the worst trial's, the spread (standard deviation) of the trial scores, the steps."""
+    from islandgp.common.evaluator import Evaluator
+    from islandgp.common.learning import grids_for
+    from islandgp.common.program import parse
+    from islandgp.common.settings import JobSpec, WorldSettings
+    from islandgp.experiments.plan import NOISE_LEVELS, NOISE_SEED, noise_world
+
+    spec = JobSpec.model_validate(spec_doc)
+    base = spec.world.model_dump(exclude={"robot", "trials", "sensor_count"})
+    tree = parse(program)
+    out = []
+    for level in NOISE_LEVELS:
+        world = WorldSettings.model_validate(
+            {**base, **noise_world(level), "trials": trials if level > 0 else 1}
+        )
+        settings = spec.run_settings().model_copy(update={"world": world})
+        (r,) = Evaluator(grids_for(settings), spec.behaviour, world, seed=NOISE_SEED).results(
+            [tree]
+        )
+        out.append(
+            {
+                "level": level,
+                "trials": r.trials,
+                "score": r.score,
+                "score_min": r.score if r.score_min is None else r.score_min,
+                "score_spread": 0.0 if r.score_spread is None else r.score_spread,
+                "steps": r.steps / r.trials,
+            }
+        )
+    return out
 
 
 def _unseen(run: Run, program: str) -> dict:
