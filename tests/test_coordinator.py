@@ -96,6 +96,11 @@ def test_reads_are_served_from_the_cache_but_never_stale(api):
         return float(line[0].split()[-1])
 
     job = api.submit(small_job(name="cached"))
+    # the scheduler stores why the job waits (a write) soon after the submit: read after it
+    deadline = time.monotonic() + 20
+    while api.get(f"/api/v1/jobs/{job}").json().get("placement") is None:
+        assert time.monotonic() < deadline, "the queued job never got its placement"
+        time.sleep(0.1)
     hits = cache("hit")
     for _ in range(5):
         assert api.get(f"/api/v1/jobs/{job}").json()["status"] == "queued"
