@@ -41,7 +41,9 @@ test: $(STAMP) browser
 	$(BIN)/pytest -q -m "not slow and not docker"
 	NUMBA_DISABLE_JIT=1 $(BIN)/pytest -q -m "nojit" -p no:cacheprovider
 
-## verify: the longer checks (2,000 programs against the oracle over all bundled rooms)
+## verify: the longer checks (CI runs them too): 2,000 programs against the oracle over all
+## bundled rooms, real-process faults and reassignments, three network-namespace hosts
+## behind a slow lossy link, 50 islands on this machine
 verify: $(STAMP)
 	$(BIN)/pytest -q -m slow
 

@@ -350,6 +350,8 @@ def test_jobs_queue_until_workers_are_free(tmp_path):
         c.close()
 
 
+# slow: a reassignment from a checkpoint after SIGKILL (about 40 s)
+@pytest.mark.slow
 def test_killed_worker_island_is_reassigned_with_no_gaps(tmp_path):
     """SIGKILL of a busy worker: its island resumes on a spare worker from its last
     checkpoint, and the job ends with every generation of every island, once."""

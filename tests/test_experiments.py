@@ -17,7 +17,11 @@ from islandgp.experiments.stats import mann_whitney, summary
 ISLANDGP = shutil.which("islandgp", path=str(Path(sys.executable).parent))
 
 
-@pytest.mark.parametrize("study", ["depth", "memory", "islands", "generalisation"])
+@pytest.mark.parametrize(
+    "study",
+    # islands: local archipelagos over Zenoh, about 20 s, with the longer checks
+    ["depth", "memory", pytest.param("islands", marks=pytest.mark.slow), "generalisation"],
+)
 def test_smoke_experiment_report_has_every_row_and_figure(study, tmp_path):
     """Each study runs end to end at smoke scale: raw results, a report with one row per
     configuration and the p-value table, the figures, and the settings used."""

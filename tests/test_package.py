@@ -58,6 +58,8 @@ def test_the_wheel_holds_one_top_level_package_with_its_data(wheel):
             assert f"islandgp/{part}/{rel}" in names, rel
 
 
+# slow: a fresh virtual environment and the README's whole Python API block (about 35 s)
+@pytest.mark.slow
 def test_the_python_api_block_runs_from_a_fresh_venv_outside_the_checkout(wheel, tmp_path):
     """pip installs the wheel into a new venv (its dependencies come from the test venv's
     site-packages, added by a .pth file: this machine has no index to fetch them from);

@@ -281,6 +281,8 @@ def test_a_job_too_big_waits_with_its_reason_until_a_worker_comes(tmp_path):
         c.close()
 
 
+# slow: a slot restart and a reassignment (about 40 s)
+@pytest.mark.slow
 def test_a_killed_slot_comes_back_and_its_island_moves(tmp_path):
     """SIGKILL of a busy slot process: the supervisor starts the slot again (a new
     worker id, same host and slot), its island resumes elsewhere, the job ends with every

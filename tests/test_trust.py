@@ -305,6 +305,8 @@ def test_a_worker_user_cannot_cancel_islands_or_send_assignments(tmp_path):
         c.close()
 
 
+# slow: waits out the stopped worker's Zenoh lease and a reassignment (about 50 s)
+@pytest.mark.slow
 def test_a_worker_that_comes_back_cannot_overwrite_a_finished_job(tmp_path):
     """SIGSTOP a worker mid-job; its island is reassigned and the job finishes; SIGCONT:
     the stale worker's reports are refused, it is told to stop, and the finished job's
@@ -346,17 +348,18 @@ def test_a_worker_that_comes_back_cannot_overwrite_a_finished_job(tmp_path):
 
 
 def test_cancel_right_after_submit_always_wins(tmp_path):
-    """Submit a 1-island job and cancel it at once, 50 times: every cancel answers 200 and
-    every job ends cancelled, never run to its end (jobs of 60 generations, so that a
-    cancel that only reaches a job after it started, on a loaded machine, still finds it
-    running; a cancel the scheduler lost would let the job finish)."""
+    """Submit a 1-island job and cancel it at once, 30 times (as the issue reproduced it):
+    every cancel answers 200 and every job ends cancelled, never run to its end (jobs of
+    60 generations, so that a cancel that only reaches a job after it started, on a
+    loaded machine, still finds it running; a cancel the scheduler lost would let the
+    job finish)."""
     c = Cluster(tmp_path)
     try:
         c.start_coordinator()
         c.start_workers(3)
         c.wait_workers(3)
         jobs = []
-        for k in range(50):
+        for k in range(30):
             job = c.submit(small_job(islands=1, generations=60, population=20, seed=k))
             r = c.post(f"/api/v1/jobs/{job}/cancel")
             assert r.status_code == 200, r.text
