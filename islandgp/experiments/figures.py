@@ -4,6 +4,7 @@ the noise study's robustness."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -41,58 +42,27 @@ def render_curves(
     return paths
 
 
-def render_unseen(by_config: dict[str, list[dict]], out: Path) -> Path:
-    """Generalisation: per configuration, box plots over the runs of the score on the one
-    drawn unseen room and of the average over every unseen pool room."""
-    fig, ax = plt.subplots(figsize=(7, 4.2))
-    names = list(by_config)
-    one = [[r["test_score"] for r in by_config[c]] for c in names]
-    every = [[r["unseen_mean_score"] for r in by_config[c]] for c in names]
-    pos = np.arange(len(names))
-    ax.boxplot(
-        one,
-        positions=pos - 0.18,
-        widths=0.3,
-        patch_artist=True,
-        boxprops={"facecolor": "#9ecae1"},
-        medianprops={"color": "black"},
-    )
-    ax.boxplot(
-        every,
-        positions=pos + 0.18,
-        widths=0.3,
-        patch_artist=True,
-        boxprops={"facecolor": "#fdae6b"},
-        medianprops={"color": "black"},
-    )
-    ax.set_xticks(pos, names)
-    ax.set_xlabel("learning rooms")
-    ax.set_ylabel("score on unseen rooms")
-    ax.set_ylim(0, 101)
-    ax.grid(alpha=0.3, axis="y")
+def _paired_boxes(
+    by_config: dict[str, list[dict]],
+    pairs: tuple[tuple[str, str, str], tuple[str, str, str]],
+    path: Path,
+    *,
+    size: tuple[float, float],
+    xlabel: str,
+    ylabel: str,
+    ylim: float,
+    legend: Literal["lower right", "upper left"],
+    rotation: float = 0,
+) -> Path:
+    """Two box plots per configuration, side by side, over the runs: one per (run field,
+    colour, legend label) of `pairs`."""
+    from matplotlib.artist import Artist
     from matplotlib.patches import Patch
 
-    ax.legend(
-        handles=[
-            Patch(facecolor="#9ecae1", label="the one drawn unseen room (the study's measure)"),
-            Patch(facecolor="#fdae6b", label="average over every unseen pool room"),
-        ],
-        fontsize=8,
-        loc="lower right",
-    )
-    path = out / "unseen-rooms.png"
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    return path
-
-
-def render_held_out(by_config: dict[str, list[dict]], out: Path) -> Path:
-    """Generalisation: per configuration, box plots over the runs of the score on the
-    held-out indoor layouts and on the held-out occupancy maps."""
-    fig, ax = plt.subplots(figsize=(8, 4.2))
+    fig, ax = plt.subplots(figsize=size)
     names = list(by_config)
     pos = np.arange(len(names))
-    for key, shift, colour in (("indoor_score", -0.18, "#a1d99b"), ("maps_score", 0.18, "#bcbddc")):
+    for (key, colour, _), shift in zip(pairs, (-0.18, 0.18), strict=True):
         ax.boxplot(
             [[r[key] for r in by_config[c]] for c in names],
             positions=pos + shift,
@@ -101,25 +71,53 @@ def render_held_out(by_config: dict[str, list[dict]], out: Path) -> Path:
             boxprops={"facecolor": colour},
             medianprops={"color": "black"},
         )
-    ax.set_xticks(pos, names, rotation=15)
-    ax.set_xlabel("learning protocol")
-    ax.set_ylabel("share of wall targets visited (%)")
-    ax.set_ylim(0, 80)
+    ax.set_xticks(pos, names, rotation=rotation)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_ylim(0, ylim)
     ax.grid(alpha=0.3, axis="y")
-    from matplotlib.patches import Patch
-
-    ax.legend(
-        handles=[
-            Patch(facecolor="#a1d99b", label="held-out generated indoor layouts"),
-            Patch(facecolor="#bcbddc", label="held-out occupancy maps (imported)"),
-        ],
-        fontsize=8,
-        loc="upper left",
-    )
-    path = out / "held-out.png"
+    handles: list[Artist] = [Patch(facecolor=colour, label=label) for _, colour, label in pairs]
+    ax.legend(handles=handles, fontsize=8, loc=legend)
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path
+
+
+def render_unseen(by_config: dict[str, list[dict]], out: Path) -> Path:
+    """Generalisation: per configuration, box plots over the runs of the score on the one
+    drawn unseen room and of the average over every unseen pool room."""
+    return _paired_boxes(
+        by_config,
+        (
+            ("test_score", "#9ecae1", "the one drawn unseen room (the study's measure)"),
+            ("unseen_mean_score", "#fdae6b", "average over every unseen pool room"),
+        ),
+        out / "unseen-rooms.png",
+        size=(7, 4.2),
+        xlabel="learning rooms",
+        ylabel="score on unseen rooms",
+        ylim=101,
+        legend="lower right",
+    )
+
+
+def render_held_out(by_config: dict[str, list[dict]], out: Path) -> Path:
+    """Generalisation: per configuration, box plots over the runs of the score on the
+    held-out indoor layouts and on the held-out occupancy maps."""
+    return _paired_boxes(
+        by_config,
+        (
+            ("indoor_score", "#a1d99b", "held-out generated indoor layouts"),
+            ("maps_score", "#bcbddc", "held-out occupancy maps (imported)"),
+        ),
+        out / "held-out.png",
+        size=(8, 4.2),
+        xlabel="learning protocol",
+        ylabel="share of wall targets visited (%)",
+        ylim=80,
+        legend="upper left",
+        rotation=15,
+    )
 
 
 def render_robustness(by_config: dict[str, list[dict]], path: Path) -> Path:
