@@ -132,17 +132,23 @@ def parse_room(data: object, source: str = "<memory>") -> Room:
     return Room(name=name, walls=walls, start_x=x, start_y=y, start_heading=heading, source=source)
 
 
+def read_text(path: Path | Traversable, kind: str) -> str:
+    """A user's file as UTF-8 text; a missing or unreadable one is a RoomError naming it
+    ("no such {kind} file", "cannot read: ...")."""
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise RoomError(str(path), f"no such {kind} file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RoomError(str(path), f"cannot read: {exc}") from None
+
+
 def load_room(path: str | Path | Traversable) -> Room:
     """Read and parse a room file (a path, or package data); errors name the file."""
     if isinstance(path, str):
         path = Path(path)
     source = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise RoomError(source, "no such room file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise RoomError(source, f"cannot read: {exc}") from None
+    text = read_text(path, "room")
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:

@@ -39,7 +39,7 @@ import numpy as np
 
 from islandgp.common.errors import RoomError
 from islandgp.common.geometry import DIRECTIONS, HEADINGS, min_wall_distance
-from islandgp.common.room import Room, build_grid
+from islandgp.common.room import Room, build_grid, read_text
 from islandgp.common.settings import WorldSettings
 
 YAML_KEYS = ("image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh")
@@ -133,12 +133,7 @@ def _read_yaml(path: Path) -> dict:
     import yaml
 
     source = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise RoomError(source, "no such map file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise RoomError(source, f"cannot read: {exc}") from None
+    text = read_text(path, "map")
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
