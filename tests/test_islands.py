@@ -125,10 +125,16 @@ def test_sync_mode_is_bit_identical(tmp_path):
     """Synchronous mode: a seeded 3-island run gives identical results twice."""
     s = spec(islands=3, generations=8, migration={"mode": "sync"})
 
+    # Clock readings differ between runs, and so does `batches_in`: it counts the batches
+    # received by the time of a report, and a neighbour that is ahead may already have
+    # sent the next migration point's batch. What was applied (`applied`, `migrants_in`)
+    # and everything evolved must be identical.
+    transport = ("seconds", "sent_at", "migration_seconds", "batches_in")
+
     def result(arch):
         hist = {
             i: [
-                {k: v for k, v in h.items() if k not in ("seconds", "sent_at", "migration_seconds")}
+                {k: v for k, v in h.items() if k not in transport}
                 for h in arch.island_history(i)
             ]
             for i in range(3)
