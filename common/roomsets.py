@@ -24,7 +24,10 @@ list, a comma-separated string, or a line of a set file)::
   rooms with other than default parameters get a tag: ``indoor-s7-<tag>-003``).
 - ``indoor`` parameters: ``size=<lo>-<hi>`` or ``size=<m>`` (metres, each side of the
   bounding box, 3..60), ``doors=<lo>-<hi>`` (door widths, 0.6..3.0), ``clutter=<x>``
-  (0..3) and ``diagonals=<p>`` (0..1). Numbers are plain decimals (``7``, ``0.75``).
+  (0..3) and ``diagonals=<p>`` (0..1); and two filters that keep drawing until a floor
+  holds ``walls=<lo>-<hi>`` walls and ``targets=<lo>-<hi>`` wall-following targets
+  (``gen:indoor?count=24&seed=5&size=7-15&walls=18-84&targets=118-156``: floors like
+  real ones of 7-15 m). Numbers are plain decimals (``7``, ``0.75``).
 - Keys and values are case-sensitive and written without spaces; no key twice. An
   unknown kind or parameter, a missing count or seed, a bad value or a count over 1000
   is a one-line `RoomSetError`. `expand` writes each item in one canonical form
@@ -87,8 +90,8 @@ GEN_PREFIX = "gen:"
 MAX_GENERATED = 1000
 BUNDLED_KINDS = ("rect", "l-shape", "u-shape", "doors", "pillars", "free-walls")
 GEN_KINDS = ("indoor", *BUNDLED_KINDS)
-INDOOR_PARAMS = ("size", "doors", "clutter", "diagonals")
-RANGE_PARAMS = ("size", "doors")
+INDOOR_PARAMS = ("size", "doors", "clutter", "diagonals", "walls", "targets")
+RANGE_PARAMS = ("size", "doors", "walls", "targets")
 _INT = re.compile(r"^[0-9]{1,30}$")
 _NUMBER = r"[0-9]{1,6}(?:\.[0-9]{1,6})?"
 _FLOAT = re.compile(rf"^{_NUMBER}$")
@@ -154,7 +157,8 @@ def _param(key: str, value: str, fault) -> object:
     if key in RANGE_PARAMS:
         m = _RANGE.match(value)
         if not m:
-            raise fault(f"{key} must be <lo>-<hi> or one number in metres, got {value!r}")
+            unit = "" if key in ("walls", "targets") else " in metres"
+            raise fault(f"{key} must be <lo>-<hi> or one number{unit}, got {value!r}")
         lo = float(m.group(1))
         return lo, float(m.group(2)) if m.group(2) else lo
     if not _FLOAT.match(value):

@@ -41,7 +41,12 @@ component (the accepted one holds most free cells), with a random heading 0..11.
 Parameters (all optional): `size` (lo, hi) metres for each side of the bounding box
 (default 5-20; 3..60 allowed), `doors` (lo, hi) door widths in metres (default 0.7-2.0;
 0.6..3.0), `clutter` (0..3, default 1: scales furniture, pillars and free walls),
-`diagonals` (0..1, default 0.3: the chance of each of up to 3 diagonal corners).
+`diagonals` (0..1, default 0.3: the chance of each of up to 3 diagonal corners); and two
+filters on what a floor holds, `walls` (lo, hi) and `targets` (lo, hi: wall-following
+targets under the room's world), which draw again from the same stream until a floor
+falls inside them (up to `MAX_FILTERED_ATTEMPTS` draws), so that a set can match the
+statistics of a user's buildings: `size=(7, 15), walls=(18, 84), targets=(118, 156)` are
+floors like the 12 real layouts of 7-15 m that the project's generalisation goal names.
 """
 
 from __future__ import annotations
@@ -91,10 +96,16 @@ class IndoorParams:
     doors: tuple[float, float] = (0.7, 2.0)
     clutter: float = 1.0
     diagonals: float = 0.3
+    walls: tuple[float, float] | None = None  # keep only floors of lo..hi walls
+    targets: tuple[float, float] | None = None  # ... of lo..hi wall-following targets
 
 
 PARAM_LIMITS = {"size": (3.0, 60.0), "doors": (0.6, 3.0), "clutter": (0.0, 3.0)}
 PARAM_LIMITS["diagonals"] = (0.0, 1.0)
+PARAM_LIMITS["walls"] = (1.0, 100_000.0)
+PARAM_LIMITS["targets"] = (1.0, 100_000.0)
+COUNTED = ("walls", "targets")  # filters on what a drawn floor holds, not on how it is drawn
+MAX_FILTERED_ATTEMPTS = 300  # a draw that fails a filter is drawn again, this many times
 
 
 def _finite(value: object) -> bool:
@@ -113,14 +124,17 @@ def indoor_params(**params) -> IndoorParams:
         if key not in known:
             raise RoomError(SOURCE, f"unknown parameter {key!r} (known: {', '.join(known)})")
         lo, hi = PARAM_LIMITS[key]
-        if key in ("size", "doors"):
+        if key in ("size", "doors", *COUNTED):
             pair = (value, value) if _finite(value) else value
             if not (isinstance(pair, (tuple, list)) and len(pair) == 2 and all(map(_finite, pair))):
                 raise RoomError(SOURCE, f"{key} must be a number or (lo, hi), got {value!r}")
             a, b = float(pair[0]), float(pair[1])
             if not lo <= a <= b <= hi:
                 raise RoomError(SOURCE, f"{key} must satisfy {lo} <= lo <= hi <= {hi}, got {a}-{b}")
-            if math.ceil(a * PER_M - 1e-9) > math.floor(b * PER_M + 1e-9):
+            if key in COUNTED:
+                if math.ceil(a) > math.floor(b):
+                    raise RoomError(SOURCE, f"{key} {a}-{b} holds no whole number")
+            elif math.ceil(a * PER_M - 1e-9) > math.floor(b * PER_M + 1e-9):
                 raise RoomError(SOURCE, f"{key} {a}-{b} holds no multiple of {PIXEL} m")
             values[key] = (a, b)
         else:
@@ -937,7 +951,9 @@ def indoor_plan(seed: int | Sequence[int], *, name: str | None = None, **params)
     name = name or "indoor-" + "-".join(map(str, words))
     rng = np.random.default_rng(words)
     last = "no attempt"
-    for attempt in range(1, MAX_ATTEMPTS + 1):
+    filtered = p.walls is not None or p.targets is not None
+    attempts = MAX_FILTERED_ATTEMPTS if filtered else MAX_ATTEMPTS
+    for attempt in range(1, attempts + 1):
         try:
             floor, style, shape = _floor(rng, p)
             labels, sizes = free_regions(~floor.occ)
@@ -950,14 +966,18 @@ def indoor_plan(seed: int | Sequence[int], *, name: str | None = None, **params)
             walls = (corners - PAD).astype(np.float64) / PER_M
             room, grid, share = _start(rng, floor, region, walls, name)
             try:
-                grid.targets("wall")
+                targets = int(grid.targets("wall").sum())
                 grid.targets("coverage")
             except RoomError as exc:
                 raise Reject(str(exc)) from None
+            for key, count in (("walls", len(walls)), ("targets", targets)):
+                bounds = getattr(p, key)
+                if bounds is not None and not bounds[0] <= count <= bounds[1]:
+                    raise Reject(f"{count} {key}, outside {bounds[0]:g}-{bounds[1]:g}")
             return IndoorPlan(room, style.name, shape, dict(floor.features), region, attempt, share)
         except Reject as exc:
             last = str(exc)
-    raise RoomError(name, f"no valid room in {MAX_ATTEMPTS} draws (last: {last})")
+    raise RoomError(name, f"no valid room in {attempts} draws (last: {last})")
 
 
 def indoor_room(seed: int | Sequence[int], *, name: str | None = None, **params) -> Room:
@@ -969,7 +989,7 @@ def params_tag(params: IndoorParams) -> str:
     """'' for the default parameters, else 6 hex digits that tell parameter sets apart."""
     if params == IndoorParams():
         return ""
-    text = repr(sorted(vars(params).items()))
+    text = repr(sorted((k, v) for k, v in vars(params).items() if v is not None))
     return hashlib.sha256(text.encode()).hexdigest()[:6]
 
 

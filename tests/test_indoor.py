@@ -166,12 +166,41 @@ def test_indoor_rooms_names_and_streams():
         ({"doors": (0.2, 0.4)}, "doors must satisfy"),
         ({"clutter": -1}, "clutter must be a number in 0.0..3.0"),
         ({"diagonals": math.nan}, "diagonals must be a number"),
+        ({"walls": (0, 10)}, "walls must satisfy"),
+        ({"targets": (150, 120)}, "targets must satisfy"),
+        ({"targets": (10.2, 10.7)}, "holds no whole number"),
     ],
 )
 def test_bad_parameters_are_one_line_errors(params, fault):
     with pytest.raises(RoomError) as info:
         indoor_room(1, **params)
     assert fault in str(info.value) and "\n" not in str(info.value)
+
+
+def test_filters_keep_floors_that_hold_what_was_asked():
+    """`walls` and `targets` keep drawing from a room's own stream until the floor holds
+    that many walls and wall-following targets: a set like a user's buildings."""
+    rooms = indoor_rooms(6, seed=11, size=(7, 15), walls=(18, 84), targets=(118, 156))
+    for r in rooms:
+        assert 18 <= len(r.walls) <= 84
+        assert 118 <= int(build_grid(r).targets("wall").sum()) <= 156
+    again = indoor_rooms(6, seed=11, size=(7, 15), walls=(18, 84), targets=(118, 156))
+    assert all(same_room(a, b) and a.name == b.name for a, b in zip(rooms, again, strict=True))
+    # a filter every draw passes changes nothing but the name's tag
+    plain = indoor_rooms(3, seed=11, size=(7, 15))
+    loose = indoor_rooms(3, seed=11, size=(7, 15), walls=(1, 100_000))
+    assert all(same_room(a, b) for a, b in zip(plain, loose, strict=True))
+    assert plain[0].name != loose[0].name
+    # and leaving the filters out names a set exactly as before they existed
+    assert plain[0].name == indoor_rooms(1, seed=11, size=(7, 15))[0].name
+
+
+def test_a_filter_no_floor_meets_is_a_one_line_error():
+    with pytest.raises(RoomError) as info:
+        indoor_room(3, size=(4, 5), walls=(5000, 6000))
+    text = str(info.value)
+    assert "no valid room in 300 draws" in text and "walls, outside 5000-6000" in text
+    assert "\n" not in text
 
 
 def test_bad_seeds_and_counts():
@@ -202,6 +231,9 @@ def test_gen_items_resolve_to_generated_rooms():
     assert [r.name for r in plain] == ["indoor-s7-000", "indoor-s7-001"]
     assert expand("gen:indoor?count=2&seed=7&size=12&doors=0.8-1.5&clutter=0.5&diagonals=0") == [
         "gen:indoor?count=2&seed=7&size=12&doors=0.8-1.5&clutter=0.5&diagonals=0"
+    ]
+    assert expand("gen:indoor?targets=118-156&count=2&seed=7&walls=18-84&size=7-15") == [
+        "gen:indoor?count=2&seed=7&size=7-15&walls=18-84&targets=118-156"
     ]
 
 
@@ -239,6 +271,8 @@ def test_gen_items_in_a_set_file(tmp_path):
         ("gen:indoor?count=1&seed=1&size=big", "size must be <lo>-<hi>"),
         ("gen:indoor?count=1&seed=1&clutter=9", "clutter must be a number in"),
         ("gen:indoor?count=1&seed=1&clutter=1e3", "plain decimal"),
+        ("gen:indoor?count=1&seed=1&walls=many", "walls must be <lo>-<hi> or one number,"),
+        ("gen:indoor?count=1&seed=1&targets=0-10", "targets must satisfy"),
         ("gen:indoor?count=1&seed=1&colour=red", "unknown parameter 'colour'"),
         ("gen:indoor?count=1&seed=1&seed=2", "given twice"),
         ("gen:indoor?count=1&seed=1&", "is not key=value"),
