@@ -133,10 +133,7 @@ def test_sync_mode_is_bit_identical(tmp_path):
 
     def result(arch):
         hist = {
-            i: [
-                {k: v for k, v in h.items() if k not in transport}
-                for h in arch.island_history(i)
-            ]
+            i: [{k: v for k, v in h.items() if k not in transport} for h in arch.island_history(i)]
             for i in range(3)
         }
         migs = [
