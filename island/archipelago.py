@@ -255,12 +255,17 @@ class Archipelago:
         return True
 
     def _final_seen(self, i: int) -> bool:
-        """The final status is in, and a finished island's last report too (stats and
-        status arrive on separate subscriber threads, in either order)."""
+        """The final status is in, and a finished island's last report and last checkpoint
+        too (stats, status and checkpoints arrive on separate subscriber threads, in any
+        order; a finished island always checkpoints its final generation)."""
         st = self.status.get(i)
         if st is None or st.state not in ISLAND_DONE:
             return self.procs[i].poll() is not None and not self.procs[i].returncode == 0
-        return st.state != IslandStatus.FINISHED or st.generation in self.reports[i]
+        if st.state != IslandStatus.FINISHED:
+            return True
+        cp = self.checkpoints.get(i)
+        final_checkpoint = cp is not None and cp.generation == st.generation
+        return st.generation in self.reports[i] and final_checkpoint
 
     # --- results ---------------------------------------------------------------------------
 
