@@ -191,8 +191,9 @@ def test_filters_keep_floors_that_hold_what_was_asked():
     loose = indoor_rooms(3, seed=11, size=(7, 15), walls=(1, 100_000))
     assert all(same_room(a, b) for a, b in zip(plain, loose, strict=True))
     assert plain[0].name != loose[0].name
-    # and leaving the filters out names a set exactly as before they existed
-    assert plain[0].name == indoor_rooms(1, seed=11, size=(7, 15))[0].name
+    # and leaving the filters out names a set exactly as before they existed (76a27f is
+    # the tag size=7-15 had then: the held-out sets of docs/results.md carry it)
+    assert plain[0].name == "indoor-s11-76a27f-000"
 
 
 def test_a_filter_no_floor_meets_is_a_one_line_error():
