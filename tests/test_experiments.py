@@ -128,7 +128,13 @@ def test_an_interrupted_experiment_resumes_without_redoing_runs(tmp_path):
     runs = {p.name: p.stat().st_mtime_ns for p in (out / "runs").glob("*.json")}
     victim = sorted(runs)[3]
     (out / "runs" / victim).unlink()  # as if the experiment had stopped before it
-    subprocess.run(args, check=True, capture_output=True, timeout=600)
+    again = subprocess.run(args, check=True, capture_output=True, text=True, timeout=600)
+    # written to a pipe, progress is a line per finished run: first what was there, then
+    # the one run it did
+    lines = again.stderr.splitlines()
+    total = len(runs)
+    assert lines[0].startswith(f"memory (smoke): {total - 1}/{total} runs, 0:00:0"), lines
+    assert lines[-1].startswith(f"memory (smoke): {total}/{total} runs, "), lines
     after = {p.name: p.stat().st_mtime_ns for p in (out / "runs").glob("*.json")}
     assert set(after) == set(runs)
     assert [n for n in runs if after[n] != runs[n]] == [victim]

@@ -4,6 +4,10 @@ noise study its further work names."""
 from __future__ import annotations
 
 import argparse
+import contextlib
+import datetime
+import sys
+import time
 from pathlib import Path
 
 from islandgp.cli.options import add, choice, count
@@ -37,19 +41,38 @@ def add_parser(sub) -> None:
 
 
 def cmd_experiment(args: argparse.Namespace) -> int:
+    from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from islandgp.experiments import run_study, write_report
 
     out = Path(args.out)
-    with Progress(
-        TextColumn(f"{args.study} ({args.scale})"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("runs"),
-        TimeElapsedColumn(),
-    ) as progress:
-        task = progress.add_task("runs", total=None)
+    label = f"{args.study} ({args.scale})"
+    console = Console(stderr=True)
+    with contextlib.ExitStack() as stack:
+        if console.is_terminal:
+            progress = stack.enter_context(
+                Progress(
+                    TextColumn(label),
+                    BarColumn(),
+                    MofNCompleteColumn(),
+                    TextColumn("runs"),
+                    TimeElapsedColumn(),
+                    console=console,
+                )
+            )
+            task = progress.add_task("runs", total=None)
+
+            def show(done: int, total: int) -> None:
+                progress.update(task, completed=done, total=total)
+
+        else:  # a log file or a pipe: a line per finished run, which a bar cannot give
+            started = time.monotonic()
+
+            def show(done: int, total: int) -> None:
+                took = datetime.timedelta(seconds=round(time.monotonic() - started))
+                print(f"{label}: {done}/{total} runs, {took}", file=sys.stderr, flush=True)
+
         results = run_study(
             args.study,
             args.scale,
@@ -58,7 +81,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
             args.coordinator,
             args.token,
             args.workers,
-            progress=lambda done, total: progress.update(task, completed=done, total=total),
+            progress=show,
             behaviour=args.behaviour,
         )
     report = write_report(args.study, args.scale, results, out, args.behaviour)
