@@ -363,6 +363,32 @@ def _needed(code, ends, root):
 
 
 @jit
+def _cell(x, y, xmin, ymin, g, ncols):
+    """The flat index of the grid cell that holds (x, y)."""
+    return math.floor((y - ymin) / g) * ncols + math.floor((x - xmin) / g)
+
+
+@jit
+def _visit(cell, visited, targets):
+    """Visit a cell; 1 when it is a target visited for the first time, else 0."""
+    if visited[cell]:
+        return 0
+    visited[cell] = True
+    return 1 if targets[cell] else 0
+
+
+@jit
+def _action_memory(code, ends, cur, recorded):
+    """IMEM2 at node `cur`, with `recorded` the action bits of the current cell: the
+    node to descend next (a when its motor is recorded, else b; the motor argument is
+    not entered)."""
+    a = cur + 2
+    if recorded & _ACTION_BIT[code[cur + 1]]:
+        return a
+    return ends[a]
+
+
+@jit
 def _run_room(code, ends, root, room, world, visit_out, record_visits, path, record_path):
     """One program in one room. Returns (targets visited, steps, node evaluations).
 
@@ -423,17 +449,14 @@ def _run_room(code, ends, root, room, world, visit_out, record_visits, path, rec
     x = room.sx
     y = room.sy
     h = room.sh
-    cell = math.floor((y - ymin) / g) * ncols + math.floor((x - xmin) / g)
+    cell = _cell(x, y, xmin, ymin, g, ncols)
     # the directions whose dist/hit (and mark) hold the readings at (x, y); a room without
     # an index reads all 12 at once after every move (its plain loop is cheap)
     known = 0
     if not indexed:
         _sense(x, y, walls, dens, dist, hit, mark, xmin, ymin, g, ncols, nrows, nohit, memoff)
         known = ALL_DIRECTIONS
-    nvisited = 0
-    if targets[cell]:
-        nvisited = 1
-    visited[cell] = True
+    nvisited = _visit(cell, visited, targets)
     if record_path:
         path[0, 0] = x
         path[0, 1] = y
@@ -464,11 +487,7 @@ def _run_room(code, ends, root, room, world, visit_out, record_visits, path, rec
                     wall = hit[h] and mark[h] >= 0 and wallmem[mark[h]]
                     cur = cur + 1 if wall else ends[cur + 1]
                 elif op == IMEM2:
-                    a = cur + 2  # the motor argument is not entered
-                    if actmem[cell] & _ACTION_BIT[code[cur + 1]]:
-                        cur = a
-                    else:
-                        cur = ends[a]
+                    cur = _action_memory(code, ends, cur, actmem[cell])
                 else:
                     break
             # evaluate the terminal
@@ -540,11 +559,8 @@ def _run_room(code, ends, root, room, world, visit_out, record_visits, path, rec
                                 wallmem[mark[j]] = True
                         marked = True
                     if moved:
-                        cell = math.floor((y - ymin) / g) * ncols + math.floor((x - xmin) / g)
-                        if not visited[cell]:
-                            visited[cell] = True
-                            if targets[cell]:
-                                nvisited += 1
+                        cell = _cell(x, y, xmin, ymin, g, ncols)
+                        nvisited += _visit(cell, visited, targets)
                     if record_path:
                         path[steps, 0] = x
                         path[steps, 1] = y
@@ -560,6 +576,8 @@ def _run_room(code, ends, root, room, world, visit_out, record_visits, path, rec
             # return the value to the innermost pending function (each continues by a descent)
             if sp == 0:
                 break
+            # (written out here and in _run_robot: as a function, even inlined, it measured
+            # 23-40% slower on evolved programs)
             top = sp - 1
             node = st_node[top]
             if code[node] == PROGN2:
@@ -756,12 +774,9 @@ def _run_robot(code, ends, root, room, world, robot, key, vis, path, trace):
     x = room.sx
     y = room.sy
     theta = 30.0 * room.sh
-    cell = math.floor((y - ymin) / g) * ncols + math.floor((x - xmin) / g)
+    cell = _cell(x, y, xmin, ymin, g, ncols)
     fresh = False  # whether val/seen/mark hold the readings of the current step
-    nvisited = 0
-    if targets[cell]:
-        nvisited = 1
-    visited[cell] = True
+    nvisited = _visit(cell, visited, targets)
     if record_path:
         path_out[0, 0] = x
         path_out[0, 1] = y
@@ -790,11 +805,7 @@ def _run_robot(code, ends, root, room, world, robot, key, vis, path, trace):
                     wall = seen[0] and mark[0] >= 0 and wallmem[mark[0]]
                     cur = cur + 1 if wall else ends[cur + 1]
                 elif op == IMEM2:
-                    a = cur + 2
-                    if actmem[cell] & _ACTION_BIT[code[cur + 1]]:
-                        cur = a
-                    else:
-                        cur = ends[a]
+                    cur = _action_memory(code, ends, cur, actmem[cell])
                 else:
                     break
             v = 0.0
@@ -867,11 +878,8 @@ def _run_robot(code, ends, root, room, world, robot, key, vis, path, trace):
                             if seen[j] and val[j] <= near and mark[j] >= 0:
                                 wallmem[mark[j]] = True
                     if moved:
-                        cell = math.floor((y - ymin) / g) * ncols + math.floor((x - xmin) / g)
-                        if not visited[cell]:
-                            visited[cell] = True
-                            if targets[cell]:
-                                nvisited += 1
+                        cell = _cell(x, y, xmin, ymin, g, ncols)
+                        nvisited += _visit(cell, visited, targets)
                     if record_path:
                         path_out[steps, 0] = x
                         path_out[steps, 1] = y
