@@ -46,6 +46,7 @@ from pathlib import Path
 
 from islandgp.common.errors import RoomError, RoomSetError
 from islandgp.common.room import Room, load_room
+from islandgp.rooms.indoor import COUNTED, RANGED, IndoorParams, indoor_rooms
 
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$")
 
@@ -90,8 +91,7 @@ GEN_PREFIX = "gen:"
 MAX_GENERATED = 1000
 BUNDLED_KINDS = ("rect", "l-shape", "u-shape", "doors", "pillars", "free-walls")
 GEN_KINDS = ("indoor", *BUNDLED_KINDS)
-INDOOR_PARAMS = ("size", "doors", "clutter", "diagonals", "walls", "targets")
-RANGE_PARAMS = ("size", "doors", "walls", "targets")
+INDOOR_PARAMS = tuple(IndoorParams.__dataclass_fields__)  # the generator's, in its order
 _INT = re.compile(r"^[0-9]{1,30}$")
 _NUMBER = r"[0-9]{1,6}(?:\.[0-9]{1,6})?"
 _FLOAT = re.compile(rf"^{_NUMBER}$")
@@ -154,10 +154,10 @@ def _query(kind: str, query: str, fault) -> dict[str, str]:
 
 def _param(key: str, value: str, fault) -> object:
     """A generator parameter's value: a (lo, hi) range or a number."""
-    if key in RANGE_PARAMS:
+    if key in RANGED:
         m = _RANGE.match(value)
         if not m:
-            unit = "" if key in ("walls", "targets") else " in metres"
+            unit = "" if key in COUNTED else " in metres"
             raise fault(f"{key} must be <lo>-<hi> or one number{unit}, got {value!r}")
         lo = float(m.group(1))
         return lo, float(m.group(2)) if m.group(2) else lo
@@ -200,8 +200,6 @@ def _generated(spec: GenSpec) -> tuple[Room, ...]:
     """The rooms of a gen item, kept for the next caller: a process resolves the same
     spec more than once (job checks, evaluators), and a large set takes seconds."""
     if spec.kind == "indoor":
-        from islandgp.rooms.indoor import indoor_rooms
-
         try:
             return tuple(indoor_rooms(spec.count, spec.seed, **dict(spec.params)))
         except RoomError as exc:

@@ -105,6 +105,7 @@ PARAM_LIMITS["diagonals"] = (0.0, 1.0)
 PARAM_LIMITS["walls"] = (1.0, 100_000.0)
 PARAM_LIMITS["targets"] = (1.0, 100_000.0)
 COUNTED = ("walls", "targets")  # filters on what a drawn floor holds, not on how it is drawn
+RANGED = ("size", "doors", *COUNTED)  # the parameters given as a lo..hi range
 MAX_FILTERED_ATTEMPTS = 300  # a draw that fails a filter is drawn again, this many times
 
 
@@ -124,7 +125,7 @@ def indoor_params(**params) -> IndoorParams:
         if key not in known:
             raise RoomError(SOURCE, f"unknown parameter {key!r} (known: {', '.join(known)})")
         lo, hi = PARAM_LIMITS[key]
-        if key in ("size", "doors", *COUNTED):
+        if key in RANGED:
             pair = (value, value) if _finite(value) else value
             if not (isinstance(pair, (tuple, list)) and len(pair) == 2 and all(map(_finite, pair))):
                 raise RoomError(SOURCE, f"{key} must be a number or (lo, hi), got {value!r}")

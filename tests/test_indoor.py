@@ -11,13 +11,12 @@ import pytest
 
 from islandgp.common.errors import RoomError, RoomSetError
 from islandgp.common.room import build_grid
-from islandgp.common.roomsets import INDOOR_PARAMS, expand, resolve_rooms
+from islandgp.common.roomsets import expand, resolve_rooms
 from islandgp.rooms.indoor import (
     CELL,
     HALF,
     MIN_REACHABLE,
     PAD,
-    IndoorParams,
     indoor_plan,
     indoor_room,
     indoor_rooms,
@@ -285,10 +284,6 @@ def test_bad_gen_items_are_one_line_errors(item, fault):
         resolve_rooms(item, allow_paths=False)
     assert fault in str(info.value) and item in str(info.value)
     assert "\n" not in str(info.value)
-
-
-def test_gen_parameter_names_match_the_generator():
-    assert INDOOR_PARAMS == tuple(IndoorParams.__dataclass_fields__)
 
 
 def test_generated_floor_agrees_with_the_oracle():
