@@ -232,3 +232,24 @@ def test_noise_experiment_scores_both_controllers_at_every_level(tmp_path):
     # the two configurations of a repetition share its seed
     seeds = {(d["repetition"], d["config"]): d["spec"]["seed"] for d in runs.values()}
     assert seeds[(0, NOISE_FREE)] == seeds[(0, NOISY)] != seeds[(1, NOISY)]
+
+
+def test_report_shows_unseen_room_counts_and_tests_only_like_measures(tmp_path):
+    """From the committed paper-scale runs: the table gives how many unseen pool rooms
+    each row is scored on, and the pool-drawn runs (one unseen room each: they learn on
+    54 of the 60 and are picked on 5) are not tested against averages over 50-60 rooms
+    on that measure, though they are on every other."""
+    from islandgp.experiments.report import write_report
+
+    folder = Path(__file__).parent.parent / "docs" / "results" / "generalisation-paper"
+    runs = plan("generalisation", "paper", 10)
+    results = [json.loads((folder / "runs" / f"{r.key}.json").read_text()) for r in runs]
+    report = write_report("generalisation", "paper", results, tmp_path).read_text()
+    table = [line.split(" | ") for line in report.splitlines() if " gen. | " in line]
+    rows = {cells[0][2:]: cells for cells in table}
+    assert rows["pool, drawn"][7] == "1" and rows["10 rooms"][7] == "50"
+    tests = [line for line in report.splitlines() if line.count("|") == 8]
+    on_pool = [t for t in tests if "pool, drawn" in t]
+    assert on_pool and not any("all unseen pool rooms" in t for t in on_pool)
+    assert any("| 5 rooms | 10 rooms | all unseen pool rooms |" in t for t in tests)
+    assert "Not tested on all unseen pool rooms" in report

@@ -45,14 +45,30 @@ class Layout:
             out += [("held-out indoor layouts", "indoor_score"), ("held-out maps", "maps_score")]
         return out
 
+    def unseen_rooms(self, c: str) -> str:
+        """How many unseen pool rooms c's runs are scored on (a range if they differ)."""
+        counts = [r["unseen_rooms"] for r in self.by[c] if "unseen_rooms" in r]
+        if not counts:
+            return ""
+        low, high = min(counts), max(counts)
+        return f"{low}" if low == high else f"{low}-{high}"
+
+    def comparable(self, a: str, b: str, key: str) -> bool:
+        """Whether a and b can be tested on `key`: the all-unseen average of a run scored
+        on one unseen room is that room's score, not an average over the pool, so it is
+        tested against no average of many rooms."""
+        if key != "unseen_mean_score":
+            return True
+        return all(r.get("unseen_rooms", 2) > 1 for c in (a, b) for r in self.by[c])
+
 
 def _table(lay: Layout) -> list[str]:
-    extra = " all unseen pool rooms: avg | worst room (avg) |" if lay.general else ""
+    extra = " all unseen pool rooms: rooms | avg | worst room (avg) |" if lay.general else ""
     extra += " held-out indoor layouts (avg) | held-out maps (avg) |" if lay.held else ""
     lines = [
         f"| configuration | runs as | {lay.head} min | avg | max | steps of the best (avg) | "
         f"mean size (final, avg) |{extra} study's average ({REFERENCE_OF[lay.study]}) |",
-        "| --- " * (8 + 2 * lay.general + 2 * lay.held) + "|",
+        "| --- " * (8 + 3 * lay.general + 2 * lay.held) + "|",
     ]
     steps_key = "test_steps" if lay.study == "generalisation" else "best_steps"
     for c in lay.configs:
@@ -64,7 +80,7 @@ def _table(lay: Layout) -> list[str]:
         if lay.general:
             every = summary([r["unseen_mean_score"] for r in runs])["mean"]
             worst = summary([r["unseen_min_score"] for r in runs])["mean"]
-            cells = f" {every:.2f} | {worst:.2f} |"
+            cells = f" {lay.unseen_rooms(c)} | {every:.2f} | {worst:.2f} |"
         if lay.held:
             indoor = summary([r["indoor_score"] for r in runs])["mean"]
             maps = summary([r["maps_score"] for r in runs])["mean"]
@@ -86,8 +102,12 @@ def _tests(lay: Layout) -> list[str]:
     if len(configs) > 2:
         pairs.append((configs[0], configs[-1]))
     tests = []
+    left_out = []
     for a, b in pairs:
         for name, key in lay.measures():
+            if not lay.comparable(a, b, key):
+                left_out.append(f"{a} against {b}")
+                continue
             xa, xb = [r[key] for r in lay.by[a]], [r[key] for r in lay.by[b]]
             tests.append((a, b, name, mann_whitney(xa, xb), a12(xb, xa)))
     adjusted = holm([t[3]["p"] for t in tests])
@@ -98,7 +118,15 @@ def _tests(lay: Layout) -> list[str]:
         + ", on "
         + ", ".join(name for name, _ in lay.measures())
         + f"; p Holm-adjusted over the report's {len(tests)} tests; A12 (Vargha-Delaney) is "
-        "the chance that a run of B scores above a run of A (for steps: takes more steps):",
+        "the chance that a run of B scores above a run of A (for steps: takes more steps)"
+        + (
+            ". Not tested on all unseen pool rooms, where one side's runs are each scored "
+            "on a single unseen room (its score there is that room's, not an average over "
+            "the pool): " + "; ".join(left_out)
+            if left_out
+            else ""
+        )
+        + ":",
         "",
         "| A | B | measure | U | p | p (Holm) | A12 (B over A) |",
         "| --- | --- | --- | --- | --- | --- | --- |",
