@@ -197,6 +197,9 @@ class Evolution:
             elif u < gp.crossover_rate + gp.mutation_rate:
                 (a,) = select(1)
                 children.append(operators.mut_subtree(rng, pop[a], gp, self.terminals))
+            elif u < gp.crossover_rate + gp.mutation_rate + gp.point_mutation_rate:
+                (a,) = select(1)
+                children.append(operators.mut_point(rng, pop[a], gp, self.terminals))
             else:
                 (a,) = select(1)
                 children.append(pop[a].copy())

@@ -164,6 +164,36 @@ def mut_subtree(
     return _replace(parent, point, end, donor)
 
 
+def mut_point(
+    rng: np.random.Generator,
+    parent: np.ndarray,
+    gp: GPSettings,
+    terminals: tuple[int, ...] | None = None,
+) -> np.ndarray:
+    """Point mutation: each node changes with probability gp.point_node_rate (at least
+    one node that can change does) into another node of the same arity: a terminal into
+    another terminal (IMEM2's first argument into another motor), a function into
+    another of the function set with as many arguments (a node with no other of its
+    kind stays). Shape and size stay."""
+    child = parent.copy()
+    slots = _motor_slots(child)
+    leaves = _terminal_array(terminals)
+    funcs = np.array(FUNCTION_SETS[gp.functions], dtype=np.int8)
+    kinds = [
+        _MOTORS if slots[i] else leaves if ARITY[op] == 0 else funcs[ARITY[funcs] == ARITY[op]]
+        for i, op in enumerate(child)
+    ]
+    changeable = np.array([k.shape[0] > 1 for k in kinds], dtype=np.bool_)
+    hit = (rng.random(child.shape[0]) < gp.point_node_rate) & changeable
+    if changeable.any():
+        choices = np.flatnonzero(changeable)
+        hit[choices[rng.integers(choices.shape[0])]] = True
+    for i in np.flatnonzero(hit):
+        others = kinds[i][kinds[i] != child[i]]
+        child[i] = others[rng.integers(others.shape[0])]
+    return child
+
+
 def sel_tournament(rng: np.random.Generator, rank: np.ndarray, size: int, count: int) -> np.ndarray:
     """`count` tournament winners; rank[i] is i's place (0 = best), so a winner is the
     entrant with the smallest rank."""

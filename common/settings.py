@@ -207,6 +207,15 @@ class GPSettings(FrozenModel):
         0.9, ge=0, le=1, description="crossover picks an internal node with this probability"
     )
     mutation_rate: float = Field(0.1, ge=0, le=1, description="subtree mutation probability")
+    point_mutation_rate: float = Field(
+        0.0,
+        ge=0,
+        le=1,
+        description="point mutation probability: nodes change into others of the same arity",
+    )
+    point_node_rate: float = Field(
+        0.05, gt=0, le=1, description="point mutation: the chance that each node changes"
+    )
     mutation_depth: int = Field(4, ge=0, le=17, description="maximum depth of a mutation subtree")
     grow_function_rate: float = Field(
         0.5, ge=0, le=1, description="grow: chance of a function node above the depth limit"
@@ -227,6 +236,15 @@ class GPSettings(FrozenModel):
         "points per node (then size, then steps); elites and results keep the plain order",
     )
 
+    def identity(self) -> dict:
+        """The settings as a dict, without the point-mutation fields while point mutation
+        is off (so the job ids of specs without it are what they were before it)."""
+        data = self.model_dump(mode="json")
+        if self.point_mutation_rate == 0:
+            data.pop("point_mutation_rate")
+            data.pop("point_node_rate")
+        return data
+
     @field_validator("init_depth")
     @classmethod
     def _depth_range(cls, value: tuple[int, int]) -> tuple[int, int]:
@@ -237,8 +255,10 @@ class GPSettings(FrozenModel):
 
     @model_validator(mode="after")
     def _consistent(self) -> GPSettings:
-        if self.crossover_rate + self.mutation_rate > 1 + 1e-12:
-            raise ValueError("crossover_rate + mutation_rate must not exceed 1")
+        if self.crossover_rate + self.mutation_rate + self.point_mutation_rate > 1 + 1e-12:
+            raise ValueError(
+                "crossover_rate + mutation_rate + point_mutation_rate must not exceed 1"
+            )
         if self.init_depth[1] > self.max_depth:
             raise ValueError(
                 f"init_depth upper bound {self.init_depth[1]} exceeds max_depth {self.max_depth}"
@@ -550,5 +570,9 @@ class JobSpec(RunSettings):
         """A stable id derived from the spec: islands started from one file agree on it."""
         data = self.model_dump(mode="json")
         data["world"] = self.world.identity()
+        data["gp"] = self.gp.identity()
+        for o, dumped in zip(self.overrides, data.get("overrides", []), strict=True):
+            if o.gp is not None:
+                dumped["gp"] = o.gp.identity()
         blob = json.dumps(data, sort_keys=True)
         return "j" + hashlib.sha256(blob.encode()).hexdigest()[:12]

@@ -71,6 +71,26 @@ def test_step_leaves_its_input_untouched(grids):
     assert state.rng.bit_generator.state == rng_state
 
 
+def test_point_mutation_alone_breeds_same_shaped_children(grids):
+    """With point mutation as the only operator, every child has the shape (the arity at
+    every position) of a program of the generation before, and most differ from all of
+    them; the job id says point mutation is on, and is the old one while it is off."""
+    from islandgp.common.program import ARITY
+    from islandgp.common.settings import JobSpec
+
+    gp = {"crossover_rate": 0, "mutation_rate": 0, "point_mutation_rate": 1, "elitism": 0}
+    engine = Evolution(small(gp=gp), grids)
+    state, _ = engine.init()
+    shapes = {ARITY[p].tobytes() for p in state.population}
+    before = {p.tobytes() for p in state.population}
+    nxt, _ = engine.step(state)
+    assert all(ARITY[p].tobytes() in shapes for p in nxt.population)
+    assert sum(p.tobytes() not in before for p in nxt.population) > 50
+    off = JobSpec(rooms="learning").job_id()
+    assert JobSpec(rooms="learning", gp={"point_node_rate": 0.2}).job_id() == off
+    assert JobSpec(rooms="learning", gp=gp).job_id() != off
+
+
 def test_checkpoint_resume_is_bit_identical(grids):
     """A run restored from a checkpoint continues exactly like one that never stopped."""
     settings = small(generations=6)

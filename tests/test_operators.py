@@ -70,6 +70,33 @@ def test_crossover_and_mutation_keep_invariants(seed, functions, max_depth):
         pop = nxt
 
 
+@given(seeds, function_sets, st.floats(0.01, 1.0))
+@settings(max_examples=150, deadline=None)
+def test_point_mutation_keeps_shape_and_types(seed, functions, node_rate):
+    """A point mutant has its parent's shape (same arity at every position), stays in
+    the function set with IMEM2 typed, and differs wherever a node had another of its
+    kind to become."""
+    gp = GPSettings(functions=functions, point_node_rate=node_rate)
+    rng = rng_from(seed)
+    for parent in operators.init_ramped(rng, gp, 8):
+        child = operators.mut_point(rng, parent, gp)
+        assert_valid(child, gp)
+        assert child.shape == parent.shape
+        assert (ARITY[child] == ARITY[parent]).all()
+        # every terminal has 16 others, so a tree with a leaf always changes somewhere
+        assert (child != parent).any()
+
+
+def test_point_mutation_changes_about_the_node_rate():
+    """With point_node_rate 0.2 about a fifth of a large tree's nodes change."""
+    gp = GPSettings(functions="MEM3", point_node_rate=0.2)
+    rng = np.random.default_rng(3)
+    tree = operators.init_full(rng, "MEM0", 4)  # 341 nodes
+    changed = np.mean([(operators.mut_point(rng, tree, gp) != tree).mean() for _ in range(200)])
+    # IFLTE has no other 4-argument function, so its 85 nodes never change
+    assert abs(changed - 0.2 * 256 / 341) < 0.02
+
+
 def test_crossover_picks_internal_nodes_ninety_percent():
     """With internal_node_rate 0.9, about 90% of crossover points are internal nodes."""
     gp = GPSettings()

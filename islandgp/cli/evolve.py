@@ -21,6 +21,8 @@ GP_FLAGS = {
     "crossover_rate": "crossover_rate",
     "internal_node_rate": "internal_node_rate",
     "mutation_rate": "mutation_rate",
+    "point_mutation_rate": "point_mutation_rate",
+    "point_node_rate": "point_node_rate",
     "mutation_depth": "mutation_depth",
     "grow_function_rate": "grow_function_rate",
     "elitism": "elitism",
@@ -57,7 +59,9 @@ def add_rooms_args(
         default=default,
         required=required,
         help="room set name, comma-separated room names, room file paths, or a generated "
-        "set such as gen:indoor?count=20&seed=7 (default: learning)",
+        "set such as gen:indoor?count=20&seed=7 (default: "
+        + (default or "fresh indoor floors every generation, the default protocol")
+        + ")",
     )
     add(
         p,
@@ -173,6 +177,18 @@ def add_parser(sub) -> None:
         help="crossover picks an internal node this often (default 0.9)",
     )
     add(g, "--mutation-rate", type=number(0, 1), help="subtree mutation probability (default 0.1)")
+    add(
+        g,
+        "--point-mutation-rate",
+        type=number(0, 1),
+        help="point mutation probability: nodes change into others of the same arity (default 0)",
+    )
+    add(
+        g,
+        "--point-node-rate",
+        type=number(0, 1),
+        help="point mutation: the chance that each node changes (default 0.05)",
+    )
     add(
         g,
         "--mutation-depth",
