@@ -94,17 +94,27 @@ SECRETS = ISLANDGP_TOKEN=$(TOKEN) \
 	ISLANDGP_COORDINATOR_PASSWORD=$(call secret,ISLANDGP_COORDINATOR_PASSWORD,islandgp-coordinator-password) \
 	ISLANDGP_WORKER_PASSWORD=$(call secret,ISLANDGP_WORKER_PASSWORD,islandgp-worker-password)
 
-## up: the compose stack with ISLANDS workers (make up ISLANDS=5); prints the token
+# TLS=1: every process talks to the router over TLS (deploy/compose/tls.yml), with a CA
+# and router certificate made once into .islandgp-tls/ (TLS_NAMES: the router's other
+# names or addresses, those that workers on other machines connect to)
+TLS ?=
+TLS_NAMES ?=
+COMPOSE = docker-compose $(if $(TLS),-f docker-compose.yml -f deploy/compose/tls.yml)
+TLS_ENV = $(if $(TLS),ISLANDGP_TLS_USER=$$(id -u):$$(id -g))
+
+## up: the compose stack with ISLANDS workers (make up ISLANDS=5; TLS=1 for TLS); prints the token
 up: image
-	$(SECRETS) docker-compose up -d --scale island=$(ISLANDS)
+	$(if $(TLS),deploy/compose/make-certs.sh .islandgp-tls $(TLS_NAMES))
+	$(SECRETS) $(TLS_ENV) $(COMPOSE) up -d --scale island=$(ISLANDS)
 	@echo "dashboard: http://127.0.0.1:$${ISLANDGP_PORT:-8080}/  token: $(TOKEN)"
 	@echo "workers on other machines: ISLANDGP_WORKER_PASSWORD is in .islandgp-worker-password"
+	$(if $(TLS),@echo "TLS: workers on other machines need .islandgp-tls/ca.pem (deploy/compose/worker-tls.yml)")
 
 down:
-	$(SECRETS) docker-compose down
+	$(SECRETS) $(TLS_ENV) $(COMPOSE) down
 
 logs:
-	$(SECRETS) docker-compose logs --tail=100 -f
+	$(SECRETS) $(TLS_ENV) $(COMPOSE) logs --tail=100 -f
 
 ## e2e: the Docker end-to-end test (builds the images, runs the real compose file)
 e2e: $(STAMP)

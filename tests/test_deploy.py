@@ -682,3 +682,59 @@ def test_the_batch_script_runs_a_job_to_its_results(tmp_path):
     assert (run_dir / "islandgp.db").exists()
     with pytest.raises(OSError):
         socket.create_connection(("127.0.0.1", int(env["ISLANDGP_SLURM_ZENOH_PORT"])), 1)
+
+
+def compose_config(*files: str, env: dict) -> dict | None:
+    """The merged compose config of `files` (None where docker-compose is not installed)."""
+    compose = shutil.which("docker-compose")
+    if compose is None:
+        return None
+    args = [compose, *(a for f in files for a in ("-f", f)), "config"]
+    merged = subprocess.run(
+        args, cwd=ROOT, capture_output=True, text=True, timeout=60, env={**os.environ, **env}
+    )
+    assert merged.returncode == 0, merged.stderr
+    return yaml.safe_load(merged.stdout)
+
+
+def test_the_tls_override_puts_every_process_on_tls():
+    """deploy/compose/tls.yml: the router listens on tls/ only, with its certificate and
+    key, as the key's owner (required); the coordinator and the workers connect over
+    tls/ and trust the CA; credentials stay as in docker-compose.yml. The worker-only
+    override mounts the CA for workers on other machines."""
+    override = yaml.safe_load((ROOT / "deploy" / "compose" / "tls.yml").read_text())
+    assert set(override["services"]) == {"router", "coordinator", "island"}
+    assert override["services"]["router"]["user"].startswith("${ISLANDGP_TLS_USER:?")
+    secrets = {
+        "ISLANDGP_TOKEN": "placeholder-token",
+        "ISLANDGP_COORDINATOR_PASSWORD": "pw1",
+        "ISLANDGP_WORKER_PASSWORD": "pw2",
+        "ISLANDGP_TLS_USER": "1000:1000",
+    }
+    merged = compose_config("docker-compose.yml", "deploy/compose/tls.yml", env=secrets)
+    if merged is None:
+        return
+    s = merged["services"]
+    assert s["router"]["command"] == ["router", "--listen", "tls/0.0.0.0:7447"]
+    assert s["router"]["user"] == "1000:1000"
+    assert s["router"]["environment"]["ISLANDGP_TLS_KEY"] == "/tls/router.key"
+    assert s["router"]["environment"]["ISLANDGP_ZENOH_USERS"] == "coordinator:pw1,worker:pw2"
+    for name in ("coordinator", "island"):
+        command = s[name]["command"]
+        assert command[command.index("--connect") + 1] == "tls/router:7447", name
+        assert s[name]["environment"]["ISLANDGP_TLS_ROOT_CA"] == "/tls/ca.pem"
+        assert any(str(v).endswith(":/tls:ro") for v in s[name]["volumes"]), name
+    assert s["coordinator"]["environment"]["ISLANDGP_PASSWORD"] == "pw1"
+    assert any("islandgp-data" in str(v) for v in s["coordinator"]["volumes"])
+    worker = compose_config(
+        "docker/worker-only.yml",
+        "deploy/compose/worker-tls.yml",
+        env={
+            "ISLANDGP_ROUTER": "tls/10.0.0.5:7447",
+            "ISLANDGP_WORKER_PASSWORD": "pw2",
+            "ISLANDGP_TLS_CA": "/etc/islandgp/ca.pem",
+        },
+    )["services"]["island"]
+    assert worker["command"][:3] == ["worker", "--connect", "tls/10.0.0.5:7447"]
+    assert worker["environment"]["ISLANDGP_TLS_ROOT_CA"] == "/tls/ca.pem"
+    assert any("/etc/islandgp/ca.pem:/tls/ca.pem:ro" in str(v) for v in worker["volumes"])

@@ -208,3 +208,50 @@ def test_compose_stack_survives_kill_partition_and_restart():
     assert sh("docker", "ps", "-aq", "--filter", label).stdout.strip() == ""
     assert sh("docker", "network", "ls", "-q", "--filter", label).stdout.strip() == ""
     assert sh("docker", "volume", "ls", "-q", "--filter", label).stdout.strip() == ""
+
+
+def test_compose_stack_over_tls_runs_a_job(tmp_path):
+    """`docker-compose.yml` with deploy/compose/tls.yml and certificates from
+    make-certs.sh: the coordinator and a worker reach the router over TLS and a job
+    finishes; plain tcp/ to the router's published port does not connect."""
+    sh("make", "image", timeout=1800)
+    certs = tmp_path / "tls"
+    sh("deploy/compose/make-certs.sh", str(certs))
+    stack = Stack()
+    stack.env.update(ISLANDGP_TLS_DIR=str(certs), ISLANDGP_TLS_USER=f"{os.getuid()}:{os.getgid()}")
+
+    def compose(*args, **kw):
+        files = ("-f", "docker-compose.yml", "-f", "deploy/compose/tls.yml")
+        return sh("docker-compose", "-p", stack.project, *files, *args, env=stack.env, **kw)
+
+    try:
+        compose("up", "-d", "--scale", "island=1")
+        stack.wait_health()
+        spec = {"rooms": ["rect-01"], "islands": 1, "population": 30, "generations": 15}
+        r = httpx.post(
+            stack.url + "/api/v1/jobs",
+            json=spec,
+            timeout=30,
+            headers={"Authorization": f"Bearer {stack.token}"},
+        )
+        assert r.status_code == 201, r.text
+        job_id = r.json()["id"]
+        deadline = time.monotonic() + 300
+        while (done := stack.job(job_id))["status"] not in ("finished", "failed", "cancelled"):
+            assert time.monotonic() < deadline, json.dumps(done["islands"])
+            time.sleep(1)
+        assert done["status"] == "finished", done
+        assert done["islands"][0]["generation"] == 15
+        plain = ZenohSettings(
+            mode="client", connect=[f"tcp/127.0.0.1:{stack.zenoh_port}"], connect_timeout_ms=500
+        )
+        with pytest.raises(ZenohError):
+            with open_session(plain):
+                pass
+    finally:
+        logs = compose("logs", "--tail=200", check=False).stdout
+        (ROOT / "test-artifacts").mkdir(exist_ok=True)
+        (ROOT / "test-artifacts" / "e2e-compose-tls.log").write_text(logs)
+        compose("down", "-v", "--remove-orphans", check=False)
+    label = f"label=com.docker.compose.project={stack.project}"
+    assert sh("docker", "ps", "-aq", "--filter", label).stdout.strip() == ""

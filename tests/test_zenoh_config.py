@@ -128,6 +128,41 @@ def test_tls_between_router_and_client(tmp_path):
             pass
 
 
+def test_the_compose_certificate_script_makes_what_zenoh_accepts(tmp_path):
+    """deploy/compose/make-certs.sh (what `make up TLS=1` runs): its router certificate
+    serves TLS to a client that trusts its CA, by name and by address, names the extra
+    hosts given, keeps the keys private, and a second run keeps the certificates."""
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parent.parent / "deploy" / "compose" / "make-certs.sh"
+    out = tmp_path / "tls"
+    subprocess.run([str(script), str(out), "10.0.0.5", "main.lan"], check=True, timeout=120)
+    text = subprocess.run(
+        ["openssl", "x509", "-in", str(out / "router.pem"), "-noout", "-text"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    assert "DNS:router" in text and "IP Address:10.0.0.5" in text and "DNS:main.lan" in text
+    assert (out / "router.key").stat().st_mode & 0o077 == 0
+    assert (out / "ca.key").stat().st_mode & 0o077 == 0
+    before = (out / "router.pem").read_bytes()
+    subprocess.run([str(script), str(out)], check=True, timeout=60)
+    assert (out / "router.pem").read_bytes() == before
+    (port,) = free_ports(1)
+    router = ZenohSettings(
+        mode="router",
+        listen=[f"tls/0.0.0.0:{port}"],
+        tls_certificate=str(out / "router.pem"),
+        tls_private_key=str(out / "router.key"),
+    )
+    for host in ("localhost", "127.0.0.1"):
+        client = ZenohSettings(
+            mode="client", connect=[f"tls/{host}:{port}"], tls_root_ca=str(out / "ca.pem")
+        )
+        assert round_trip(router, client) == b"hello", host
+
+
 def test_config_stays_on_loopback_without_multicast():
     """The helper turns multicast scouting off and uses only the endpoints given."""
     cfg = make_config(ZenohSettings(mode="peer", listen=["tcp/127.0.0.1:0"]))
