@@ -55,7 +55,8 @@ def sh(*args, check=True, env=None, timeout=900) -> subprocess.CompletedProcess:
 
 
 class Stack:
-    def __init__(self):
+    def __init__(self, files: tuple[str, ...] = ()):
+        self.files = [a for f in files for a in ("-f", f)]  # none: docker-compose.yml
         self.project = f"igpe2e{os.getpid()}"
         port, zport = free_ports(2)
         self.zenoh_port = zport
@@ -73,7 +74,7 @@ class Stack:
         }
 
     def compose(self, *args, **kw):
-        return sh("docker-compose", "-p", self.project, *args, env=self.env, **kw)
+        return sh("docker-compose", "-p", self.project, *self.files, *args, env=self.env, **kw)
 
     def container(self, service: str, index: int = 1) -> str:
         return f"{self.project}_{service}_{index}"
@@ -94,6 +95,23 @@ class Stack:
 
     def job(self, job_id):
         return httpx.get(f"{self.url}/api/v1/jobs/{job_id}", timeout=30).json()
+
+    def submit(self, spec: dict) -> str:
+        r = httpx.post(
+            self.url + "/api/v1/jobs",
+            json=spec,
+            timeout=30,
+            headers={"Authorization": f"Bearer {self.token}"},
+        )
+        assert r.status_code == 201, r.text
+        return r.json()["id"]
+
+    def wait_done(self, job_id: str, timeout: float) -> dict:
+        deadline = time.monotonic() + timeout
+        while (done := self.job(job_id))["status"] not in ("finished", "failed", "cancelled"):
+            assert time.monotonic() < deadline, json.dumps(done["islands"])
+            time.sleep(1)
+        return done
 
 
 def follow(stack: Stack, job_id: str, events: list, stop: threading.Event):
@@ -135,14 +153,7 @@ def test_compose_stack_survives_kill_partition_and_restart():
             "seed": 3,
             "checkpoint_every": 5,
         }
-        r = httpx.post(
-            stack.url + "/api/v1/jobs",
-            json=spec,
-            timeout=30,
-            headers={"Authorization": f"Bearer {stack.token}"},
-        )
-        assert r.status_code == 201, r.text
-        job_id = r.json()["id"]
+        job_id = stack.submit(spec)
         follower = threading.Thread(target=follow, args=(stack, job_id, events, stop))
         follower.start()
 
@@ -177,10 +188,7 @@ def test_compose_stack_survives_kill_partition_and_restart():
         sh("docker", "restart", stack.container("coordinator"))
         stack.wait_health()
 
-        deadline = time.monotonic() + 600
-        while (done := stack.job(job_id))["status"] not in ("finished", "failed", "cancelled"):
-            assert time.monotonic() < deadline, json.dumps(done["islands"])
-            time.sleep(1)
+        done = stack.wait_done(job_id, timeout=600)
         assert done["status"] == "finished", done
         gens = httpx.get(f"{stack.url}/api/v1/jobs/{job_id}/generations", timeout=60).json()
         for i in range(3):
@@ -217,29 +225,13 @@ def test_compose_stack_over_tls_runs_a_job(tmp_path):
     sh("make", "image", timeout=1800)
     certs = tmp_path / "tls"
     sh("deploy/compose/make-certs.sh", str(certs))
-    stack = Stack()
+    stack = Stack(files=("docker-compose.yml", "deploy/compose/tls.yml"))
     stack.env.update(ISLANDGP_TLS_DIR=str(certs), ISLANDGP_TLS_USER=f"{os.getuid()}:{os.getgid()}")
-
-    def compose(*args, **kw):
-        files = ("-f", "docker-compose.yml", "-f", "deploy/compose/tls.yml")
-        return sh("docker-compose", "-p", stack.project, *files, *args, env=stack.env, **kw)
-
     try:
-        compose("up", "-d", "--scale", "island=1")
+        stack.compose("up", "-d", "--scale", "island=1")
         stack.wait_health()
         spec = {"rooms": ["rect-01"], "islands": 1, "population": 30, "generations": 15}
-        r = httpx.post(
-            stack.url + "/api/v1/jobs",
-            json=spec,
-            timeout=30,
-            headers={"Authorization": f"Bearer {stack.token}"},
-        )
-        assert r.status_code == 201, r.text
-        job_id = r.json()["id"]
-        deadline = time.monotonic() + 300
-        while (done := stack.job(job_id))["status"] not in ("finished", "failed", "cancelled"):
-            assert time.monotonic() < deadline, json.dumps(done["islands"])
-            time.sleep(1)
+        done = stack.wait_done(stack.submit(spec), timeout=300)
         assert done["status"] == "finished", done
         assert done["islands"][0]["generation"] == 15
         plain = ZenohSettings(
@@ -249,9 +241,9 @@ def test_compose_stack_over_tls_runs_a_job(tmp_path):
             with open_session(plain):
                 pass
     finally:
-        logs = compose("logs", "--tail=200", check=False).stdout
+        logs = stack.compose("logs", "--tail=200", check=False).stdout
         (ROOT / "test-artifacts").mkdir(exist_ok=True)
         (ROOT / "test-artifacts" / "e2e-compose-tls.log").write_text(logs)
-        compose("down", "-v", "--remove-orphans", check=False)
+        stack.compose("down", "-v", "--remove-orphans", check=False)
     label = f"label=com.docker.compose.project={stack.project}"
     assert sh("docker", "ps", "-aq", "--filter", label).stdout.strip() == ""
