@@ -96,6 +96,13 @@ class Stack:
     def job(self, job_id):
         return httpx.get(f"{self.url}/api/v1/jobs/{job_id}", timeout=30).json()
 
+    def down(self, log_name: str) -> None:
+        """Keep the last logs in test-artifacts/log_name, then bring everything down."""
+        logs = self.compose("logs", "--tail=200", check=False).stdout
+        (ROOT / "test-artifacts").mkdir(exist_ok=True)
+        (ROOT / "test-artifacts" / log_name).write_text(logs)
+        self.compose("down", "-v", "--remove-orphans", check=False)
+
     def submit(self, spec: dict) -> str:
         r = httpx.post(
             self.url + "/api/v1/jobs",
@@ -208,10 +215,7 @@ def test_compose_stack_survives_kill_partition_and_restart():
         assert any(e.get("event") == "island" and '"lost"' in e.get("data", "") for e in events)
     finally:
         stop.set()
-        logs = stack.compose("logs", "--tail=200", check=False).stdout
-        (ROOT / "test-artifacts").mkdir(exist_ok=True)
-        (ROOT / "test-artifacts" / "e2e-compose.log").write_text(logs)
-        stack.compose("down", "-v", "--remove-orphans", check=False)
+        stack.down("e2e-compose.log")
     label = f"label=com.docker.compose.project={stack.project}"
     assert sh("docker", "ps", "-aq", "--filter", label).stdout.strip() == ""
     assert sh("docker", "network", "ls", "-q", "--filter", label).stdout.strip() == ""
@@ -241,9 +245,6 @@ def test_compose_stack_over_tls_runs_a_job(tmp_path):
             with open_session(plain):
                 pass
     finally:
-        logs = stack.compose("logs", "--tail=200", check=False).stdout
-        (ROOT / "test-artifacts").mkdir(exist_ok=True)
-        (ROOT / "test-artifacts" / "e2e-compose-tls.log").write_text(logs)
-        stack.compose("down", "-v", "--remove-orphans", check=False)
+        stack.down("e2e-compose-tls.log")
     label = f"label=com.docker.compose.project={stack.project}"
     assert sh("docker", "ps", "-aq", "--filter", label).stdout.strip() == ""
