@@ -239,11 +239,7 @@ class GPSettings(FrozenModel):
     def identity(self) -> dict:
         """The settings as a dict, without the point-mutation fields while point mutation
         is off (so the job ids of specs without it are what they were before it)."""
-        data = self.model_dump(mode="json")
-        if self.point_mutation_rate == 0:
-            data.pop("point_mutation_rate")
-            data.pop("point_node_rate")
-        return data
+        return gp_document(self.model_dump(mode="json"))
 
     @field_validator("init_depth")
     @classmethod
@@ -402,11 +398,21 @@ def evaluation_hash(
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
+def gp_document(gp: dict) -> dict:
+    """GP settings as JSON without the point-mutation fields while point mutation is off
+    (or the document predates it), so what was written before it still matches."""
+    if gp.get("point_mutation_rate", 0) == 0:
+        gp = {k: v for k, v in gp.items() if k not in ("point_mutation_rate", "point_node_rate")}
+    return gp
+
+
 def settings_document(settings: BaseModel | dict) -> dict:
-    """Settings as JSON, with a default `world.robot` and `world.trials` left out: how
-    checkpoints record and compare settings, so those written before the robot was a
-    setting still match."""
+    """Settings as JSON, with a default `world.robot` and `world.trials` and point
+    mutation while it is off left out: how checkpoints record and compare settings, so
+    those written before these were settings still match."""
     doc = settings.model_dump(mode="json") if isinstance(settings, BaseModel) else dict(settings)
+    if isinstance(doc.get("gp"), dict):
+        doc["gp"] = gp_document(doc["gp"])
     world = doc.get("world")
     if isinstance(world, dict):
         world = dict(world)

@@ -119,6 +119,34 @@ def test_checkpoint_resume_is_bit_identical(grids):
     assert resumed.rng.bit_generator.state == straight.rng.bit_generator.state
 
 
+def test_checkpoint_from_before_point_mutation_still_restores(grids):
+    """A checkpoint whose settings predate the point-mutation fields (written without
+    them) restores while point mutation is off, and is refused by a run with it on."""
+    from islandgp.common.checkpoint import encode_checkpoint
+
+    settings = small()
+    engine = Evolution(settings, grids)
+    state, _ = engine.init()
+    old = settings.model_dump(mode="json")
+    for later in ("point_mutation_rate", "point_node_rate"):
+        old["gp"].pop(later)
+    blob = encode_checkpoint(
+        generation=state.generation,
+        population=state.population,
+        scores=state.scores,
+        steps=state.steps,
+        rng_state=dict(state.rng.bit_generator.state),
+        evaluations=state.evaluations,
+        settings=old,
+        seed=state.seed,
+        island=state.island,
+    )
+    assert Evolution(settings, grids).restore(blob).generation == state.generation
+    on = small(gp={"crossover_rate": 0.8, "point_mutation_rate": 0.1})
+    with pytest.raises(MessageError, match="other settings"):
+        Evolution(on, grids).restore(blob)
+
+
 def test_checkpoint_refuses_other_settings_and_garbage(grids):
     """A checkpoint made with other settings, or corrupt bytes, is refused with a clear error."""
     engine = Evolution(small(), grids)
