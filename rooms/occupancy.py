@@ -25,6 +25,11 @@ of the largest set the grid links together, heading along the longest free ray o
 12 (ties: the lowest heading). With a start, the region is the one holding it. Either
 way the room must then pass `build_grid` and have targets for both behaviours.
 
+Floor plans (`plan=True`, `islandgp rooms import --plan`): a plan draws walls on a free
+background and marks no unknown space, so the largest free region is often the world
+around the building. With `plan`, every free region that reaches the image's border is
+outside: it is never the room, and a start in it is an error.
+
 Every fault is one line naming the file: unreadable YAML or image, a missing key, a bad
 value, no free region, a start outside free space, a region too narrow for the robot.
 """
@@ -118,6 +123,12 @@ def free_regions(free: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     sizes = np.bincount(labels.ravel(), minlength=count + 1)
     sizes[0] = 0
     return labels, sizes
+
+
+def border_regions(labels: np.ndarray) -> np.ndarray:
+    """The labels of the free regions that reach the image's border (0 left out)."""
+    edge = np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]])
+    return np.setdiff1d(np.unique(edge), [0])
 
 
 # --- reading map files -------------------------------------------------------------------
@@ -306,40 +317,72 @@ def clearest_start(
     return best[0], best[1], int(np.argmax(readings))
 
 
+def _checked_start(source: str, start: object) -> tuple[float, float, int]:
+    """(x, y, heading) of a given start, or a RoomError naming what is wrong with it."""
+    if not (isinstance(start, (tuple, list)) and len(start) == 3):
+        raise RoomError(source, f"start must be (x, y, heading), got {start!r}")
+    sx = _number(source, "start x", start[0])
+    sy = _number(source, "start y", start[1])
+    heading = start[2]
+    if isinstance(heading, bool) or not isinstance(heading, (int, np.integer)):
+        raise RoomError(source, f"start heading must be an integer 0..11, got {heading!r}")
+    if not 0 <= heading < HEADINGS:
+        raise RoomError(source, f"start heading must be in 0..11, got {heading}")
+    return sx, sy, int(heading)
+
+
+def _start_region(occupancy: OccupancyMap, labels: np.ndarray, start) -> int:
+    """The label of the free region holding the start (RoomError when it is not free)."""
+    source, free = occupancy.source, occupancy.free
+    sx, sy, _ = start
+    row, col = occupancy.to_pixel(sx, sy)
+    if not (0 <= row < free.shape[0] and 0 <= col < free.shape[1]):
+        raise RoomError(source, f"start ({sx}, {sy}) lies outside the map")
+    if not free[row, col]:
+        raise RoomError(
+            source,
+            f"start ({sx}, {sy}) is not in free space (its pixel, row "
+            f"{free.shape[0] - 1 - row} of the image, column {col}, is occupied or unknown)",
+        )
+    return int(labels[row, col])
+
+
 def map_room(
     occupancy: OccupancyMap,
     *,
     start: tuple[float, float, int] | None = None,
     name: str | None = None,
+    plan: bool = False,
 ) -> Room:
-    """The room of one free region of a classified map (see the module docstring)."""
+    """The room of one free region of a classified map (see the module docstring).
+
+    `plan`: the image is a floor plan, walls drawn on a free background, so the free
+    space that reaches the image's border is outside the building and is left out."""
     source = occupancy.source
     free = occupancy.free
     labels, sizes = free_regions(free)
     if sizes.max(initial=0) == 0:
         raise RoomError(source, "the map has no free pixels (no free region)")
+    outside = border_regions(labels) if plan else np.zeros(0, dtype=labels.dtype)
+    if plan:
+        sizes[outside] = 0
+        if sizes.max(initial=0) == 0:
+            raise RoomError(
+                source,
+                "every free region reaches the image's border: a floor plan's outer wall "
+                "must be closed (is a door to the outside drawn open?)",
+            )
     if start is None:
         region_label = int(np.argmax(sizes))
     else:
-        if not (isinstance(start, (tuple, list)) and len(start) == 3):
-            raise RoomError(source, f"start must be (x, y, heading), got {start!r}")
-        sx = _number(source, "start x", start[0])
-        sy = _number(source, "start y", start[1])
-        heading = start[2]
-        if isinstance(heading, bool) or not isinstance(heading, (int, np.integer)):
-            raise RoomError(source, f"start heading must be an integer 0..11, got {heading!r}")
-        if not 0 <= heading < HEADINGS:
-            raise RoomError(source, f"start heading must be in 0..11, got {heading}")
-        row, col = occupancy.to_pixel(sx, sy)
-        if not (0 <= row < free.shape[0] and 0 <= col < free.shape[1]):
-            raise RoomError(source, f"start ({sx}, {sy}) lies outside the map")
-        if not free[row, col]:
+        start = _checked_start(source, start)
+        region_label = _start_region(occupancy, labels, start)
+        if region_label in outside:
             raise RoomError(
                 source,
-                f"start ({sx}, {sy}) is not in free space (its pixel, row "
-                f"{free.shape[0] - 1 - row} of the image, column {col}, is occupied or unknown)",
+                f"start ({start[0]}, {start[1]}) is outside the building: with a floor "
+                "plan, free space that reaches the image's border is outside",
             )
-        region_label = int(labels[row, col])
     region = labels == region_label
     corners = boundary_walls(region)
     x1, y1 = occupancy.to_map(corners[:, 0], corners[:, 1])
@@ -359,7 +402,7 @@ def map_room(
                 f"centre at least r = {WorldSettings().radius} m from its walls",
             )
     else:
-        pose = (sx, sy, int(heading))
+        pose = start
     room = Room(
         name=name or Path(source).stem,
         walls=walls,
@@ -380,9 +423,11 @@ def import_map(
     start: tuple[float, float, int] | None = None,
     resolution: float | None = None,
     name: str | None = None,
+    plan: bool = False,
 ) -> Room:
-    """Read a map_server YAML or a bare PGM/PNG and return the room of its free region."""
-    return map_room(read_map(path, resolution=resolution), start=start, name=name)
+    """Read a map_server YAML or a bare PGM/PNG and return the room of its free region
+    (`plan`: a floor plan, whose free space reaching the image's border is outside)."""
+    return map_room(read_map(path, resolution=resolution), start=start, name=name, plan=plan)
 
 
 def write_room(room: Room, path: str | Path) -> Path:

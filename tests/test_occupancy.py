@@ -349,3 +349,66 @@ def test_large_imported_map_agrees_with_the_oracle(tmp_path):
         assert got == (want["visited"], want["steps"], want["nodes"]), text
         assert int(res.targets[0]) == want["targets"]
     assert res.visited[:, 0].max() > 10  # the programs got somewhere
+
+
+def house_plan():
+    """A floor plan as drawn: black walls on a white page, nothing marked unknown. The
+    house (inside x 0.5..2.5 m, y 0.8..2.6 m at 0.05 m a pixel) is smaller than the page
+    around it, and a partition (x 1.45..1.55) with a door (y 1.5..2.3) splits it in two."""
+    img = np.full((60, 100), FREE, dtype=np.uint8)
+    img[6:46, 8:52] = OCCUPIED  # the outer wall; row 0 is the top, y = 3.0
+    img[8:44, 10:50] = FREE
+    img[8:44, 29:31] = OCCUPIED  # the partition ...
+    img[14:30, 29:31] = FREE  # ... and its door
+    return img
+
+
+def test_floor_plan_leaves_out_the_page_around_the_building(tmp_path):
+    """Without --plan the page around the house is the largest free region; with it the
+    room is the house, and a start on the page is refused."""
+    path = save_map(tmp_path, house_plan())
+    page = import_map(path)
+    assert page.bounds == pytest.approx((0.0, 0.0, 5.0, 3.0))  # the whole image
+    house = import_map(path, plan=True)
+    assert house.bounds == pytest.approx((0.5, 0.8, 2.5, 2.6))
+    assert 0.5 < house.start_x < 2.5 and 0.8 < house.start_y < 2.6
+    grid = build_grid(house)
+    # both rooms are in it: the door joins them
+    assert grid.centre_x[grid.reachable].min() < 1.45 < 1.55 < grid.centre_x[grid.reachable].max()
+    with pytest.raises(RoomError, match="outside the building") as info:
+        import_map(path, plan=True, start=(4.0, 0.5, 0))
+    assert str(path) in str(info.value)
+
+
+def test_floor_plan_with_an_open_outer_wall_is_one_line(tmp_path):
+    img = house_plan()
+    img[20:26, 8:10] = FREE  # a gap in the outer wall: the house joins the page
+    with pytest.raises(RoomError, match="outer wall must be closed") as info:
+        import_map(save_map(tmp_path, img), plan=True)
+    assert "\n" not in str(info.value)
+    assert len(import_map(save_map(tmp_path, img)).walls) > 4  # without --plan: the page
+
+
+def test_rooms_import_plan_flag(tmp_path):
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    islandgp = shutil.which("islandgp", path=str(Path(sys.executable).parent))
+    path = save_map(tmp_path, house_plan())
+    out = tmp_path / "house.json"
+    proc = subprocess.run(
+        [islandgp, "rooms", "import", str(path), "--plan", "--out", str(out)],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert load_room(out).bounds == pytest.approx((0.5, 0.8, 2.5, 2.6))
+    bad = subprocess.run(
+        [islandgp, "rooms", "import", str(path), "--plan", "--start", "4,0.5,0"],
+        capture_output=True,
+        text=True,
+    )
+    assert bad.returncode == 2 and "outside the building" in bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 1

@@ -59,6 +59,12 @@ def add_parsers(sub) -> None:
     )
     add(p, "--resolution", env=False, type=number(1e-4, 100), help="import: metres per pixel")
     add(p, "--name", env=False, help="import: the room's name (default: the map's file name)")
+    p.add_argument(
+        "--plan",
+        action="store_true",
+        help="import: the image is a floor plan (walls on a free background): free space "
+        "that reaches the image's border is outside the building",
+    )
     p.set_defaults(func=cmd_rooms)
 
 
@@ -164,7 +170,9 @@ def _rooms_import(args: argparse.Namespace) -> int:
 
     if len(args.names) != 1:
         raise SettingsError("rooms import needs one map: MAP.yaml, or MAP.png with --resolution")
-    room = import_map(args.names[0], start=args.start, resolution=args.resolution, name=args.name)
+    room = import_map(
+        args.names[0], start=args.start, resolution=args.resolution, name=args.name, plan=args.plan
+    )
     out = Path(args.out or f"{room.name}.json")
     write_room(room, out)
     grid = build_grid(room)
