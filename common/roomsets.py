@@ -5,6 +5,7 @@ generated rooms.
     resolve_rooms(["rect-01", "u-shape-02"])     # names of files in rooms/
     resolve_rooms("rect-01,u-shape-02")          # the same, comma-separated
     resolve_rooms(["/data/my-room.json"])        # any file, when paths are allowed
+    resolve_rooms("/data/floors/")               # every room file in a folder, by name
     resolve_rooms("gen:indoor?count=20&seed=7")  # 20 generated rooms (no files)
 
 Names are checked so they cannot escape the rooms folder; paths are accepted only
@@ -278,6 +279,11 @@ def resolve_item(item: str, base: Traversable | None = None) -> list[Room]:
         return list(_generated(parse_gen(item)))
     base = base or rooms_dir()
     path = Path(item) if _looks_like_path(item) else base / f"{item}.json"
+    if isinstance(path, Path) and path.is_dir():  # a folder: its room files, by name
+        files = sorted(path.glob("*.json"))
+        if not files:
+            raise RoomSetError(f"folder {item!r} holds no room files (*.json)")
+        return [load_room(f) for f in files]
     return [load_room(path)]
 
 

@@ -203,6 +203,27 @@ def test_room_specs_resolve_sets_names_and_paths(tmp_path):
     assert np.array_equal(resolve_rooms([str(path)])[0].walls, np.array(SQUARE, float))
 
 
+def test_a_folder_names_its_room_files_in_name_order(tmp_path):
+    """A folder (a path with a /) stands for every room file in it, sorted by file name;
+    other files are ignored, and a folder without room files is one line."""
+    floors = tmp_path / "floors"
+    floors.mkdir()
+    write(floors, room(name="second"), "b.json")
+    write(floors, room(name="first"), "a.json")
+    (floors / "notes.txt").write_text("not a room")
+    assert [r.name for r in resolve_rooms(f"{floors}/")] == ["first", "second"]
+    assert [r.name for r in resolve_rooms([str(floors), "rect-01"])] == [
+        "first",
+        "second",
+        "rect-01",
+    ]
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(RoomSetError, match="holds no room files"):
+        resolve_rooms(f"{tmp_path}/empty/")
+    with pytest.raises(RoomSetError, match="paths are not accepted"):
+        expand(f"{floors}/", allow_paths=False)
+
+
 @pytest.mark.parametrize("spec", ["../etc/passwd", "nosuch-room", "..", "a b", ""])
 def test_room_specs_cannot_escape_or_be_unknown(spec):
     """Unknown names and path-like names are refused where paths are not allowed."""

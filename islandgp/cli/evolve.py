@@ -58,7 +58,8 @@ def add_rooms_args(
         "--rooms",
         default=default,
         required=required,
-        help="room set name, comma-separated room names, room file paths, or a generated "
+        help="room set name, comma-separated room names, room file paths, folders of room "
+        "files (with a /), or a generated "
         "set such as gen:indoor?count=20&seed=7 (default: "
         + (default or "fresh indoor floors every generation, the default protocol")
         + ")",
