@@ -41,7 +41,11 @@ component (the accepted one holds most free cells), with a random heading 0..11.
 Parameters (all optional): `size` (lo, hi) metres for each side of the bounding box
 (default 5-20; 3..60 allowed), `doors` (lo, hi) door widths in metres (default 0.7-2.0;
 0.6..3.0), `clutter` (0..3, default 1: scales furniture, pillars and free walls),
-`diagonals` (0..1, default 0.3: the chance of each of up to 3 diagonal corners); and two
+`diagonals` (0..1, default 0.3: the chance of each of up to 3 diagonal corners), `linked`
+(0..1, default 1: the chance that a door is nudged so that the grid links through it; a
+door left where it fell may be too narrow for the grid, as in a real map, and the room
+behind it then holds no targets though the robot can enter it; below 1 a floor needs
+only `MIN_REACHABLE_UNLINKED` of its free cells reachable); and two
 filters on what a floor holds, `walls` (lo, hi) and `targets` (lo, hi: wall-following
 targets under the room's world), which draw again from the same stream until a floor
 falls inside them (up to `MAX_FILTERED_ATTEMPTS` draws), so that a set can match the
@@ -75,6 +79,7 @@ MIN_OVERLAP = 2 * MARGIN + 2 * JAMB + CELL - 1  # shortest shared wall that can 
 APPROACH = 24  # pixels in front of a door (each side) kept free of furniture
 START_BOX = 6  # the start's cell centre has this many free pixels all around (0.3 m)
 MIN_REACHABLE = 0.8
+MIN_REACHABLE_UNLINKED = 0.4  # with linked < 1: rooms behind unlinked doors count as unreachable
 MAX_ATTEMPTS = 60
 SOURCE = "gen:indoor"
 
@@ -98,10 +103,17 @@ class IndoorParams:
     diagonals: float = 0.3
     walls: tuple[float, float] | None = None  # keep only floors of lo..hi walls
     targets: tuple[float, float] | None = None  # ... of lo..hi wall-following targets
+    linked: float = 1.0  # chance that a door is nudged so that the grid links through it
+
+
+# parameters added after sets were published: left out of a set's tag at their default,
+# so that the rooms of every older set keep their names
+LATER = {"linked": 1.0}
 
 
 PARAM_LIMITS = {"size": (3.0, 60.0), "doors": (0.6, 3.0), "clutter": (0.0, 3.0)}
 PARAM_LIMITS["diagonals"] = (0.0, 1.0)
+PARAM_LIMITS["linked"] = (0.0, 1.0)
 PARAM_LIMITS["walls"] = (1.0, 100_000.0)
 PARAM_LIMITS["targets"] = (1.0, 100_000.0)
 COUNTED = ("walls", "targets")  # filters on what a drawn floor holds, not on how it is drawn
@@ -438,16 +450,22 @@ def _contacts(spaces: list[Space], live: bool | None) -> list[Contact]:
     return out
 
 
-def _opening_at(rng, lo: int, hi: int, width: int, lattice: int) -> tuple[int, int]:
+def _opening_at(
+    rng, lo: int, hi: int, width: int, lattice: int, linked: float = 1.0
+) -> tuple[int, int]:
     """An opening [d0, d0 + width) within [lo, hi], placed at random, then nudged (and if
     need be widened) until a row of cell centres (at `lattice` mod CELL) passes it at least
-    JAMB pixels from both ends."""
+    JAMB pixels from both ends; with chance 1 - `linked` it stays where it fell, as a real
+    map's door does (a narrow one may then not let the grid link through)."""
 
     def passes(d0: int, w: int) -> bool:
         c = d0 + JAMB + (lattice - d0 - JAMB) % CELL
         return c <= d0 + w - JAMB
 
     width = min(width, hi - lo)
+    if linked < 1.0 and rng.random() >= linked:  # no draw at all while linked is 1
+        d0 = _between(rng, lo, hi - width)
+        return d0, d0 + width
     for w in (width, hi - lo):
         d0 = _between(rng, lo, hi - w)
         if passes(d0, w):
@@ -558,7 +576,8 @@ def _connect(rng, floor: Floor, params: IndoorParams, style: Style) -> None:
             _open(floor, c, lo, hi)
             floor.count("merged rooms")
         else:
-            d0, d1 = _opening_at(rng, lo, hi, _door_width(rng, params.doors), _lattice(c, fp))
+            width = _door_width(rng, params.doors)
+            d0, d1 = _opening_at(rng, lo, hi, width, _lattice(c, fp), params.linked)
             _open(floor, c, d0, d1)
             floor.count("door")
 
@@ -764,7 +783,8 @@ def _nested(rng, floor: Floor, params: IndoorParams, space: Space, t: int) -> Sp
             c = Contact(0, 0, "x", g0, g1, inner[1], inner[3])
         floor.block(box)
         floor.carve(inner)
-        d0, d1 = _opening_at(rng, c.o0 + MARGIN, c.o1 - MARGIN, width, _lattice(c, floor.footprint))
+        lattice = _lattice(c, floor.footprint)
+        d0, d1 = _opening_at(rng, c.o0 + MARGIN, c.o1 - MARGIN, width, lattice, params.linked)
         _open(floor, c, d0, d1, depth=_px(0.9))
         return Space(inner, "room")
     return None
@@ -893,8 +913,9 @@ def _floor(rng, params: IndoorParams) -> tuple[Floor, Style, str]:
     return floor, style, shape
 
 
-def _start(rng, floor: Floor, region: np.ndarray, walls: np.ndarray, name: str):
-    """A random start in the largest grid component; (room, grid, reachable share)."""
+def _start(rng, floor: Floor, region: np.ndarray, walls: np.ndarray, name: str, least: float):
+    """A random start in the largest grid component, which must hold at least `least` of
+    the free cells; (room, grid, reachable share)."""
     x0, y0, x1, y1 = floor.footprint
     ncols, nrows = -(-(x1 - x0) // CELL), -(-(y1 - y0) // CELL)
     cx = x0 + HALF + CELL * np.arange(ncols)
@@ -929,7 +950,7 @@ def _start(rng, floor: Floor, region: np.ndarray, walls: np.ndarray, name: str):
         if (grid.ncols, grid.nrows) != (ncols, nrows):
             raise Reject("the grid does not match the footprint")
         share = int((grid.reachable & inside).sum()) / max(1, int((grid.free & inside).sum()))
-        if share >= MIN_REACHABLE:
+        if share >= least:
             return room, grid, share
         tried |= grid.reachable
     raise Reject("too little of the floor is reachable")
@@ -965,7 +986,8 @@ def indoor_plan(seed: int | Sequence[int], *, name: str | None = None, **params)
                 raise Reject("the free region does not span the footprint")
             corners = boundary_walls(region)
             walls = (corners - PAD).astype(np.float64) / PER_M
-            room, grid, share = _start(rng, floor, region, walls, name)
+            least = MIN_REACHABLE if p.linked == 1.0 else MIN_REACHABLE_UNLINKED
+            room, grid, share = _start(rng, floor, region, walls, name, least)
             try:
                 targets = int(grid.targets("wall").sum())
                 grid.targets("coverage")
@@ -990,7 +1012,8 @@ def params_tag(params: IndoorParams) -> str:
     """'' for the default parameters, else 6 hex digits that tell parameter sets apart."""
     if params == IndoorParams():
         return ""
-    text = repr(sorted((k, v) for k, v in vars(params).items() if v is not None))
+    kept = ((k, v) for k, v in vars(params).items() if v is not None and LATER.get(k) != v)
+    text = repr(sorted(kept))
     return hashlib.sha256(text.encode()).hexdigest()[:6]
 
 

@@ -141,6 +141,24 @@ def test_narrow_doors_still_connect_the_floor():
         assert plan.reachable >= MIN_REACHABLE
 
 
+def test_unlinked_doors_stay_where_they_fell_as_in_a_real_map():
+    """linked=0: narrow doors are not nudged, so some cut the grid (rooms behind them
+    hold no targets, though the robot can pass); linked=1 (the default) is the old
+    generator, room for room and name for name."""
+    shares = [
+        indoor_plan([9, k], size=(6, 16), doors=(0.6, 0.9), linked=0).reachable for k in range(16)
+    ]
+    assert min(shares) < 0.95 and min(shares) >= 0.4  # cut off, but most of a floor
+    assert all(
+        indoor_plan([9, k], size=(6, 16), doors=(0.6, 0.9)).reachable >= MIN_REACHABLE
+        for k in range(4)
+    )
+    old = indoor_rooms(3, 5, size=(7, 15))
+    same = indoor_rooms(3, 5, size=(7, 15), linked=1.0)
+    assert [(r.name, r.digest) for r in old] == [(r.name, r.digest) for r in same]
+    assert indoor_rooms(1, 5, size=(7, 15), linked=0.5)[0].name != old[0].name
+
+
 def test_indoor_rooms_names_and_streams():
     """Room k of a set comes from stream [seed, k]: a shorter set is a prefix of a longer."""
     rooms = indoor_rooms(3, seed=7, size=(5, 9))
@@ -165,6 +183,7 @@ def test_indoor_rooms_names_and_streams():
         ({"doors": (0.2, 0.4)}, "doors must satisfy"),
         ({"clutter": -1}, "clutter must be a number in 0.0..3.0"),
         ({"diagonals": math.nan}, "diagonals must be a number"),
+        ({"linked": 2}, "linked must be a number in 0.0..1.0"),
         ({"walls": (0, 10)}, "walls must satisfy"),
         ({"targets": (150, 120)}, "targets must satisfy"),
         ({"targets": (10.2, 10.7)}, "holds no whole number"),
