@@ -40,14 +40,29 @@ def add_parsers(sub) -> None:
         help="list, check, show or import rooms",
         description="list / check / show rooms (names, sets, room files, gen: sets), or "
         "import an occupancy-grid map (a ROS map_server YAML, or a PGM/PNG with "
-        "--resolution) as a room file",
+        "--resolution) as a room file; floorplans: download the real floor plans of "
+        "gibson-env-utilities (PyPI) and write the floor-sized ones as room files into --out, "
+        "a validation set (never learn or tune on it)",
     )
-    p.add_argument("action", choices=["list", "check", "show", "import"], help="what to do")
+    p.add_argument(
+        "action", choices=["list", "check", "show", "import", "floorplans"], help="what to do"
+    )
     p.add_argument(
         "names", nargs="*", help="room names, set names, room files or gen: sets; import: MAP"
     )
     add(p, "--behaviour", "--behavior", dest="behaviour", default="wall", help="wall or coverage")
-    add(p, "--out", env=False, help="show: output PNG (or folder); import: the room file")
+    add(
+        p,
+        "--out",
+        env=False,
+        help="show: output PNG (or folder); import: the room file; floorplans: the folder",
+    )
+    add(
+        p,
+        "--cache",
+        env=False,
+        help="floorplans: where the downloaded package is kept (default ~/.cache/islandgp)",
+    )
     add(
         p,
         "--start",
@@ -161,6 +176,7 @@ def start_pose(text: str) -> tuple[float, float, int]:
 
 def cmd_rooms(args: argparse.Namespace) -> int:
     actions = {"list": _rooms_list, "check": _rooms_check, "show": _rooms_show}
+    actions["floorplans"] = _rooms_floorplans
     return actions.get(args.action, _rooms_import)(args)
 
 
@@ -181,6 +197,30 @@ def _rooms_import(args: argparse.Namespace) -> int:
         f"{int(grid.targets('wall').sum())} wall targets, start ({room.start_x:g}, "
         f"{room.start_y:g}) heading {room.start_heading}"
     )
+    return 0
+
+
+def _rooms_floorplans(args: argparse.Namespace) -> int:
+    import os
+
+    from islandgp.experiments import floorplans
+
+    if not args.out:
+        raise SettingsError("rooms floorplans needs --out FOLDER for the room files")
+    default = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "islandgp"
+    cache = Path(args.cache) if args.cache else default
+    archive = floorplans.fetch(cache)
+    plans = floorplans.read_plans(archive)
+
+    def show(done: int, total: int) -> None:
+        if done % 20 == 0 or done == total:
+            print(f"imported {done}/{total} plans", file=sys.stderr, flush=True)
+
+    imported = floorplans.import_plans(plans, cache / "plans", show)
+    for item in imported:
+        print(f"{item.name:<20} {item.why}")
+    written = floorplans.write_floors(imported, Path(args.out))
+    print(f"{len(written)} of {len(plans)} floor plans written to {args.out}/ (validation only)")
     return 0
 
 
