@@ -45,7 +45,9 @@ Parameters (all optional): `size` (lo, hi) metres for each side of the bounding 
 (0..1, default 1: the chance that a door is nudged so that the grid links through it; a
 door left where it fell may be too narrow for the grid, as in a real map, and the room
 behind it then holds no targets though the robot can enter it; below 1 a floor needs
-only `MIN_REACHABLE_UNLINKED` of its free cells reachable); and two
+only `MIN_REACHABLE_UNLINKED` of its free cells reachable), `rough` (0..0.5, default 0:
+the floor drawn as a rough scan shows it, see `_roughen`: ragged wall faces, specks
+and small blobs of clutter, so a wall is many short segments as in a scanned map); and two
 filters on what a floor holds, `walls` (lo, hi) and `targets` (lo, hi: wall-following
 targets under the room's world), which draw again from the same stream until a floor
 falls inside them (up to `MAX_FILTERED_ATTEMPTS` draws), so that a set can match the
@@ -79,7 +81,7 @@ MIN_OVERLAP = 2 * MARGIN + 2 * JAMB + CELL - 1  # shortest shared wall that can 
 APPROACH = 24  # pixels in front of a door (each side) kept free of furniture
 START_BOX = 6  # the start's cell centre has this many free pixels all around (0.3 m)
 MIN_REACHABLE = 0.8
-MIN_REACHABLE_UNLINKED = 0.4  # with linked < 1: rooms behind unlinked doors count as unreachable
+MIN_REACHABLE_UNLINKED = 0.4  # linked < 1 or rough > 0: cut-off rooms count as unreachable
 MAX_ATTEMPTS = 60
 SOURCE = "gen:indoor"
 
@@ -104,16 +106,18 @@ class IndoorParams:
     walls: tuple[float, float] | None = None  # keep only floors of lo..hi walls
     targets: tuple[float, float] | None = None  # ... of lo..hi wall-following targets
     linked: float = 1.0  # chance that a door is nudged so that the grid links through it
+    rough: float = 0.0  # drawn as a rough scan: ragged wall faces, specks, small blobs
 
 
 # parameters added after sets were published: left out of a set's tag at their default,
 # so that the rooms of every older set keep their names
-LATER = {"linked": 1.0}
+LATER = {"linked": 1.0, "rough": 0.0}
 
 
 PARAM_LIMITS = {"size": (3.0, 60.0), "doors": (0.6, 3.0), "clutter": (0.0, 3.0)}
 PARAM_LIMITS["diagonals"] = (0.0, 1.0)
 PARAM_LIMITS["linked"] = (0.0, 1.0)
+PARAM_LIMITS["rough"] = (0.0, 0.5)
 PARAM_LIMITS["walls"] = (1.0, 100_000.0)
 PARAM_LIMITS["targets"] = (1.0, 100_000.0)
 COUNTED = ("walls", "targets")  # filters on what a drawn floor holds, not on how it is drawn
@@ -956,6 +960,32 @@ def _start(rng, floor: Floor, region: np.ndarray, walls: np.ndarray, name: str, 
     raise Reject("too little of the floor is reachable")
 
 
+def _roughen(rng, floor: Floor, rough: float) -> None:
+    """Draw the floor as a rough scan shows it, inside its footprint: small blobs of
+    clutter (2 * rough per m^2, 0.1-0.4 m across) in the open, then twice each pixel of a
+    wall face flipped with chance `rough` (bitten off or added), and specks in the open
+    (rough / 300 of the free pixels)."""
+    x0, y0, x1, y1 = floor.footprint
+    occ = floor.occ[y0:y1, x0:x1]  # a view: changes land in the floor
+    h, w = occ.shape
+    yy, xx = np.mgrid[0:h, 0:w]
+    for _ in range(int(rng.poisson(2.0 * rough * w * h / (PER_M * PER_M)))):
+        cx, cy, radius = rng.uniform(0, w), rng.uniform(0, h), rng.uniform(1.0, 4.0)
+        r = math.ceil(radius)
+        ya, yb = max(0, int(cy) - r), min(h, int(cy) + r + 1)
+        xa, xb = max(0, int(cx) - r), min(w, int(cx) + r + 1)
+        disc = (xx[ya:yb, xa:xb] - cx) ** 2 + (yy[ya:yb, xa:xb] - cy) ** 2 <= radius * radius
+        occ[ya:yb, xa:xb] |= disc
+    for _ in range(2):
+        edge = np.zeros_like(occ)
+        edge[1:, :] |= occ[1:, :] != occ[:-1, :]
+        edge[:-1, :] |= occ[1:, :] != occ[:-1, :]
+        edge[:, 1:] |= occ[:, 1:] != occ[:, :-1]
+        edge[:, :-1] |= occ[:, 1:] != occ[:, :-1]
+        occ ^= edge & (rng.random(occ.shape) < rough)
+    occ |= ~occ & (rng.random(occ.shape) < rough / 300.0)
+
+
 def _seed_words(seed: int | Sequence[int]) -> list[int]:
     words: list = list(seed) if isinstance(seed, (list, tuple)) else [seed]
     if not words or any(isinstance(s, bool) or not isinstance(s, (int, np.integer)) for s in words):
@@ -978,6 +1008,8 @@ def indoor_plan(seed: int | Sequence[int], *, name: str | None = None, **params)
     for attempt in range(1, attempts + 1):
         try:
             floor, style, shape = _floor(rng, p)
+            if p.rough > 0.0:  # no draw at all while rough is 0
+                _roughen(rng, floor, p.rough)
             labels, sizes = free_regions(~floor.occ)
             region = labels == int(np.argmax(sizes))
             ys, xs = np.nonzero(region)
@@ -986,7 +1018,8 @@ def indoor_plan(seed: int | Sequence[int], *, name: str | None = None, **params)
                 raise Reject("the free region does not span the footprint")
             corners = boundary_walls(region)
             walls = (corners - PAD).astype(np.float64) / PER_M
-            least = MIN_REACHABLE if p.linked == 1.0 else MIN_REACHABLE_UNLINKED
+            plain = p.linked == 1.0 and p.rough == 0.0
+            least = MIN_REACHABLE if plain else MIN_REACHABLE_UNLINKED
             room, grid, share = _start(rng, floor, region, walls, name, least)
             try:
                 targets = int(grid.targets("wall").sum())

@@ -159,6 +159,22 @@ def test_unlinked_doors_stay_where_they_fell_as_in_a_real_map():
     assert indoor_rooms(1, 5, size=(7, 15), linked=0.5)[0].name != old[0].name
 
 
+def test_rough_floors_look_like_a_scanned_map():
+    """rough: the same kind of floor drawn as a rough scan, ragged walls of many short
+    segments on the 5 cm raster, specks and small blobs; rough=0 is the old generator."""
+    smooth = indoor_plan([3, 1], size=(8, 12))
+    rough = [indoor_plan([3, k], size=(8, 12), rough=0.15) for k in range(4)]
+    assert min(len(p.room.walls) for p in rough) > 4 * len(smooth.room.walls)
+    for p in rough:
+        walls = p.room.walls
+        assert np.allclose(walls * 20, np.round(walls * 20))  # pixel corners
+        assert np.median(np.hypot(walls[:, 2] - walls[:, 0], walls[:, 3] - walls[:, 1])) <= 0.1
+        assert p.reachable >= 0.4 and build_grid(p.room).targets("wall").sum() > 0
+    old = indoor_rooms(2, 5, size=(7, 15))
+    same = indoor_rooms(2, 5, size=(7, 15), rough=0.0)
+    assert [(r.name, r.digest) for r in old] == [(r.name, r.digest) for r in same]
+
+
 def test_indoor_rooms_names_and_streams():
     """Room k of a set comes from stream [seed, k]: a shorter set is a prefix of a longer."""
     rooms = indoor_rooms(3, seed=7, size=(5, 9))
@@ -184,6 +200,7 @@ def test_indoor_rooms_names_and_streams():
         ({"clutter": -1}, "clutter must be a number in 0.0..3.0"),
         ({"diagonals": math.nan}, "diagonals must be a number"),
         ({"linked": 2}, "linked must be a number in 0.0..1.0"),
+        ({"rough": 0.6}, "rough must be a number in 0.0..0.5"),
         ({"walls": (0, 10)}, "walls must satisfy"),
         ({"targets": (150, 120)}, "targets must satisfy"),
         ({"targets": (10.2, 10.7)}, "holds no whole number"),
