@@ -43,15 +43,19 @@ def pool_item(pool: str, count: int, seed: int) -> str:
     return f"{base}?count={count}&seed={seed}" + (f"&{query}" if query else "")
 
 
+def _items(rooms: str | list[str]) -> list[str]:
+    """The items of a room spec: a list, or a comma-separated string (as `expand` reads it)."""
+    return [i.strip() for i in rooms.split(",")] if isinstance(rooms, str) else list(rooms)
+
+
 def generators(rooms: str | list[str]) -> list[str]:
     """The generator items of a pool (gen: items without count and seed); a pool is
     either all generators or all named rooms."""
-    items = [rooms] if isinstance(rooms, str) else rooms
-    return [i for i in items if is_generated(i) and "count=" not in i]
+    return [i for i in _items(rooms) if is_generated(i) and "count=" not in i]
 
 
 def is_generator_pool(rooms: str | list[str]) -> bool:
-    items = [rooms] if isinstance(rooms, str) else rooms
+    items = _items(rooms)
     return bool(items) and len(generators(rooms)) == len(items)
 
 

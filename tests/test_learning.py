@@ -66,6 +66,17 @@ def test_draws_are_seeded_by_job_and_draw_not_by_island_or_run():
     assert digests(other.at(0)) != digests(a.at(0))
 
 
+def test_a_pool_of_several_generators_draws_from_each_in_turn():
+    """A mixture pool, as a list (job spec) or comma-separated (the command line): the
+    same draws either way, rooms of both generators in each."""
+    pools = ["gen:indoor?size=5-8", "gen:indoor?size=5-8&rough=0.1"]
+    listed = LearningRooms(small(rooms=pools, learning={**SMALL, "draw": 4}))
+    joined = LearningRooms(small(rooms=",".join(pools), learning={**SMALL, "draw": 4}))
+    assert digests(listed.at(0)) == digests(joined.at(0))
+    walls = [len(g.room.walls) for g in joined.at(0)]
+    assert len(walls) == 4 and max(walls[2:]) > 4 * max(walls[:2])  # 2 smooth, then 2 rough
+
+
 def test_held_out_rooms_are_never_drawn():
     s = small(rooms="learning", learning={**SMALL, "draw": 3, "validation": "rect-01,u-shape-02"})
     rooms = LearningRooms(s)
