@@ -294,7 +294,10 @@ class LearningSettings(FrozenModel):
 # The default protocol (a spec that names neither rooms nor learning gets it): fresh
 # building floors every generation, a validation set that picks the result, and a
 # test set of other floors that only reports (see docs/results.md, generalisation).
-DEFAULT_POOL = "gen:indoor?size=6-16"
+# The draws mix clean floors and the same kind of floors drawn as rough scans (ragged
+# walls, specks, small clutter): half of each draw is rough, so that controllers also
+# hold up in scanned maps (docs/results.md, "Real floor plans").
+DEFAULT_POOL = "gen:indoor?size=6-16,gen:indoor?size=6-16&rough=0.15"
 DEFAULT_LEARNING = {
     "resample": 1,
     "draw": 8,
@@ -323,7 +326,8 @@ class RunSettings(FrozenModel):
         DEFAULT_POOL,
         description="a room set name, or a list of room names or room file paths, or "
         "generated sets (gen:indoor?count=20&seed=7); with learning.resample, the pool "
-        "drawn from (a generator without count and seed: gen:indoor?size=6-16)",
+        "drawn from (generators without count and seed, comma-separated or a list, drawn in "
+        "turn: gen:indoor?size=6-16,gen:indoor?size=6-16&rough=0.15)",
         json_schema_extra={"minLength": 1, "minItems": 1},
     )
     population: int = Field(1000, ge=2, le=1_000_000)

@@ -9,11 +9,14 @@ from typing import Any
 
 import numpy as np
 
-from islandgp.common.settings import DEFAULT_LEARNING, DEFAULT_POOL
+from islandgp.common.settings import DEFAULT_LEARNING
 
 STUDIES = ("depth", "memory", "islands", "generalisation", "noise")
 POOL_DRAWN = "pool, drawn"  # generalisation: 8 pool rooms drawn every generation
-INDOOR_DRAWN = "indoor, drawn"  # generalisation: the default protocol
+INDOOR_DRAWN = "indoor, drawn"  # generalisation: clean indoor floors drawn every generation
+# the pool of that row: the default pool when the generalisation studies were run (the
+# default now mixes in rough floors); kept so that their run folders resume unchanged
+INDOOR_POOL = "gen:indoor?size=6-16"
 
 # population, generations, repetitions, rooms used for learning
 SCALES: dict[str, dict[str, Any]] = {
@@ -168,7 +171,7 @@ def plan(study: str, scale: str, repetitions: int | None, behaviour: str = "wall
                         **base,
                         "seed": seed,
                         "name": INDOOR_DRAWN,
-                        "rooms": DEFAULT_POOL,
+                        "rooms": INDOOR_POOL,
                         "learning": DEFAULT_LEARNING,
                     },
                     test_room=test,
