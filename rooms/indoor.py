@@ -968,13 +968,13 @@ def _roughen(rng, floor: Floor, rough: float) -> None:
     x0, y0, x1, y1 = floor.footprint
     occ = floor.occ[y0:y1, x0:x1]  # a view: changes land in the floor
     h, w = occ.shape
-    yy, xx = np.mgrid[0:h, 0:w]
+    ys, xs = np.arange(h)[:, None], np.arange(w)[None, :]
     for _ in range(int(rng.poisson(2.0 * rough * w * h / (PER_M * PER_M)))):
         cx, cy, radius = rng.uniform(0, w), rng.uniform(0, h), rng.uniform(1.0, 4.0)
         r = math.ceil(radius)
         ya, yb = max(0, int(cy) - r), min(h, int(cy) + r + 1)
         xa, xb = max(0, int(cx) - r), min(w, int(cx) + r + 1)
-        disc = (xx[ya:yb, xa:xb] - cx) ** 2 + (yy[ya:yb, xa:xb] - cy) ** 2 <= radius * radius
+        disc = (xs[:, xa:xb] - cx) ** 2 + (ys[ya:yb] - cy) ** 2 <= radius * radius
         occ[ya:yb, xa:xb] |= disc
     for _ in range(2):
         edge = np.zeros_like(occ)

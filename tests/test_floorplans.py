@@ -12,12 +12,19 @@ import tarfile
 import numpy as np
 import pytest
 import yaml
+from PIL import Image
 
 from islandgp.common.errors import RoomSetError
 from islandgp.common.roomsets import resolve_rooms
 from islandgp.experiments import floorplans
 
 TOP = f"{floorplans.PACKAGE}-{floorplans.VERSION}"
+
+
+def png(pixels: np.ndarray) -> bytes:
+    buf = io.BytesIO()
+    Image.fromarray(pixels).save(buf, format="PNG")
+    return buf.getvalue()
 
 
 def plan(width_m: float, height_m: float, scale: float, gap: bool = False) -> np.ndarray:
@@ -45,10 +52,10 @@ def archive(tmp_path, plans: dict[str, tuple[np.ndarray, float]]):
 
         add("README.md", b"not a plan")
         for name, (pixels, scale) in plans.items():
-            add(f"{floorplans.MAPS}/{name}.png", floorplans.plan_bytes(pixels))
+            add(f"{floorplans.MAPS}/{name}.png", png(pixels))
             meta = {"origin": {"x": 10, "y": 20}, "scale": scale}
             add(f"{floorplans.METADATA}/{name}.yaml", yaml.safe_dump(meta).encode())
-        add(f"{floorplans.MAPS}/no_scale.png", floorplans.plan_bytes(plan(8, 8, 0.05)))
+        add(f"{floorplans.MAPS}/no_scale.png", png(plan(8, 8, 0.05)))
     return path
 
 

@@ -20,7 +20,6 @@ budget: both sides of its bounding box at least `MIN_SIDE` m, the longer at most
 from __future__ import annotations
 
 import hashlib
-import io
 import subprocess
 import sys
 import tarfile
@@ -140,12 +139,3 @@ def write_floors(imported: list[Imported], out: Path) -> list[Path]:
     """The kept rooms as room files in `out` (one folder: `--rooms out/` names them all)."""
     out.mkdir(parents=True, exist_ok=True)
     return [write_room(i.room, out / f"{i.name}.json") for i in imported if i.room is not None]
-
-
-def plan_bytes(pixels) -> bytes:
-    """A grey image as PNG bytes (tests build small archives with it)."""
-    from PIL import Image
-
-    buf = io.BytesIO()
-    Image.fromarray(pixels).save(buf, format="PNG")
-    return buf.getvalue()
