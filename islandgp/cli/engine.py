@@ -175,8 +175,12 @@ def start_pose(text: str) -> tuple[float, float, int]:
 
 
 def cmd_rooms(args: argparse.Namespace) -> int:
-    actions = {"list": _rooms_list, "check": _rooms_check, "show": _rooms_show}
-    actions["floorplans"] = _rooms_floorplans
+    actions = {
+        "list": _rooms_list,
+        "check": _rooms_check,
+        "show": _rooms_show,
+        "floorplans": _rooms_floorplans,
+    }
     return actions.get(args.action, _rooms_import)(args)
 
 
