@@ -10,6 +10,8 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from importlib.resources.abc import Traversable
 from pathlib import Path
@@ -276,9 +278,33 @@ class RoomGrid:
         return self._targets[spec.name]
 
 
+GRID_CACHE = 64  # grids kept for the next caller (a generated room is gridded when drawn)
+_grids: OrderedDict[tuple, RoomGrid] = OrderedDict()
+_grids_lock = threading.Lock()
+
+
 def build_grid(room: Room, world: WorldSettings | None = None) -> RoomGrid:
-    """Lay the grid over a room and run the checks that depend on the world settings."""
+    """Lay the grid over a room and run the checks that depend on the world settings.
+
+    The last `GRID_CACHE` grids are kept, keyed by the room's name, source and content
+    and the world: the generator grids a floor to check it, and a run grids the same
+    floor again when it draws it (grids are never changed once built)."""
     world = world or WorldSettings()
+    key = (room.name, room.source, room.digest, world)
+    with _grids_lock:
+        grid = _grids.get(key)
+        if grid is not None:
+            _grids.move_to_end(key)
+            return grid
+    grid = _build_grid(room, world)
+    with _grids_lock:
+        _grids[key] = grid
+        while len(_grids) > GRID_CACHE:
+            _grids.popitem(last=False)
+    return grid
+
+
+def _build_grid(room: Room, world: WorldSettings) -> RoomGrid:
     r, g = world.radius, world.cell_size
     src = room.source
     xmin, ymin, xmax, ymax = room.bounds

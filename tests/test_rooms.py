@@ -131,6 +131,24 @@ def test_square_room_grid_and_targets():
     assert int(grid.targets("wall").sum()) == 28
 
 
+def test_grids_are_kept_for_the_next_caller_by_room_content_and_world():
+    """The same room (name, source, walls, start) and world give the grid already built;
+    another name, start or world builds a fresh one."""
+    import dataclasses
+
+    from islandgp.common.settings import WorldSettings
+
+    a = parse_room(room(), "square")
+    grid = build_grid(a)
+    assert build_grid(parse_room(room(), "square")) is grid
+    assert build_grid(a, WorldSettings()) is grid
+    assert build_grid(dataclasses.replace(a, name="other")) is not grid
+    moved = build_grid(dataclasses.replace(a, start_x=a.start_x + 0.5))
+    assert moved is not grid and moved.start_cell != grid.start_cell
+    wide = build_grid(a, WorldSettings(cell_size=1.0))
+    assert wide is not grid and wide.ncols < grid.ncols
+
+
 def test_thin_wall_blocks_links():
     """Cells on both sides of a thin inner wall are free but not linked through it."""
     walls = SQUARE + [[0, 2, 4, 2]]  # splits the square in two closed halves
