@@ -101,7 +101,7 @@ def read_plans(archive: Path) -> list[FloorPlan]:
 
 
 def selected(room: Room) -> str:
-    """ "kept" when the room is floor-sized for the budget, else why not."""
+    """Why the room is left out, or "kept" when it is floor-sized for the budget."""
     x0, y0, x1, y1 = room.bounds
     short, long = sorted((x1 - x0, y1 - y0))
     targets = int(build_grid(room).targets("wall").sum())
