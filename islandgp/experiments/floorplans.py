@@ -124,7 +124,7 @@ def import_plans(
         try:
             room = import_map(image, resolution=plan.scale, name=plan.name, plan=True)
         except RoomError as exc:
-            out.append(Imported(plan.name, None, str(exc).split(": ", 1)[-1]))
+            out.append(Imported(plan.name, None, exc.fault))
         else:
             why = selected(room)
             out.append(Imported(plan.name, room if why == "kept" else None, why))
