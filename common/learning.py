@@ -26,7 +26,14 @@ import numpy as np
 from islandgp.common.errors import RoomSetError
 from islandgp.common.geometry import HEADINGS
 from islandgp.common.room import Room, RoomGrid, build_grid
-from islandgp.common.roomsets import expand, is_generated, parse_gen, resolve_item, resolve_rooms
+from islandgp.common.roomsets import (
+    expand,
+    is_generated,
+    parse_gen,
+    resolve_item,
+    resolve_rooms,
+    spec_items,
+)
 from islandgp.common.settings import RunSettings, evaluation_hash
 
 _DRAW = 0x647261  # purposes of the seed streams
@@ -43,19 +50,14 @@ def pool_item(pool: str, count: int, seed: int) -> str:
     return f"{base}?count={count}&seed={seed}" + (f"&{query}" if query else "")
 
 
-def _items(rooms: str | list[str]) -> list[str]:
-    """The items of a room spec: a list, or a comma-separated string (as `expand` reads it)."""
-    return [i.strip() for i in rooms.split(",")] if isinstance(rooms, str) else list(rooms)
-
-
 def generators(rooms: str | list[str]) -> list[str]:
     """The generator items of a pool (gen: items without count and seed); a pool is
     either all generators or all named rooms."""
-    return [i for i in _items(rooms) if is_generated(i) and "count=" not in i]
+    return [i for i in spec_items(rooms) if is_generated(i) and "count=" not in i]
 
 
 def is_generator_pool(rooms: str | list[str]) -> bool:
-    items = _items(rooms)
+    items = spec_items(rooms)
     return bool(items) and len(generators(rooms)) == len(items)
 
 

@@ -239,17 +239,21 @@ def _bundled_kind(kind: str, count: int, seed: int) -> list[Room]:
     return rooms
 
 
+def spec_items(spec: str | list[str]) -> list[str]:
+    """The items of a room spec, stripped: a list, or a comma-separated string."""
+    items = spec.split(",") if isinstance(spec, str) else list(spec)
+    return [item.strip() for item in items]
+
+
 def expand(
     spec: str | list[str], *, allow_paths: bool = True, base: Traversable | None = None
 ) -> list[str]:
     """Turn a room spec into a list of room names, (if allowed) paths and canonical
     ``gen:`` items, in order."""
     base = base or rooms_dir()
-    items = spec.split(",") if isinstance(spec, str) else list(spec)
     sets = set(set_names(base))
     out: list[str] = []
-    for raw in items:
-        item = raw.strip()
+    for item in spec_items(spec):
         if not item:
             raise RoomSetError("empty room name in the room list")
         if is_generated(item):
