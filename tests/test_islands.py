@@ -51,8 +51,10 @@ def records(arch: Archipelago) -> list[dict]:
 
 def test_fully_connected_islands_hear_every_other_and_migrants_enter(tmp_path):
     """Fully connected: each island applies batches from every other island, and the best
-    program of each applied batch is in the receiver's population right after that point."""
-    s = spec(islands=3, generations=10)
+    program of each applied batch is in the receiver's population right after that point.
+    Sync mode, so that what is heard does not hang on how the cores are shared: async, an
+    island that runs ahead may finish before a starved neighbour sends anything."""
+    s = spec(islands=3, generations=10, migration={"mode": "sync"})
     arch = run_job(tmp_path, s)
     assert all(arch.status[i].state == "finished" for i in range(3))
     rows = records(arch)
@@ -73,11 +75,13 @@ def test_fully_connected_islands_hear_every_other_and_migrants_enter(tmp_path):
 
 
 def test_ring_islands_hear_only_their_neighbour(tmp_path):
-    """Ring topology: island d applies batches only from island d - 1 (mod n)."""
-    arch = run_job(tmp_path, spec(islands=4, migration={"topology": "ring"}))
+    """Ring topology: island d applies batches only from island d - 1 (mod n), one at each
+    migration point (sync, so the test does not hang on how the cores are shared)."""
+    arch = run_job(tmp_path, spec(islands=4, migration={"topology": "ring", "mode": "sync"}))
     rows = records(arch)
     for d in range(4):
-        assert {r["source"] for r in rows if r["destination"] == d} == {(d - 1) % 4}
+        heard = sorted((r["source"], r["generation"]) for r in rows if r["destination"] == d)
+        assert heard == [((d - 1) % 4, g) for g in (2, 4, 6, 8, 10)]
 
 
 def test_a_ring_island_is_sent_only_its_senders_batches():
