@@ -23,11 +23,13 @@ from islandgp.common.geometry import (
     DIRECTIONS,
     HEADINGS,
     min_wall_distance,
+    point_wall_distance,
     ray_wall,
     segment_wall_distance,
 )
 from islandgp.common.jit import jit
 from islandgp.common.settings import WorldSettings
+from islandgp.common.spatial import cell_range, wall_cells
 
 ROOM_KEYS = {"name", "walls", "start"}
 MAX_COORDINATE = 1e6  # metres: a room a thousand kilometres across is a mistake
@@ -161,29 +163,85 @@ def load_room(path: str | Path | Traversable) -> Room:
 
 
 # --- compiled helpers for the grid (same geometry functions as the evaluator) -------------
+#
+# Each query looks only at the walls that `spatial.wall_cells` lists near it, and its
+# answer is bit for bit the one a loop over every wall gives: a minimum over a superset
+# of the walls that can attain it, an any-test over a superset of the walls that can
+# pass it, or (rays) a "hit" found among a subset, with every wall tested where none is.
 
 
 @jit
-def _cell_wall_distances(cx, cy, walls):
+def _nearest_wall(px, py, walls, x0, y0, side, nx, ny, margin, cstart, cwall):
+    """min_wall_distance(px, py, walls), searching rings of cells outward from p's."""
+    ci = min(max(int(math.floor((px - x0) / side)), 0), nx - 1)
+    cj = min(max(int(math.floor((py - y0) / side)), 0), ny - 1)
+    best = math.inf
+    ring = 0
+    while True:
+        i0, i1, j0, j1 = ci - ring, ci + ring, cj - ring, cj + ring
+        for j in range(max(j0, 0), min(j1, ny - 1) + 1):
+            edge = j == j0 or j == j1
+            step = 1 if edge else max(i1 - i0, 1)
+            for i in range(i0, i1 + 1, step):
+                if i < 0 or i >= nx:
+                    continue
+                c = j * nx + i
+                for q in range(cstart[c], cstart[c + 1]):
+                    w = cwall[q]
+                    d = point_wall_distance(
+                        px, py, walls[w, 0], walls[w, 1], walls[w, 2], walls[w, 3]
+                    )
+                    if d < best:
+                        best = d
+        # a wall listed in none of these cells has no point in their box, so it is at
+        # least `bound` away (sides at the grid's edge have no walls beyond them)
+        bound = math.inf
+        if i0 > 0:
+            bound = min(bound, px - (x0 + i0 * side))
+        if i1 < nx - 1:
+            bound = min(bound, x0 + (i1 + 1) * side - px)
+        if j0 > 0:
+            bound = min(bound, py - (y0 + j0 * side))
+        if j1 < ny - 1:
+            bound = min(bound, y0 + (j1 + 1) * side - py)
+        if bound == math.inf or best < bound - 4.0 * margin:
+            return best
+        ring += 1
+
+
+@jit
+def _cell_wall_distances(cx, cy, walls, x0, y0, side, nx, ny, margin, cstart, cwall):
     out = np.empty(cx.shape[0])
     for k in range(cx.shape[0]):
-        out[k] = min_wall_distance(cx[k], cy[k], walls)
+        out[k] = _nearest_wall(cx[k], cy[k], walls, x0, y0, side, nx, ny, margin, cstart, cwall)
     return out
 
 
 @jit
-def _link_clear(x1, y1, x2, y2, walls, r):
-    for w in range(walls.shape[0]):
-        d = segment_wall_distance(
-            x1, y1, x2, y2, walls[w, 0], walls[w, 1], walls[w, 2], walls[w, 3]
-        )
-        if d < r:
-            return False
+def _link_clear(x1, y1, x2, y2, walls, r, x0, y0, side, nx, ny, margin, cstart, cwall):
+    """No wall within r of the segment: the walls of the cells its r-box meets."""
+    reach = r + 4.0 * margin
+    i0 = cell_range(min(x1, x2), reach, x0, side, nx)[0]
+    i1 = cell_range(max(x1, x2), reach, x0, side, nx)[1]
+    j0 = cell_range(min(y1, y2), reach, y0, side, ny)[0]
+    j1 = cell_range(max(y1, y2), reach, y0, side, ny)[1]
+    for j in range(j0, j1 + 1):
+        for i in range(i0, i1 + 1):
+            c = j * nx + i
+            for q in range(cstart[c], cstart[c + 1]):
+                w = cwall[q]
+                d = segment_wall_distance(
+                    x1, y1, x2, y2, walls[w, 0], walls[w, 1], walls[w, 2], walls[w, 3]
+                )
+                if d < r:
+                    return False
     return True
 
 
 @jit
-def _reachable(start, free, ncols, nrows, cx, cy, walls, r):
+def _reachable(
+    start, free, ncols, nrows, cx, cy, walls, r, x0, y0, side, nx, ny, margin, cstart, cwall
+):
     seen = np.zeros(free.shape[0], dtype=np.bool_)
     queue = np.empty(free.shape[0], dtype=np.int64)
     seen[start] = True
@@ -203,7 +261,9 @@ def _reachable(start, free, ncols, nrows, cx, cy, walls, r):
             n = nj * ncols + ni
             if seen[n] or not free[n]:
                 continue
-            if _link_clear(cx[c], cy[c], cx[n], cy[n], walls, r):
+            if _link_clear(
+                cx[c], cy[c], cx[n], cy[n], walls, r, x0, y0, side, nx, ny, margin, cstart, cwall
+            ):
                 seen[n] = True
                 queue[tail] = n
                 tail += 1
@@ -211,27 +271,49 @@ def _reachable(start, free, ncols, nrows, cx, cy, walls, r):
 
 
 @jit
-def _first_open_ray(cells, cx, cy, walls, directions):
+def _ray_hits(px, py, dx, dy, walls, first, last, order):
+    for q in range(first, last):
+        w = order[q]
+        if ray_wall(px, py, dx, dy, walls[w, 0], walls[w, 1], walls[w, 2], walls[w, 3]) >= 0.0:
+            return True
+    return False
+
+
+@jit
+def _ray_hits_near(px, py, dx, dy, walls, x0, y0, side, nx, ny, cstart, cwall):
+    """Whether a wall listed in a cell the ray crosses (walked cell by cell) is hit."""
+    i = min(max(int(math.floor((px - x0) / side)), 0), nx - 1)
+    j = min(max(int(math.floor((py - y0) / side)), 0), ny - 1)
+    si = 1 if dx > 0.0 else -1
+    sj = 1 if dy > 0.0 else -1
+    tx = (x0 + (i + 1 if si > 0 else i) * side - px) / dx if dx != 0.0 else math.inf
+    ty = (y0 + (j + 1 if sj > 0 else j) * side - py) / dy if dy != 0.0 else math.inf
+    ddx = side / abs(dx) if dx != 0.0 else math.inf
+    ddy = side / abs(dy) if dy != 0.0 else math.inf
+    while 0 <= i < nx and 0 <= j < ny:
+        c = j * nx + i
+        if _ray_hits(px, py, dx, dy, walls, cstart[c], cstart[c + 1], cwall):
+            return True
+        if tx < ty:
+            i += si
+            tx += ddx
+        else:
+            j += sj
+            ty += ddy
+    return False
+
+
+@jit
+def _first_open_ray(cells, cx, cy, walls, directions, x0, y0, side, nx, ny, cstart, cwall):
     """Index into `cells` * 12 + direction of the first ray that hits nothing, or -1."""
+    every = np.arange(walls.shape[0])
     for k in range(cells.shape[0]):
         c = cells[k]
         for h in range(directions.shape[0]):
-            hit = False
-            for w in range(walls.shape[0]):
-                t = ray_wall(
-                    cx[c],
-                    cy[c],
-                    directions[h, 0],
-                    directions[h, 1],
-                    walls[w, 0],
-                    walls[w, 1],
-                    walls[w, 2],
-                    walls[w, 3],
-                )
-                if t >= 0.0:
-                    hit = True
-                    break
-            if not hit:
+            dx, dy = directions[h, 0], directions[h, 1]
+            if _ray_hits_near(cx[c], cy[c], dx, dy, walls, x0, y0, side, nx, ny, cstart, cwall):
+                continue
+            if not _ray_hits(cx[c], cy[c], dx, dy, walls, 0, walls.shape[0], every):
                 return k * directions.shape[0] + h
     return -1
 
@@ -320,7 +402,10 @@ def _build_grid(room: Room, world: WorldSettings) -> RoomGrid:
     cx = (xmin + (ii.ravel() + 0.5) * g).astype(np.float64)
     cy = (ymin + (jj.ravel() + 0.5) * g).astype(np.float64)
     walls = np.ascontiguousarray(room.walls)
-    dist = _cell_wall_distances(cx, cy, walls)
+    seg = np.column_stack([walls[:, :2], walls[:, 2:] - walls[:, :2]])
+    near = wall_cells(seg)
+    x0, y0, side, nx, ny, margin, cstart, cwall = near
+    dist = _cell_wall_distances(cx, cy, walls, *near)
     free = dist >= r
     sx, sy = room.start_x, room.start_y
     clearance = min_wall_distance(sx, sy, walls)
@@ -336,9 +421,9 @@ def _build_grid(room: Room, world: WorldSettings) -> RoomGrid:
         raise RoomError(
             src, f"start cell ({si}, {sj}) is not free (its centre is within r of a wall)"
         )
-    reachable = _reachable(start_cell, free, ncols, nrows, cx, cy, walls, r)
+    reachable = _reachable(start_cell, free, ncols, nrows, cx, cy, walls, r, *near)
     cells = np.flatnonzero(reachable).astype(np.int64)
-    bad = _first_open_ray(cells, cx, cy, walls, DIRECTIONS)
+    bad = _first_open_ray(cells, cx, cy, walls, DIRECTIONS, x0, y0, side, nx, ny, cstart, cwall)
     if bad >= 0:
         c = int(cells[bad // HEADINGS])
         raise RoomError(

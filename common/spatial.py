@@ -104,13 +104,26 @@ def hard_pairs(seg: np.ndarray, dens: np.ndarray) -> np.ndarray:
     return (dens != 0.0) & ((np.abs(dens) < COND * length) | (length < 1e-150))
 
 
-def build_index(seg: np.ndarray, dens: np.ndarray, cell: float | None = None) -> WallIndex:
-    """The wall index of one room.
+class WallCells(NamedTuple):
+    """The walls that come near each cell of a uniform grid over a room: the first part
+    of a `WallIndex`, and on its own what the room grid's build queries."""
 
-    `seg`: (W, 4) a.x, a.y, e.x, e.y of each wall (e = b - a); `dens`: (W, 12) cross(d, e).
-    `cell` overrides the cell side (tests use it to put grid lines where they want); a
-    room with few walls gets a single cell unless `cell` is given.
-    """
+    x0: float
+    y0: float
+    cell: float
+    nx: int
+    ny: int
+    tol: float  # the margin by which each cell is grown before its walls are listed
+    cstart: np.ndarray
+    cwall: np.ndarray
+
+
+def wall_cells(seg: np.ndarray, cell: float | None = None) -> WallCells:
+    """Per cell, every wall with a point in the cell grown by the margin (a superset:
+    bounding boxes, and for diagonal walls a conservative separating-axis test).
+
+    `seg`: (W, 4) a.x, a.y, e.x, e.y of each wall (e = b - a); `cell` overrides the cell
+    side; a room with few walls gets a single cell unless `cell` is given."""
     seg = np.ascontiguousarray(seg, dtype=np.float64)
     bx = seg[:, 0] + seg[:, 2]
     by = seg[:, 1] + seg[:, 3]
@@ -127,12 +140,25 @@ def build_index(seg: np.ndarray, dens: np.ndarray, cell: float | None = None) ->
     nx = _cells_to_cover(x0, side, hi_x + pad)
     ny = _cells_to_cover(y0, side, hi_y + pad)
     cstart, cwall = _cell_lists(seg, x0, y0, side, nx, ny, margin)
+    return WallCells(x0, y0, side, nx, ny, margin, cstart, cwall)
+
+
+def build_index(seg: np.ndarray, dens: np.ndarray, cell: float | None = None) -> WallIndex:
+    """The wall index of one room.
+
+    `seg`: (W, 4) a.x, a.y, e.x, e.y of each wall (e = b - a); `dens`: (W, 12) cross(d, e).
+    `cell` overrides the cell side (tests use it to put grid lines where they want); a
+    room with few walls gets a single cell unless `cell` is given.
+    """
+    seg = np.ascontiguousarray(seg, dtype=np.float64)
+    near = wall_cells(seg, cell)
+    x0, y0, side, nx, ny, margin = near[:6]
     if nx * ny == 1:  # the plain loops run; the lists are not used
         empty = np.zeros(HEADINGS + 1, dtype=np.int64)
         lists = (empty, np.zeros(0, np.int32), np.zeros(0), empty, np.zeros(0, np.int32))
     else:
         lists = _ray_lists(seg, dens, hard_pairs(seg, dens), (x0, y0, side, nx, ny, margin))
-    return WallIndex(x0, y0, side, nx, ny, margin, cstart, cwall, *lists)
+    return WallIndex(*near, *lists)
 
 
 def _cell_side(walls: int, width: float, height: float, extent: float, cell: float | None):

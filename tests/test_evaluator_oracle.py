@@ -128,14 +128,15 @@ def oracle_room_to_engine(name):
 
 @pytest.mark.parametrize("behaviour", ["wall", "coverage"])
 def test_compiled_matches_oracle_on_varied_rooms(behaviour):
-    """200 random programs (MEM0..MEM3, depths 2..6) plus 40 evolved ones agree with the oracle
-    on 4 varied rooms: same visited targets, steps, node count, visited cells and score."""
+    """120 random programs (MEM0..MEM3, depths 2..6) plus 30 evolved ones agree with the oracle
+    on 4 varied rooms: same visited targets, steps, node count, visited cells and score
+    (`make verify` runs 2,000 over every bundled room)."""
     if NOJIT:
         pytest.skip("the full agreement check runs compiled; the nojit pass runs a subset")
     grids = [build_grid(oracle_room_to_engine(n)) for n in VARIED_ROOMS]
-    texts = random_programs(200, seed=11 if behaviour == "wall" else 12)
-    texts += evolved_programs(grids, behaviour, 40)
-    assert compare(texts, [VARIED_ROOMS] * len(texts), behaviour) == 240
+    texts = random_programs(120, seed=11 if behaviour == "wall" else 12)
+    texts += evolved_programs(grids, behaviour, 30)
+    assert compare(texts, [VARIED_ROOMS] * len(texts), behaviour) == 150
 
 
 @pytest.mark.nojit

@@ -28,9 +28,16 @@ from islandgp.common.evaluator import (
     _readings_plain,
     wall_arrays,
 )
-from islandgp.common.geometry import DIRECTIONS, HEADINGS
+from islandgp.common.geometry import (
+    DIRECTIONS,
+    HEADINGS,
+    min_wall_distance,
+    ray_wall,
+    segment_wall_distance,
+)
+from islandgp.common.jit import jit
 from islandgp.common.program import parse
-from islandgp.common.room import build_grid, parse_room
+from islandgp.common.room import _link_clear, build_grid, parse_room
 from islandgp.common.settings import WorldSettings
 from islandgp.common.spatial import build_index, sense
 
@@ -422,3 +429,202 @@ def test_indexed_kernel_logic_matches_the_oracle(monkeypatch):
             want = oracle.run_room(text, room, behaviour, budget=600)
             got = (int(res.visited[k, 0]), int(res.room_steps[k, 0]), int(res.nodes[k, 0]))
             assert got == (want["visited"], want["steps"], want["nodes"]), text
+
+
+# --- the room grid's build (common/room.py) queries the same cell lists -----------------
+
+
+@jit
+def _plain_distances(cx, cy, walls):
+    out = np.empty(cx.shape[0])
+    for k in range(cx.shape[0]):
+        out[k] = min_wall_distance(cx[k], cy[k], walls)
+    return out
+
+
+@jit
+def _plain_links(cx, cy, ncols, nrows, free, walls, r):
+    """(cell, right or up neighbour) pairs of free cells linked under every wall."""
+    out = np.zeros((cx.shape[0], 2), dtype=np.bool_)
+    for c in range(cx.shape[0]):
+        i, j = c % ncols, c // ncols
+        for s, n in enumerate((c + 1 if i + 1 < ncols else -1, c + ncols if j + 1 < nrows else -1)):
+            if n < 0 or not (free[c] and free[n]):
+                continue
+            ok = True
+            for w in range(walls.shape[0]):
+                a = walls[w]
+                if segment_wall_distance(cx[c], cy[c], cx[n], cy[n], a[0], a[1], a[2], a[3]) < r:
+                    ok = False
+                    break
+            out[c, s] = ok
+    return out
+
+
+@jit
+def _plain_open(cx, cy, cells, walls):
+    """(cell index, heading) of every ray that hits no wall at all."""
+    out = []
+    for k in range(cells.shape[0]):
+        for h in range(HEADINGS):
+            hit = False
+            for w in range(walls.shape[0]):
+                a = walls[w]
+                t = ray_wall(
+                    cx[cells[k]],
+                    cy[cells[k]],
+                    DIRECTIONS[h, 0],
+                    DIRECTIONS[h, 1],
+                    a[0],
+                    a[1],
+                    a[2],
+                    a[3],
+                )
+                if t >= 0.0:
+                    hit = True
+                    break
+            if not hit:
+                out.append(k * HEADINGS + h)
+    return out
+
+
+@jit
+def _listed_links(cx, cy, ncols, nrows, free, walls, r, x0, y0, side, nx, ny, tol, cstart, cwall):
+    """The same pairs, decided by the grid build's link test over its cell lists."""
+    out = np.zeros((cx.shape[0], 2), dtype=np.bool_)
+    for c in range(cx.shape[0]):
+        i, j = c % ncols, c // ncols
+        for s, n in enumerate((c + 1 if i + 1 < ncols else -1, c + ncols if j + 1 < nrows else -1)):
+            if n >= 0 and free[c] and free[n]:
+                out[c, s] = _link_clear(
+                    cx[c], cy[c], cx[n], cy[n], walls, r, x0, y0, side, nx, ny, tol, cstart, cwall
+                )
+    return out
+
+
+def _plain_reachable(grid, walls, r):
+    links = _plain_links(grid.centre_x, grid.centre_y, grid.ncols, grid.nrows, grid.free, walls, r)
+    seen = {grid.start_cell}
+    todo = [grid.start_cell]
+    while todo:
+        c = todo.pop()
+        nbrs = [(c + 1, links[c, 0]), (c + grid.ncols, links[c, 1])]
+        if c % grid.ncols:
+            nbrs.append((c - 1, links[c - 1, 0]))
+        if c >= grid.ncols:
+            nbrs.append((c - grid.ncols, links[c - grid.ncols, 1]))
+        for n, linked in nbrs:
+            if linked and n not in seen:
+                seen.add(n)
+                todo.append(n)
+    mask = np.zeros(grid.cells, dtype=bool)
+    mask[list(seen)] = True
+    return mask
+
+
+GRID_ROOMS = [
+    "learning",
+    "gen:indoor?count=6&seed=3&size=6-16&rough=0.15",
+    "gen:indoor?count=4&seed=4&size=12-30",
+    "gen:indoor?count=4&seed=5&size=6-16&diagonals=1",
+]
+
+
+@pytest.mark.parametrize("item", GRID_ROOMS)
+def test_room_grid_equals_plain_loops_over_every_wall(item):
+    """Wall distances, reachable cells and the open-room check of `build_grid`, which look
+    only at the walls listed near each query, are bit for bit what loops over every wall
+    give: rooms of 4 to 3,000 walls, diagonal walls, and a finer world."""
+    from islandgp.common.roomsets import resolve_rooms
+
+    for room in resolve_rooms(item):
+        for world in (WorldSettings(), WorldSettings(radius=0.1, cell_size=0.1, step_length=0.1)):
+            grid = build_grid(room, world)
+            walls = np.ascontiguousarray(room.walls)
+            plain = _plain_distances(grid.centre_x, grid.centre_y, walls)
+            assert np.array_equal(grid.wall_distance, plain), room.name
+            links = (grid.centre_x, grid.centre_y, grid.ncols, grid.nrows, grid.free, walls)
+            near = spatial.wall_cells(np.column_stack([walls[:, :2], walls[:, 2:] - walls[:, :2]]))
+            assert np.array_equal(
+                _listed_links(*links, world.radius, *near), _plain_links(*links, world.radius)
+            )
+            assert np.array_equal(grid.reachable, _plain_reachable(grid, walls, world.radius))
+            cells = np.flatnonzero(grid.reachable).astype(np.int64)
+            assert _plain_open(grid.centre_x, grid.centre_y, cells, walls) == []
+
+
+def test_room_grid_finds_the_same_first_open_ray_as_plain_loops():
+    """Rooms with one wall taken away, some of them open: `build_grid` refuses exactly
+    those whose plain loops find a ray that hits nothing, naming the same first cell and
+    heading, and grids the rest as plain loops do."""
+    from dataclasses import replace
+
+    from islandgp.common.errors import RoomError
+    from islandgp.common.roomsets import resolve_rooms
+
+    rng = np.random.default_rng(7)
+    refused = 0
+    for room in (
+        resolve_rooms("gen:indoor?count=6&seed=9&size=6-16&rough=0.15") + resolve_rooms("pool")[:20]
+    ):
+        walls = np.delete(room.walls, rng.integers(len(room.walls)), axis=0)
+        broken = replace(room, walls=walls, name=room.name + "-broken")
+        world = WorldSettings()
+        try:
+            grid = build_grid(broken, world)
+        except RoomError as exc:
+            if "open room" not in str(exc):
+                continue  # the start lost its clearance: not what this test is about
+            refused += 1
+            # the same first open ray, found by plain loops over the reachable cells
+            free_grid = _free_grid(broken, world)
+            reach = _plain_reachable(free_grid, walls, world.radius)
+            cells = np.flatnonzero(reach).astype(np.int64)
+            first = _plain_open(free_grid.centre_x, free_grid.centre_y, cells, walls)[0]
+            c = int(cells[first // HEADINGS])
+            assert f"cell ({c % free_grid.ncols}, {c // free_grid.ncols})" in str(exc)
+            assert f"heading {first % HEADINGS} " in str(exc)
+            continue
+        cells = np.flatnonzero(grid.reachable).astype(np.int64)
+        assert np.array_equal(grid.reachable, _plain_reachable(grid, walls, world.radius))
+        assert _plain_open(grid.centre_x, grid.centre_y, cells, walls) == []
+    assert refused >= 5
+
+
+def _free_grid(room, world):
+    """The cells, free mask and start of a room that build_grid refuses as open."""
+    from types import SimpleNamespace
+
+    g = world.cell_size
+    xmin, ymin, xmax, ymax = room.bounds
+    ncols, nrows = math.ceil((xmax - xmin) / g), math.ceil((ymax - ymin) / g)
+    ii, jj = np.meshgrid(np.arange(ncols), np.arange(nrows))
+    cx = (xmin + (ii.ravel() + 0.5) * g).astype(np.float64)
+    cy = (ymin + (jj.ravel() + 0.5) * g).astype(np.float64)
+    walls = np.ascontiguousarray(room.walls)
+    free = _plain_distances(cx, cy, walls) >= world.radius
+    start = math.floor((room.start_y - ymin) / g) * ncols + math.floor((room.start_x - xmin) / g)
+    return SimpleNamespace(
+        centre_x=cx,
+        centre_y=cy,
+        ncols=ncols,
+        nrows=nrows,
+        free=free,
+        start_cell=start,
+        cells=ncols * nrows,
+    )
+
+
+def test_a_link_blocked_by_a_wall_end_in_the_next_cell():
+    """A link between two free cell centres that only a wall's end blocks, 0.17 m to the
+    side of its middle and in the next cell of the lists (x = 2.545, the cell from 2.5 m):
+    the listed test sees that cell too and blocks the link, as the plain loop does."""
+    clutter = [[6.0 + 0.2 * k, 5.0, 6.1 + 0.2 * k, 5.0] for k in range(6)]
+    walls = np.array(OUTER + clutter + [[2.545, 1.25, 4.0, 1.25]], dtype=np.float64)
+    near = spatial.wall_cells(np.column_stack([walls[:, :2], walls[:, 2:] - walls[:, :2]]))
+    assert near.cell == 0.5 and near.nx > 5  # cells of 0.5 m from x = 0 (within the margin)
+    link = (2.375, 1.125, 2.375, 1.375)
+    assert min(segment_wall_distance(*link, *w) for w in walls) < RADIUS
+    assert min(min_wall_distance(x, y, walls) for x, y in ((2.375, 1.125), (2.375, 1.375))) > RADIUS
+    assert not _link_clear(*link, walls, RADIUS, *near)
+    assert _link_clear(2.125, 1.125, 2.125, 1.375, walls, RADIUS, *near)
