@@ -114,3 +114,21 @@ def test_unreadable_program_and_job_files_are_one_line(tmp_path):
     bad = tmp_path / "job.json"
     bad.write_text("[1, 2]")
     one_line_error(run("evolve", "--config", str(bad)), str(bad), "JSON object")
+
+
+@pytest.mark.parametrize("kind", [{"action": "store_true"}, {"action": "append"}, {}])
+def test_a_flag_without_an_environment_variable_claims_none(monkeypatch, kind):
+    """A flag added with env=False neither reads ISLANDGP_<FLAG> nor says it does in its
+    help, whatever its action; with env (the default) it does both."""
+    import argparse
+
+    from islandgp.cli.options import add
+
+    monkeypatch.setenv("ISLANDGP_SOME_FLAG", "1")
+    bare, read = argparse.ArgumentParser(), argparse.ArgumentParser()
+    add(bare, "--some-flag", env=False, help="a flag", **kind)
+    add(read, "--some-flag", help="a flag", **kind)
+    (b,) = [a for a in bare._actions if "--some-flag" in a.option_strings]
+    (r,) = [a for a in read._actions if "--some-flag" in a.option_strings]
+    assert b.help == "a flag" and b.default in (None, False)
+    assert r.help == "a flag (env ISLANDGP_SOME_FLAG)" and r.default in ("1", ["1"], True)

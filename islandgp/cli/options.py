@@ -46,22 +46,22 @@ def add(
         raise ValueError(f"flag {flags[0]} needs help text")
     name = env_name(flags[0])
     raw = os.environ.get(name) if env else None
+    suffix = f" (env {name})" if env else ""
     action = kw.get("action")
     if action == "store_true":
         if raw is not None:
             default = _env_value(name, raw, _parse_bool)
-        parser.add_argument(*flags, default=bool(default), help=f"{help} (env {name})", **kw)
+        parser.add_argument(*flags, default=bool(default), help=help + suffix, **kw)
         return
     if action == "append":
         if raw is not None:
             default = [x.strip() for x in raw.split(",") if x.strip()]
         if type is not None:
             kw["type"] = type
-        parser.add_argument(*flags, default=default, help=f"{help} (env {name})", **kw)
+        parser.add_argument(*flags, default=default, help=help + suffix, **kw)
         return
     if raw is not None:
         default = _env_value(name, raw, type or str)
-    suffix = f" (env {name})" if env else ""
     if type is not None:
         kw["type"] = type
     parser.add_argument(*flags, default=default, help=help + suffix, **kw)
