@@ -60,7 +60,7 @@ from islandgp.common.robot import (
 )
 from islandgp.common.room import RoomGrid
 from islandgp.common.settings import WorldSettings
-from islandgp.common.spatial import build_index, cell_range, sense
+from islandgp.common.spatial import build_index, cell_range, segments, sense
 
 # One batch at a time per process: a batch already uses every core, and numba's
 # workqueue threading layer (the fallback when no OpenMP or TBB is found) must not be
@@ -1065,8 +1065,8 @@ def wall_arrays(walls: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(seg, dens, wbox) of (W, 4) walls: a.x, a.y, e.x, e.y with e = b - a; cross(d, e)
     for every direction, exactly as the spec orders it; and each wall's x/y extent."""
     walls = np.ascontiguousarray(walls, dtype=np.float64)
-    ex = walls[:, 2] - walls[:, 0]
-    ey = walls[:, 3] - walls[:, 1]
+    seg = segments(walls)
+    ex, ey = seg[:, 2], seg[:, 3]
     dens = DIRECTIONS[None, :, 0] * ey[:, None] - DIRECTIONS[None, :, 1] * ex[:, None]
     wbox = np.stack(
         [
@@ -1077,7 +1077,6 @@ def wall_arrays(walls: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         ],
         axis=1,
     )
-    seg = np.stack([walls[:, 0], walls[:, 1], ex, ey], axis=1)
     return np.ascontiguousarray(seg), np.ascontiguousarray(dens), np.ascontiguousarray(wbox)
 
 

@@ -29,7 +29,7 @@ from islandgp.common.geometry import (
 )
 from islandgp.common.jit import jit
 from islandgp.common.settings import WorldSettings
-from islandgp.common.spatial import cell_range, wall_cells
+from islandgp.common.spatial import cell_range, segments, wall_cells
 
 ROOM_KEYS = {"name", "walls", "start"}
 MAX_COORDINATE = 1e6  # metres: a room a thousand kilometres across is a mistake
@@ -402,8 +402,7 @@ def _build_grid(room: Room, world: WorldSettings) -> RoomGrid:
     cx = (xmin + (ii.ravel() + 0.5) * g).astype(np.float64)
     cy = (ymin + (jj.ravel() + 0.5) * g).astype(np.float64)
     walls = np.ascontiguousarray(room.walls)
-    seg = np.column_stack([walls[:, :2], walls[:, 2:] - walls[:, :2]])
-    near = wall_cells(seg)
+    near = wall_cells(segments(walls))
     x0, y0, side, nx, ny, margin, cstart, cwall = near
     dist = _cell_wall_distances(cx, cy, walls, *near)
     free = dist >= r

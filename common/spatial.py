@@ -118,6 +118,15 @@ class WallCells(NamedTuple):
     cwall: np.ndarray
 
 
+def segments(walls: np.ndarray) -> np.ndarray:
+    """(W, 4) a.x, a.y, e.x, e.y (e = b - a) of (W, 4) walls a.x, a.y, b.x, b.y: the form
+    every query of this module takes."""
+    walls = np.ascontiguousarray(walls, dtype=np.float64)
+    return np.stack(
+        [walls[:, 0], walls[:, 1], walls[:, 2] - walls[:, 0], walls[:, 3] - walls[:, 1]], axis=1
+    )
+
+
 def wall_cells(seg: np.ndarray, cell: float | None = None) -> WallCells:
     """Per cell, every wall with a point in the cell grown by the margin (a superset:
     bounding boxes, and for diagonal walls a conservative separating-axis test).

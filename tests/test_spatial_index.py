@@ -544,7 +544,7 @@ def test_room_grid_equals_plain_loops_over_every_wall(item):
             plain = _plain_distances(grid.centre_x, grid.centre_y, walls)
             assert np.array_equal(grid.wall_distance, plain), room.name
             links = (grid.centre_x, grid.centre_y, grid.ncols, grid.nrows, grid.free, walls)
-            near = spatial.wall_cells(np.column_stack([walls[:, :2], walls[:, 2:] - walls[:, :2]]))
+            near = spatial.wall_cells(spatial.segments(walls))
             assert np.array_equal(
                 _listed_links(*links, world.radius, *near), _plain_links(*links, world.radius)
             )
@@ -621,7 +621,7 @@ def test_a_link_blocked_by_a_wall_end_in_the_next_cell():
     the listed test sees that cell too and blocks the link, as the plain loop does."""
     clutter = [[6.0 + 0.2 * k, 5.0, 6.1 + 0.2 * k, 5.0] for k in range(6)]
     walls = np.array(OUTER + clutter + [[2.545, 1.25, 4.0, 1.25]], dtype=np.float64)
-    near = spatial.wall_cells(np.column_stack([walls[:, :2], walls[:, 2:] - walls[:, :2]]))
+    near = spatial.wall_cells(spatial.segments(walls))
     assert near.cell == 0.5 and near.nx > 5  # cells of 0.5 m from x = 0 (within the margin)
     link = (2.375, 1.125, 2.375, 1.375)
     assert min(segment_wall_distance(*link, *w) for w in walls) < RADIUS
