@@ -12,6 +12,7 @@ Ctrl-C (or any error) stops every process it started.
 from __future__ import annotations
 
 import json
+import os
 import secrets
 import signal
 import subprocess
@@ -42,15 +43,21 @@ class ServiceError(IslandGPError):
 
 
 class LocalService:
-    """A coordinator on loopback (its SQLite file and logs in `out`, a fresh token) and
+    """A coordinator on loopback (its SQLite file and logs in `out`, `token` or a fresh one) and
     one worker of `workers` slots (each slot a process running one island at a time,
     the cores shared among them); a context manager that stops them all."""
 
-    def __init__(self, out: str | Path, workers: int = 2, start_timeout: float = 60.0):
+    def __init__(
+        self,
+        out: str | Path,
+        workers: int = 2,
+        start_timeout: float = 60.0,
+        token: str | None = None,
+    ):
         self.out = Path(out)
         self.n_workers = workers
         self.start_timeout = start_timeout
-        self.token = secrets.token_urlsafe(18)
+        self.token = token or secrets.token_urlsafe(18)
         http_port, zenoh_port = free_ports(2)
         self.url = f"http://127.0.0.1:{http_port}"
         self.router = f"tcp/127.0.0.1:{zenoh_port}"
@@ -58,12 +65,17 @@ class LocalService:
         self.procs: list[subprocess.Popen] = []
         self.client = Client(self.url, self.token, timeout=60)
 
-    def _spawn(self, args: list[str], name: str) -> subprocess.Popen:
+    def _spawn(
+        self, args: list[str], name: str, env: dict[str, str] | None = None
+    ) -> subprocess.Popen:
         logs = self.out / "logs"
         logs.mkdir(parents=True, exist_ok=True)
         with open(logs / f"{name}.log", "w") as fh:
             p = subprocess.Popen(
-                [sys.executable, "-m", "islandgp", *args], stdout=fh, stderr=subprocess.STDOUT
+                [sys.executable, "-m", "islandgp", *args],
+                stdout=fh,
+                stderr=subprocess.STDOUT,
+                env={**os.environ, **(env or {})},
             )
         self.procs.append(p)
         return p
@@ -77,12 +89,14 @@ class LocalService:
                 str(self.http_port),
                 "--db",
                 str(self.out / "islandgp.db"),
-                "--token",
-                self.token,
                 "--zenoh-listen",
                 self.router,
             ],
             "coordinator",
+            # the token by the environment, not the command line: other users' `ps` does
+            # not show it, and a token that starts with '-' (token_urlsafe draws one in
+            # 64) is not taken for a flag
+            env={"ISLANDGP_TOKEN": self.token},
         )
         deadline = time.monotonic() + self.start_timeout
         while True:
