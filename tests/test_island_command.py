@@ -51,10 +51,16 @@ def drain(q: queue.Queue) -> list[bytes]:
 
 def test_islands_started_by_hand_through_a_router(tmp_path):
     """Two `islandgp island --connect` processes (client mode) find each other through a
-    router, exchange migrants and finish; their figures reach any subscriber."""
+    router, exchange migrants and finish; their figures reach any subscriber. Sync
+    migration: async, one island can finish its 20 short generations before the other,
+    slower to start on a loaded machine, sends anything."""
     (port,) = free_ports(1)
     router = f"tcp/127.0.0.1:{port}"
-    path = job_file(tmp_path, generations=20)
+    path = job_file(
+        tmp_path,
+        generations=20,
+        migration={"interval": 2, "fraction": 0.1, "start_timeout": 30, "mode": "sync"},
+    )
     with open_session(ZenohSettings(mode="router", listen=[router])) as session:
         q, sub = collect(session, "hand-job", "stats")
         try:
