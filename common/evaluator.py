@@ -1216,11 +1216,15 @@ class Evaluator:
         world: WorldSettings | None = None,
         cache_size: int = 200_000,
         seed: int = 0,
+        packed: PackedRooms | None = None,
     ):
+        """`packed`: the grids' `pack_rooms(grids, behaviour, world)`, made elsewhere."""
         self.world = world or grids[0].world
         self.behaviour = behaviour
         self.grids = list(grids)
-        self.rooms = pack_rooms(self.grids, behaviour, self.world)
+        if packed is not None and packed.ntargets.shape != (len(self.grids),):
+            raise ValueError(f"packed rooms for {packed.ntargets.shape[0]} rooms, not {len(grids)}")
+        self.rooms = packed if packed is not None else pack_rooms(self.grids, behaviour, self.world)
         self.constants = world_constants(self.world)
         self.robot = robot_arrays(self.world)
         self.general = not self.world.default_robot  # the general kernel (else the fast one)

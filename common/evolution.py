@@ -20,14 +20,16 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Protocol, TypeVar
 
 import numpy as np
 
 from islandgp.common import operators
 from islandgp.common.checkpoint import decode_checkpoint, encode_checkpoint
 from islandgp.common.codec import MessageError
-from islandgp.common.evaluator import Evaluator
+from islandgp.common.evaluator import Evaluator, PackedRooms, pack_rooms
 from islandgp.common.learning import LearningRooms
 from islandgp.common.migration import migration_rng, replacements, selections
 from islandgp.common.program import check_program, terminals_for, to_text
@@ -106,11 +108,25 @@ class IslandState:
         )
 
 
+T = TypeVar("T")
+Draw = tuple[list[RoomGrid], PackedRooms]  # a draw's rooms, gridded, and packed for the kernels
+
+
+class DrawShare(Protocol):
+    """Where populations of one run that learn on the same draws share them, so that
+    each draw is made once (`islandgp.island.draw_share`: island processes of one host)."""
+
+    def get_or_build(self, index: int, key: str, build: Callable[[], T]) -> T:
+        """Draw `index`'s value stored under `key`, or `build()`, stored for the others."""
+        ...
+
+
 class Evolution:
     """A population's evolution with fixed settings.
 
     `grids` fixes the learning rooms (and no validation); without it the rooms come
-    from the settings' learning protocol."""
+    from the settings' learning protocol. `share`: where the learning draws are shared
+    with other populations of the run (speed only: a draw is the same either way)."""
 
     def __init__(
         self,
@@ -118,12 +134,16 @@ class Evolution:
         grids: list[RoomGrid] | None = None,
         *,
         allow_paths: bool = True,
+        share: DrawShare | None = None,
     ):
         self.settings = settings
+        self.share = share
         self.rooms = None if grids is not None else LearningRooms(settings, allow_paths=allow_paths)
-        self.grids = grids if grids is not None else self.rooms.at(0)  # type: ignore[union-attr]
+        self.grids: list[RoomGrid] = grids if grids is not None else []
         self._evaluators: dict[int, Evaluator] = {}
         self.evaluator = self.evaluator_at(0)
+        if grids is None:
+            self.grids = self.evaluator.grids  # draw 0's
         valid = self.rooms.validation if self.rooms is not None else None
         self.validator = (
             Evaluator(valid, settings.behaviour, settings.world, seed=settings.seed)
@@ -139,10 +159,24 @@ class Evolution:
         """The evaluator of generation `generation`'s learning rooms."""
         k = self.rooms.draw_index(generation) if self.rooms is not None else 0
         if k not in self._evaluators:
-            grids = self.rooms.at(generation) if self.rooms is not None else self.grids
             s = self.settings
-            self._evaluators = {k: Evaluator(grids, s.behaviour, s.world, seed=s.seed)}
+            if self.rooms is None:
+                grids, packed = self.grids, None
+            elif self.share is None:
+                grids, packed = self.rooms.at(generation), None
+            else:
+                grids, packed = self.share.get_or_build(
+                    k, self.rooms.draw_key(k), lambda: self._draw(generation)
+                )
+                self.rooms.adopt(k, grids)
+            self._evaluators = {
+                k: Evaluator(grids, s.behaviour, s.world, seed=s.seed, packed=packed)
+            }
         return self._evaluators[k]
+
+    def _draw(self, generation: int) -> Draw:
+        grids = self.rooms.at(generation)  # type: ignore[union-attr]
+        return grids, pack_rooms(grids, self.settings.behaviour, self.settings.world)
 
     def rooms_hash(self, generation: int) -> str:
         """A digest of what generation `generation`'s scores depend on."""

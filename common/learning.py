@@ -20,6 +20,8 @@ resume and rerun of a job draws the same rooms.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 
 import numpy as np
 
@@ -111,10 +113,33 @@ class LearningRooms:
 
     def _draw(self, k: int) -> list[RoomGrid]:
         if k not in self._draws:
+            self.adopt(k, self._make_draw(k))
+        return self._draws[k]
+
+    def adopt(self, k: int, grids: list[RoomGrid]) -> None:
+        """Take draw k as made elsewhere from the same `draw_key(k)` (another island
+        process of the same run: equal keys give equal draws)."""
+        if k not in self._draws:
             while len(self._draws) >= 2:
                 self._draws.pop(next(iter(self._draws)))
-            self._draws[k] = self._make_draw(k)
-        return self._draws[k]
+        self._draws[k] = grids
+
+    def draw_key(self, k: int) -> str:
+        """A digest of everything draw k is made from: the settings that choose, generate,
+        pose and grid its rooms, and k."""
+        s = self.settings
+        blob = json.dumps(
+            {
+                "rooms": s.rooms,
+                "learning": self.learning.model_dump(mode="json"),
+                "seed": s.seed,
+                "behaviour": s.behaviour,
+                "world": s.world.identity(),
+                "draw": k,
+            },
+            sort_keys=True,
+        )
+        return hashlib.sha256(blob.encode()).hexdigest()[:32]
 
     def _make_draw(self, k: int) -> list[RoomGrid]:
         if not self.resampled:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import os
 import queue
+import shutil
 import subprocess
 import sys
 import time
@@ -26,6 +27,8 @@ from islandgp.common.ranking import best_of
 from islandgp.common.report import BestProgram, GenerationReport
 from islandgp.common.room import RoomGrid
 from islandgp.common.settings import JobSpec
+from islandgp.island.draw_share import ENV as SHARED_DRAWS_ENV
+from islandgp.island.draw_share import new_folder
 from islandgp.island.job_folder import (
     ArchipelagoReport,
     IslandEnd,
@@ -77,10 +80,15 @@ class Archipelago:
         env: dict | None = None,
         connect: list[str] | None = None,
         watch_migrants: bool = False,
+        share_draws: bool = True,
     ):
         """`connect`: extra endpoints every process also connects to (a shared router);
-        `watch_migrants`: keep every batch and checkpoint seen (for tests and audits)."""
+        `watch_migrants`: keep every batch and checkpoint seen (for tests and audits);
+        `share_draws`: the islands make each learning draw once, in a private folder
+        they share (island.draw_share), instead of once each."""
         self.spec = spec
+        self.share_draws = share_draws
+        self.draws_folder: Path | None = None
         self.out = Path(out)
         self.job = job or spec.job_id()
         self.python = python
@@ -108,6 +116,8 @@ class Archipelago:
 
     def start(self) -> None:
         n = self.spec.islands
+        if self.share_draws:
+            self.draws_folder = new_folder()
         ports = free_ports(n + 1)
         ep = [f"tcp/127.0.0.1:{p}" for p in ports]
         self.session = open_session(
@@ -159,6 +169,10 @@ class Archipelago:
         credentials (private to this user, unlike a command line)."""
         env = dict(os.environ if self.env is None else self.env)
         env[CREDENTIALS_ENV] = self.credentials[island].to_text()
+        if self.draws_folder is not None:
+            env[SHARED_DRAWS_ENV] = str(self.draws_folder)
+        else:
+            env.pop(SHARED_DRAWS_ENV, None)
         return env
 
     def close(self, grace: float = 10.0) -> None:
@@ -171,6 +185,9 @@ class Archipelago:
                 except subprocess.TimeoutExpired:
                     pass
         stop_processes(self.procs)
+        if self.draws_folder is not None:
+            shutil.rmtree(self.draws_folder, ignore_errors=True)
+            self.draws_folder = None
         for s in self.subs:
             s.undeclare()
         self.subs = []

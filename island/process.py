@@ -11,6 +11,7 @@ import json
 import threading
 from pathlib import Path
 
+from islandgp.common.evolution import DrawShare
 from islandgp.common.logs import island_context
 from islandgp.common.settings import JobSpec
 from islandgp.island.processes import stop_on_signals
@@ -28,6 +29,7 @@ def run_island_process(
     out: Path | None = None,
     worker: str | None = None,
     credentials: Credentials | None = None,
+    share: DrawShare | None = None,
 ) -> IslandSummary:
     stop = threading.Event()
     stop_on_signals(stop)
@@ -42,6 +44,7 @@ def run_island_process(
             worker=worker,
             stop=stop,
             credentials=credentials,
+            share=share,
         )
         summary = runner.run()
     if out is not None:

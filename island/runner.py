@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import zenoh
 
 from islandgp.common.errors import ProgramError
-from islandgp.common.evolution import Evolution, IslandState
+from islandgp.common.evolution import DrawShare, Evolution, IslandState
 from islandgp.common.migration import receivers, senders
 from islandgp.common.program import check_program, from_key
 from islandgp.common.report import BestProgram, GenerationReport
@@ -108,11 +108,13 @@ class IslandRunner:
         on_publish=None,
         credentials: Credentials | None = None,
         allow_paths: bool = True,
+        share: DrawShare | None = None,
     ):
         """`grids` fixes the learning rooms (else the spec's learning protocol gives
         them); `credentials`: what this island signs its messages with and checks
         control and migrants against (without them it sends and accepts unsigned
-        messages: only for islands started by hand on a network of its own)."""
+        messages: only for islands started by hand on a network of its own); `share`:
+        where it shares its learning draws with the other islands of its host."""
         if not 0 <= island < spec.islands:
             raise ValueError(f"island {island} is outside 0..{spec.islands - 1}")
         self.spec = spec
@@ -126,7 +128,7 @@ class IslandRunner:
         self.stopped_by: str | None = None  # the control action that stopped the island
         self.clock = clock
         self.engine = evolution or Evolution(
-            spec.run_settings(island), grids, allow_paths=allow_paths
+            spec.run_settings(island), grids, allow_paths=allow_paths, share=share
         )
         m = spec.migration
         self.accepts = senders(m.topology, island, spec.islands, m.k, spec.seed)

@@ -46,6 +46,9 @@ class SlotConfig(FrozenModel):
     max_islands: int | None = Field(None, ge=1, description="exit after this many islands")
     parent: int = Field(description="the supervisor's process id")
     log_level: int = logging.INFO
+    shared_draws: str | None = Field(
+        None, description="the private folder where the slots share learning draws"
+    )
 
 
 def _watch_parent(worker, parent: int) -> None:
@@ -59,6 +62,7 @@ def _watch_parent(worker, parent: int) -> None:
 
 def run_slot(config: SlotConfig, say) -> int:
     """Run the slot's worker until it is stopped; `say(line)` answers the supervisor."""
+    from islandgp.island.draw_share import SharedDraws
     from islandgp.island.worker import Slot, Worker  # the engine: only in slot processes
 
     worker = Worker(
@@ -67,6 +71,7 @@ def run_slot(config: SlotConfig, say) -> int:
         config.max_islands,
         Slot(config.host, config.slot, config.slots, config.threads),
         on_ready=lambda wid: say(f"{READY} {wid}"),
+        share=SharedDraws(config.shared_draws) if config.shared_draws else None,
     )
     worker.stop_on_signals()
     threading.Thread(target=_watch_parent, args=(worker, config.parent), daemon=True).start()

@@ -23,14 +23,17 @@ from __future__ import annotations
 import logging
 import os
 import queue
+import shutil
 import signal
 import subprocess
 import sys
 import threading
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from islandgp.common.errors import IslandGPError
+from islandgp.island.draw_share import new_folder
 from islandgp.island.processes import cores, worker_prefix
 from islandgp.island.slot import ERROR, READY, SlotConfig
 from islandgp.wire.session import ZenohSettings
@@ -89,6 +92,7 @@ class Supervisor:
         self.stop = threading.Event()
         self.ready = False  # every slot answered ready once
         self.slots = [_Slot(i) for i in range(slots)]
+        self.draws_folder: Path | None = None
 
     # --- one slot -------------------------------------------------------------------------
 
@@ -103,6 +107,7 @@ class Supervisor:
             max_islands=self.max_islands,
             parent=os.getpid(),
             log_level=logging.getLogger().getEffectiveLevel(),
+            shared_draws=str(self.draws_folder) if self.draws_folder else None,
         )
         # the pool numba makes is the island's threads, not every core of the machine
         env = {**os.environ, "NUMBA_NUM_THREADS": str(self.threads)}
@@ -148,6 +153,8 @@ class Supervisor:
     def run(self) -> int:
         """Start every slot, keep them running until stopped (or all ended); 0 when they
         were, SupervisorError when a slot cannot start at all."""
+        # the slots make each learning draw once between them (island.draw_share)
+        self.draws_folder = new_folder() if self.count > 1 else None
         for slot in self.slots:
             self._spawn(slot)
         try:
@@ -168,6 +175,8 @@ class Supervisor:
                 self.stop.wait(POLL)
         finally:
             self._stop_all()
+            if self.draws_folder is not None:
+                shutil.rmtree(self.draws_folder, ignore_errors=True)
         return 0
 
     def _started(self) -> None:

@@ -31,6 +31,7 @@ from islandgp.common import jit
 from islandgp.common.errors import IslandGPError
 from islandgp.common.logs import island_context
 from islandgp.common.settings import JobSpec
+from islandgp.island.draw_share import SharedDraws
 from islandgp.island.processes import worker_prefix
 from islandgp.island.runner import IslandRunner
 from islandgp.wire import keys
@@ -92,9 +93,12 @@ class Worker:
         max_islands: int | None = None,
         slot: Slot | None = None,
         on_ready: Callable[[str], None] | None = None,
+        share: SharedDraws | None = None,
     ):
-        """`on_ready(id)` is called once its session is open and it is announced."""
+        """`on_ready(id)` is called once its session is open and it is announced;
+        `share`: where its islands share learning draws with the other slots of its host."""
         self.settings = zenoh_settings
+        self.share = share
         # the id ends with the fingerprint of the worker's public key (see wire.trust)
         self.identity = WorkerIdentity(ident or worker_prefix())
         self.id = self.identity.id
@@ -275,6 +279,8 @@ class Worker:
             self.identity.unseal(a.sealed_job_key),
         )
         spec = JobSpec.model_validate_json(a.spec)
+        share = self.share
+        before = (share.built, share.loaded) if share is not None else (0, 0)
         runner = IslandRunner(
             spec,
             a.island,
@@ -286,10 +292,14 @@ class Worker:
             on_publish=self._record(a.job, a.island),
             credentials=credentials,
             allow_paths=False,
+            share=self.share,
         )
         self.island_stop.clear()
         summary = runner.run()
         log.info("%s at generation %d", summary.state, summary.generation)
+        if share is not None:
+            made, shared = share.built - before[0], share.loaded - before[1]
+            log.info("learning draws made %d, shared %d (with the other slots)", made, shared)
 
 
 def run_worker(

@@ -165,6 +165,9 @@ def test_three_slots_run_a_three_island_job_at_once(tmp_path):
             len(re.findall(r"island \d: assigned to \S+, running with 1 evaluator thread\b", log))
             == 3
         ), log
+        # the slots made the job's one learning draw once between them
+        draws = re.findall(r"island \d: learning draws made (\d+), shared (\d+)", log)
+        assert sorted(draws) == [("0", "1"), ("0", "1"), ("1", "0")], log
         for m in c.get(f"/api/v1/jobs/{job}/migrations").json():
             assert same_instant(m["sent_at_iso"], m["sent_at"])
             assert same_instant(m["applied_at_iso"], m["applied_at"])

@@ -126,6 +126,8 @@ def add_parsers(sub) -> None:
 
 
 def cmd_island(args: argparse.Namespace) -> int:
+    from islandgp.island.draw_share import ENV as SHARED_DRAWS_ENV
+    from islandgp.island.draw_share import SharedDraws
     from islandgp.island.process import run_island_process
 
     spec = load_job_file(args.job_file)
@@ -138,8 +140,10 @@ def cmd_island(args: argparse.Namespace) -> int:
         except OSError as exc:
             raise SettingsError(f"--resume {args.resume}: {exc.strerror}") from None
     raw = os.environ.get(CREDENTIALS_ENV)
+    shared = os.environ.get(SHARED_DRAWS_ENV)  # set by a launcher of this host's islands
     z = zenoh_settings(args)
     z.check_exposure()
+    share = SharedDraws(shared) if shared else None
     summary = run_island_process(
         spec,
         args.island,
@@ -148,11 +152,13 @@ def cmd_island(args: argparse.Namespace) -> int:
         resume=resume,
         out=Path(args.out) if args.out else None,
         credentials=Credentials.from_text(raw) if raw else None,
+        share=share,
     )
     print(
         f"island {args.island} {summary.state} at generation {summary.generation}: "
         f"best {summary.best.score:.2f} ({summary.best.steps} steps), "
         f"migrants in {summary.migrants_in} out {summary.migrants_out}"
+        + (f"; learning draws made {share.built}, shared {share.loaded}" if share else "")
     )
     return 0 if summary.state == "finished" else 3
 
