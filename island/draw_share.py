@@ -29,7 +29,7 @@ T = TypeVar("T")
 
 ENV = "ISLANDGP_SHARED_DRAWS"  # the folder, as the launcher hands it to its islands
 KEEP = 4  # draws older than the newest stored by more than this are deleted
-SUFFIXES = (".pickle", ".lock")
+SUFFIXES = (".pickle", ".lock", ".part")
 
 
 def check_folder(folder: str | Path) -> Path:
@@ -63,6 +63,9 @@ class SharedDraws:
         self.loaded = 0  # draws it took from the folder
 
     def get_or_build(self, index: int, key: str, build: Callable[[], T]) -> T:
+        """The draw from the folder, or made here and stored for the others. The folder
+        only saves work: where it cannot be used (a full disk, say), the draw is made
+        here all the same."""
         stem = f"{index:08d}-{key}"
         path = self.folder / f"{stem}.pickle"
         with self._locked(self.folder / f"{stem}.lock"):
@@ -71,23 +74,37 @@ class SharedDraws:
                 self.loaded += 1
                 return value
             value = build()
-            part = path.with_suffix(f".{os.getpid()}.part")
-            with open(part, "wb") as fh:
-                pickle.dump(value, fh, protocol=pickle.HIGHEST_PROTOCOL)
-            os.replace(part, path)  # whole or absent, for whoever looks next
             self.built += 1
+            self._store(path, value)
         self._prune(index)
         return value
 
     @staticmethod
     @contextlib.contextmanager
     def _locked(path: Path) -> Iterator[None]:
-        with open(path, "a") as fh:
+        fh = None
+        with contextlib.suppress(OSError):
+            fh = open(path, "a")  # noqa: SIM115 (closed below)
+        if fh is None:  # unlocked: at worst two islands make the same draw
+            yield
+            return
+        with fh:
             fcntl.flock(fh, fcntl.LOCK_EX)
             try:
                 yield
             finally:
                 fcntl.flock(fh, fcntl.LOCK_UN)
+
+    @staticmethod
+    def _store(path: Path, value: object) -> None:
+        part = path.with_suffix(f".{os.getpid()}.part")
+        try:
+            with open(part, "wb") as fh:
+                pickle.dump(value, fh, protocol=pickle.HIGHEST_PROTOCOL)
+            os.replace(part, path)  # whole or absent, for whoever looks next
+        except OSError:
+            with contextlib.suppress(OSError):
+                part.unlink()
 
     @staticmethod
     def _load(path: Path):
@@ -96,13 +113,15 @@ class SharedDraws:
         try:
             with open(path, "rb") as fh:
                 return pickle.load(fh)  # noqa: S301 (a private folder, see check_folder)
-        except FileNotFoundError:
-            return None
-        except Exception:  # noqa: BLE001 (a damaged pickle raises many kinds of error)
+        except Exception:  # noqa: BLE001 (none yet, or damaged: many kinds of error)
             return None
 
     def _prune(self, newest: int) -> None:
-        for entry in self.folder.iterdir():
+        try:
+            entries = list(self.folder.iterdir())
+        except OSError:
+            return
+        for entry in entries:
             head = entry.name.split("-", 1)[0]
             if entry.suffix in SUFFIXES and head.isdigit() and int(head) < newest - KEEP:
                 with contextlib.suppress(FileNotFoundError):

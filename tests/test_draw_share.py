@@ -58,6 +58,7 @@ def run(tmp_path, name: str, share: bool) -> tuple[Archipelago, dict]:
     return arch, {"history": hist, "best": arch.best()}
 
 
+@pytest.mark.slow
 def test_islands_make_each_draw_once_and_run_as_without_sharing(tmp_path):
     """Two island processes, sync migration (bit-identical runs): with a shared folder
     the 6 learning draws are made 6 times in all, not 12, and every report, migrant and
@@ -105,6 +106,19 @@ def test_old_draws_are_deleted_and_an_unreadable_one_is_made_again(tmp_path):
     (folder / f"{9:08d}-other.pickle").write_bytes(b"not a pickle")
     assert share.get_or_build(9, "other", lambda: "made again") == "made again"
     assert SharedDraws(folder).get_or_build(9, "other", lambda: "not called") == "made again"
+
+
+def test_a_draw_that_cannot_be_stored_is_made_all_the_same(tmp_path):
+    """The folder only saves work: where a draw cannot be written (here a directory is
+    in the way), the island makes it and goes on."""
+    folder = tmp_path / "draws"
+    folder.mkdir(mode=0o700)
+    (folder / f"{0:08d}-key.pickle").mkdir()
+    share = SharedDraws(folder)
+    assert share.get_or_build(0, "key", lambda: [1, 2]) == [1, 2]
+    assert share.get_or_build(0, "key", lambda: [1, 2, 3]) == [1, 2, 3]
+    assert (share.built, share.loaded) == (2, 0)
+    assert not list(folder.glob("*.part"))
 
 
 def test_a_folder_that_others_can_write_to_is_refused(tmp_path):
