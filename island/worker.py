@@ -292,7 +292,7 @@ class Worker:
             on_publish=self._record(a.job, a.island),
             credentials=credentials,
             allow_paths=False,
-            share=self.share,
+            share=share,
         )
         self.island_stop.clear()
         summary = runner.run()

@@ -11,7 +11,7 @@ import pytest
 
 from islandgp.common.errors import SettingsError
 from islandgp.common.evolution import Evolution
-from islandgp.common.settings import JobSpec, RunSettings
+from islandgp.common.settings import JobSpec
 from islandgp.island import draw_share
 from islandgp.island.archipelago import Archipelago
 from islandgp.island.draw_share import SharedDraws, new_folder
@@ -25,7 +25,7 @@ LEARNING = {
 TRANSPORT = ("seconds", "sent_at", "migration_seconds", "batches_in")
 
 
-def job(**over) -> JobSpec:
+def job() -> JobSpec:
     return JobSpec.model_validate(
         {
             "rooms": "gen:indoor?size=5-8,gen:indoor?size=5-8&rough=0.15",
@@ -36,12 +36,11 @@ def job(**over) -> JobSpec:
             "seed": 7,
             "world": {"budget": 150},
             "migration": {"interval": 2, "mode": "sync", "sync_timeout": 60},
-            **over,
         }
     )
 
 
-def run(tmp_path, name: str, share: bool) -> tuple[Archipelago, dict]:
+def run(tmp_path, name: str, share: bool) -> dict:
     arch = Archipelago(job(), tmp_path / name, share_draws=share)
     try:
         arch.start()
@@ -55,7 +54,7 @@ def run(tmp_path, name: str, share: bool) -> tuple[Archipelago, dict]:
         i: [{k: v for k, v in h.items() if k not in TRANSPORT} for h in arch.island_history(i)]
         for i in range(2)
     }
-    return arch, {"history": hist, "best": arch.best()}
+    return {"history": hist, "best": arch.best()}
 
 
 @pytest.mark.slow
@@ -63,9 +62,7 @@ def test_islands_make_each_draw_once_and_run_as_without_sharing(tmp_path):
     """Two island processes, sync migration (bit-identical runs): with a shared folder
     the 6 learning draws are made 6 times in all, not 12, and every report, migrant and
     the result are those of the same job run without sharing."""
-    shared, with_share = run(tmp_path, "shared", share=True)
-    _, without = run(tmp_path, "alone", share=False)
-    assert with_share == without
+    assert run(tmp_path, "shared", share=True) == run(tmp_path, "alone", share=False)
     made = shared_n = 0
     for i in range(2):
         log = (tmp_path / "shared" / "logs" / f"island-{i}.log").read_text()
@@ -82,7 +79,7 @@ def test_engines_sharing_a_folder_score_as_one_alone(tmp_path):
     score every generation exactly as an engine that makes its own draws."""
     folder = tmp_path / "draws"
     folder.mkdir(mode=0o700)
-    s = RunSettings.model_validate(job().run_settings(0).model_dump())
+    s = job().run_settings(0)
     a, b = SharedDraws(folder), SharedDraws(folder)
     engines = [Evolution(s, share=a), Evolution(s, share=b), Evolution(s)]
     states = [e.init()[0] for e in engines]
