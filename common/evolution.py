@@ -32,7 +32,7 @@ from islandgp.common.codec import MessageError
 from islandgp.common.evaluator import Evaluator, PackedRooms, pack_rooms
 from islandgp.common.learning import LearningRooms
 from islandgp.common.migration import migration_rng, replacements, selections
-from islandgp.common.program import check_program, terminals_for, to_text
+from islandgp.common.program import check_program, parse, terminals_for, to_text
 from islandgp.common.ranking import rank_order
 from islandgp.common.report import BestProgram, GenerationReport
 from islandgp.common.room import RoomGrid
@@ -195,8 +195,10 @@ class Evolution:
         t0 = time.perf_counter()
         seed = self.settings.seed if seed is None else seed
         rng = make_rng(seed, island)
-        population = operators.init_ramped(
-            rng, self.settings.gp, self.settings.population, self.terminals
+        gp = self.settings.gp
+        given = [parse(text) for text in gp.initial[: self.settings.population]]
+        population = given + operators.init_ramped(
+            rng, gp, self.settings.population - len(given), self.terminals
         )
         scores, steps, counts = self.evaluator_at(0).fitness(population, generation=0)
         state = IslandState(0, population, scores, steps, rng, counts["evaluated"], seed, island)

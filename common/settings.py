@@ -235,11 +235,32 @@ class GPSettings(FrozenModel):
         description="bloat control: selection ranks programs by score minus this many "
         "points per node (then size, then steps); elites and results keep the plain order",
     )
+    initial: tuple[Annotated[str, Field(max_length=20_000)], ...] = Field(
+        (),
+        max_length=1000,
+        description="programs (text form) that open the initial population, one copy each "
+        "(as many as the population holds); ramped half-and-half trees fill the rest",
+    )
 
     def identity(self) -> dict:
         """The settings as a dict, without the point-mutation fields while point mutation
-        is off (so the job ids of specs without it are what they were before it)."""
+        is off and without `initial` while it is empty (so the job ids of specs without
+        them are what they were before them)."""
         return gp_document(self.model_dump(mode="json"))
+
+    @field_validator("initial")
+    @classmethod
+    def _programs(cls, value: tuple[str, ...]) -> tuple[str, ...]:
+        from islandgp.common.errors import ProgramError
+        from islandgp.common.program import parse, to_text
+
+        out = []
+        for k, text in enumerate(value):
+            try:
+                out.append(to_text(parse(text)))
+            except ProgramError as e:
+                raise ValueError(f"initial program {k}: {e}") from None
+        return tuple(out)
 
     @field_validator("init_depth")
     @classmethod
@@ -261,6 +282,15 @@ class GPSettings(FrozenModel):
             )
         if self.mutation_depth > self.max_depth:
             raise ValueError("mutation_depth must not exceed max_depth")
+        if self.initial:
+            from islandgp.common.errors import ProgramError
+            from islandgp.common.program import check_program, parse
+
+            for k, text in enumerate(self.initial):
+                try:
+                    check_program(parse(text), functions=self.functions, max_depth=self.max_depth)
+                except ProgramError as e:
+                    raise ValueError(f"initial program {k}: {e.reason}") from None
         return self
 
 
@@ -307,14 +337,63 @@ DEFAULT_LEARNING = {
     "test": "gen:indoor?count=24&seed=2026&size=7-15",
 }
 
+# The default protocol's initial programs for the wall behaviour: eight wall followers
+# of 11-17 nodes, the best of a small template searched on floors of the learning pool
+# (`islandgp followers`; docs/results.md, "Starting from wall followers").
+# Each bumps into walls on purpose: `(IFLTE S00 (PROGN2 MF S00) ...)` sees a blocked move
+# as an unchanged front reading. Random search rarely builds that test, and evolution
+# from random trees alone stalls at sweeping the floor.
+DEFAULT_INITIAL = (
+    "(IFLTE S00 (PROGN2 MF S00) (PROGN2 TL TL) (IFLTE S09 S08 S00 TR))",
+    "(IFLTE S00 (PROGN2 MF S00) (PROGN2 TR (PROGN2 TR TR)) (IFLTE S02 S05 S00 (PROGN2 TL TL)))",
+    "(IFLTE S00 (PROGN2 MF S00) (PROGN2 TR TR) (IFLTE S03 S04 S00 TL))",
+    "(IFLTE S00 (PROGN2 MF S00) TL (IFLTE S09 S07 S00 (PROGN2 TR TR)))",
+    "(IFLTE S00 (PROGN2 MF S00) TR (IFLTE S03 S05 S00 (PROGN2 TL TL)))",
+    "(IFLTE S00 (PROGN2 MF S00) (PROGN2 TL TL) (IFLTE S10 S08 S00 TR))",
+    "(IFLTE S00 (PROGN2 MF S00) (PROGN2 TR (PROGN2 TR TR)) (IFLTE S03 S04 S00 TL))",
+    "(IFLTE S00 (PROGN2 MF S00) TR (IFLTE S03 S04 S00 TL))",
+)
+
+
+def default_initial(behaviour: object, gp: dict, world: object) -> list[str]:
+    """The default protocol's `gp.initial` when a spec names none: for the wall
+    behaviour, the DEFAULT_INITIAL programs that fit the spec's depth limit and robot
+    (all of them for the spec's robot); for other behaviours, none."""
+    from islandgp.common.behaviours import canonical_behaviour
+    from islandgp.common.errors import ProgramError
+    from islandgp.common.program import check_program, parse
+
+    try:
+        if canonical_behaviour(behaviour) != "wall":  # type: ignore[arg-type]
+            return []
+    except (KeyError, TypeError, AttributeError):
+        return []  # the spec's own error is reported where it is validated
+
+    depth = gp.get("max_depth", GPSettings.model_fields["max_depth"].default)
+    try:
+        w = world if isinstance(world, WorldSettings) else WorldSettings.model_validate(world or {})
+    except (ValidationError, TypeError):
+        return []  # the spec's own error is reported where it is validated
+    if not isinstance(depth, int):
+        return []
+    fit = []
+    for text in DEFAULT_INITIAL:
+        try:
+            check_program(parse(text), max_depth=depth, sensors=w.sensor_count)
+        except ProgramError:
+            continue
+        fit.append(text)
+    return fit
+
 
 class RunSettings(FrozenModel):
     """One population's run: what to evolve, on which rooms, for how long.
 
     A spec that names its `rooms` (and says nothing of `learning`) learns on exactly
-    those rooms, as in the source study; one that names neither gets the default
-    protocol (`DEFAULT_POOL`, `DEFAULT_LEARNING`): fresh building floors every
-    generation, picked by a validation set."""
+    those rooms, from random trees, as in the source study; one that names neither gets
+    the default protocol (`DEFAULT_POOL`, `DEFAULT_LEARNING`, and `DEFAULT_INITIAL` as
+    `gp.initial` unless it gives its own): fresh building floors every generation, picked
+    by a validation set, starting from wall followers."""
 
     behaviour: str = Field(
         "wall",
@@ -346,6 +425,17 @@ class RunSettings(FrozenModel):
             given = data.get("learning") or {}
             if isinstance(given, dict):
                 data = {**data, "learning": {**DEFAULT_LEARNING, **given}}
+            gp = data.get("gp") or {}
+            if isinstance(gp, dict) and "initial" not in gp:
+                data = {
+                    **data,
+                    "gp": {
+                        **gp,
+                        "initial": default_initial(
+                            data.get("behaviour", "wall"), gp, data.get("world")
+                        ),
+                    },
+                }
         return data
 
     @field_validator("behaviour")
@@ -377,6 +467,15 @@ class RunSettings(FrozenModel):
     def _elitism_fits(self) -> RunSettings:
         if self.gp.elitism >= self.population:
             raise ValueError("gp.elitism must be smaller than the population")
+        if self.gp.initial and self.world.sensor_count != 12:
+            from islandgp.common.errors import ProgramError
+            from islandgp.common.program import check_sensors, parse
+
+            for k, text in enumerate(self.gp.initial):
+                try:
+                    check_sensors(parse(text), self.world.sensor_count)
+                except ProgramError as e:
+                    raise ValueError(f"gp.initial program {k}: {e.reason}") from None
         items = [self.rooms] if isinstance(self.rooms, str) else self.rooms
         pools = [i for i in items if i.startswith("gen:") and "count=" not in i]
         if pools and self.learning.resample == 0:
@@ -407,6 +506,8 @@ def gp_document(gp: dict) -> dict:
     (or the document predates it), so what was written before it still matches."""
     if gp.get("point_mutation_rate", 0) == 0:
         gp = {k: v for k, v in gp.items() if k not in ("point_mutation_rate", "point_node_rate")}
+    if not gp.get("initial", ()):
+        gp = {k: v for k, v in gp.items() if k != "initial"}
     return gp
 
 

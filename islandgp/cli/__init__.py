@@ -1,6 +1,6 @@
 """The `islandgp` command. It parses arguments and prints; the work is in the library.
 
-Commands by group: `evolve` (islandgp.cli.evolve); `eval`, `render`, `rooms`
+Commands by group: `evolve` (islandgp.cli.evolve); `eval`, `render`, `rooms`, `followers`
 (islandgp.cli.engine); `trace`, `export` (islandgp.cli.robot); `island`, `worker`, `router`,
 `coordinator`, `run` (islandgp.cli.service); `submit`, `jobs`, `watch`, `fetch`, `cancel`
 (islandgp.cli.client); `experiment` (islandgp.cli.experiment).

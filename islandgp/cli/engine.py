@@ -82,6 +82,27 @@ def add_parsers(sub) -> None:
     )
     p.set_defaults(func=cmd_rooms)
 
+    p = sub.add_parser(
+        "followers",
+        help="search a template of wall followers for programs to start evolution from",
+        description="score every program of a small wall-follower template "
+        "(islandgp.experiments.followers) on room sets and print the best: where the "
+        "default job's initial programs come from; write them with --out for "
+        "`islandgp evolve --initial FILE`",
+    )
+    add(
+        p,
+        "--rooms",
+        action="append",
+        env=False,
+        help="a room set to score on (repeatable; the mean over the sets ranks; default: "
+        "40 clean and 40 rough floors of the default learning pool)",
+    )
+    add(p, "--behaviour", "--behavior", dest="behaviour", default="wall", help="wall or coverage")
+    add(p, "--top", type=count(1), default=8, help="programs kept (default 8)")
+    add(p, "--out", env=False, help="write the kept programs here, one per line")
+    p.set_defaults(func=cmd_followers)
+
 
 def _settings(args: argparse.Namespace, rooms: str):
     from islandgp.common.settings import RunSettings, parse_settings
@@ -136,6 +157,27 @@ def cmd_eval(args: argparse.Namespace) -> int:
             print(json.dumps(r.to_json()))
         else:
             print(f"{r.score:7.2f}  {r.steps:>7} steps  {r.program}")
+    return 0
+
+
+def cmd_followers(args: argparse.Namespace) -> int:
+    from rich.console import Console
+
+    from islandgp.common.settings import RunSettings, parse_settings
+    from islandgp.experiments.followers import SEARCH_ROOMS, search
+
+    rooms = tuple(args.rooms or SEARCH_ROOMS)
+    for spec in rooms:  # a wrong room set or behaviour is one line before any work
+        parse_settings(RunSettings, {"rooms": spec, "behaviour": args.behaviour})
+    console = Console(stderr=True)
+    with console.status("scoring the template") as status:
+        best = search(rooms, args.behaviour, lambda spec: status.update(f"scoring on {spec}"))
+    best = best[: args.top]
+    print("  ".join(f"set {k + 1:<2}" for k in range(len(rooms))) + "   mean  program")
+    for s in best:
+        print("  ".join(f"{v:6.1f}" for v in s.scores) + f"  {s.mean:5.1f}  {s.program}")
+    if args.out:
+        Path(args.out).write_text("".join(s.program + "\n" for s in best), encoding="utf-8")
     return 0
 
 

@@ -6,7 +6,15 @@ import argparse
 import threading
 from pathlib import Path
 
-from islandgp.cli.options import add, choice, count, depth_range, number, read_json_file
+from islandgp.cli.options import (
+    add,
+    choice,
+    count,
+    depth_range,
+    number,
+    programs_file,
+    read_json_file,
+)
 from islandgp.cli.show import scores_line
 from islandgp.common.errors import SettingsError
 from islandgp.common.settings import JobSpec, RunSettings, parse_settings
@@ -27,6 +35,7 @@ GP_FLAGS = {
     "grow_function_rate": "grow_function_rate",
     "elitism": "elitism",
     "parsimony": "parsimony",
+    "initial": "initial",
 }
 LEARNING_FLAGS = {
     "resample": "resample",
@@ -208,6 +217,13 @@ def add_parser(sub) -> None:
         "--parsimony",
         type=number(0, 10),
         help="bloat control: selection takes this many points per node off the score (default 0)",
+    )
+    add(
+        g,
+        "--initial",
+        type=programs_file,
+        metavar="FILE",
+        help="programs (one per line, # comments) that open the initial population",
     )
     lg = p.add_argument_group(
         "learning protocol (default without --rooms: fresh indoor floors every generation)"

@@ -132,6 +132,21 @@ def choice(*names: str) -> Callable[[str], str]:
     return parse
 
 
+def programs_file(path: str) -> list[str]:
+    """The programs of a text file, one per line (blank lines and # comments skipped)."""
+    try:
+        lines = Path(path).read_text(encoding="utf-8").splitlines()
+    except OSError as exc:
+        raise argparse.ArgumentTypeError(f"{path}: cannot read: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise argparse.ArgumentTypeError(f"{path}: not a text file of programs") from None
+    texts = [line.strip() for line in lines]
+    texts = [t for t in texts if t and not t.startswith("#")]
+    if not texts:
+        raise argparse.ArgumentTypeError(f"{path}: holds no program")
+    return texts
+
+
 def read_json_file(path: str, what: str) -> dict:
     """A JSON object from a file, or one line naming the fault."""
     try:

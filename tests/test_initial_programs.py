@@ -1,0 +1,262 @@
+"""Initial programs (`gp.initial`): what a population starts from, and the default
+protocol's wall followers (docs/results.md, "Starting from wall followers")."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from islandgp.common.errors import SettingsError
+from islandgp.common.evaluator import Evaluator
+from islandgp.common.evolution import Evolution
+from islandgp.common.program import parse, to_text, tree_depth
+from islandgp.common.room import build_grid
+from islandgp.common.roomsets import resolve_rooms
+from islandgp.common.settings import DEFAULT_INITIAL, JobSpec, RunSettings, parse_settings
+from islandgp.experiments.followers import search, template
+
+ISLANDGP = shutil.which("islandgp", path=str(Path(sys.executable).parent))
+FOLLOWER = "(IFLTE S00 (PROGN2 MF S00) (PROGN2 TR TR) (IFLTE S03 S04 S00 TL))"
+
+
+def test_the_default_protocol_starts_from_the_followers_and_named_rooms_from_random_trees():
+    assert RunSettings().gp.initial == DEFAULT_INITIAL
+    assert JobSpec(learning={"draw": 4}).gp.initial == DEFAULT_INITIAL
+    assert JobSpec(gp={"tournament": 4}).gp.initial == DEFAULT_INITIAL
+    assert RunSettings(behaviour="wall-following").gp.initial == DEFAULT_INITIAL
+    # they are wall followers: other behaviours start from random trees
+    assert RunSettings(behaviour="coverage").gp.initial == ()
+    # the study's protocol (named rooms) is untouched, and so are its job ids
+    assert RunSettings(rooms="learning").gp.initial == ()
+    assert JobSpec(rooms="learning").job_id() == "j72cb27fe3858"
+    assert "initial" not in JobSpec(rooms="learning").gp.identity()
+    # a spec may turn them off or give its own
+    assert RunSettings(gp={"initial": []}).gp.initial == ()
+    assert RunSettings(gp={"initial": [FOLLOWER]}).gp.initial == (FOLLOWER,)
+
+
+def test_default_followers_that_a_robot_or_depth_limit_cannot_hold_are_left_out():
+    eight = RunSettings(
+        world={"sensor_count": 8, "robot": {"sensors": [0, 45, 90, 135, 180, 225, 270, 315]}}
+    )
+    assert 0 < len(eight.gp.initial) < len(DEFAULT_INITIAL)
+    assert all("S08" not in p and "S09" not in p and "S10" not in p for p in eight.gp.initial)
+    shallow = RunSettings(gp={"max_depth": 2, "init_depth": [1, 2], "mutation_depth": 2})
+    assert 0 < len(shallow.gp.initial) < len(DEFAULT_INITIAL)
+    assert all(tree_depth(parse(p)) <= 2 for p in shallow.gp.initial)
+
+
+@pytest.mark.parametrize(
+    "gp, fault",
+    [
+        ({"initial": ["(IFLTE S00)"]}, "initial program 0: at offset 10"),
+        ({"initial": [FOLLOWER, "(MF)"]}, "initial program 1"),
+        ({"functions": "MEM0", "initial": ["(IMEM1 MF TL)"]}, "IMEM1 is not in function set MEM0"),
+        (
+            {
+                "max_depth": 2,
+                "init_depth": [1, 2],
+                "mutation_depth": 2,
+                "initial": [DEFAULT_INITIAL[1]],
+            },
+            "depth 3 exceeds the maximum 2",
+        ),
+    ],
+)
+def test_a_bad_initial_program_is_one_line_naming_it(gp, fault):
+    with pytest.raises(SettingsError) as err:
+        parse_settings(RunSettings, {"rooms": "learning", "gp": gp})
+    assert fault in str(err.value) and "\n" not in str(err.value)
+
+
+def test_a_program_for_sensors_the_robot_lacks_is_refused():
+    with pytest.raises(SettingsError, match="S09: the robot has 8 sensors"):
+        parse_settings(
+            RunSettings,
+            {
+                "rooms": "learning",
+                "gp": {"initial": [FOLLOWER.replace("S03", "S09")]},
+                "world": {
+                    "sensor_count": 8,
+                    "robot": {"sensors": [0, 45, 90, 135, 180, 225, 270, 315]},
+                },
+            },
+        )
+
+
+def test_the_population_opens_with_the_initial_programs_in_their_canonical_text():
+    spaced = "(IFLTE  S00\t(PROGN2 MF S00) (PROGN2 TR TR)\n(IFLTE S03 S04 S00 TL))"
+    settings = RunSettings(
+        rooms="learning", population=30, seed=3, gp={"initial": [spaced, "MF", "TL"]}
+    )
+    assert settings.gp.initial[0] == FOLLOWER
+    grids = [build_grid(r) for r in resolve_rooms("learning")[:2]]
+    state, _ = Evolution(settings, grids).init()
+    assert [to_text(p) for p in state.population[:3]] == [FOLLOWER, "MF", "TL"]
+    assert len(state.population) == 30
+    # the rest is ramped half-and-half, as without initial programs
+    plain, _ = Evolution(
+        settings.model_copy(update={"gp": settings.gp.model_copy(update={"initial": ()})}), grids
+    ).init()
+    assert [to_text(p) for p in state.population[3:]] == [to_text(p) for p in plain.population[:27]]
+    # more programs than the population: the first ones
+    few = RunSettings(rooms="learning", population=2, gp={"initial": [FOLLOWER, "MF", "TL"]})
+    state, _ = Evolution(few, grids).init()
+    assert [to_text(p) for p in state.population] == [FOLLOWER, "MF"]
+
+
+def test_the_default_followers_score_far_above_random_trees_on_fresh_floors():
+    """What a user would check: on floors no search saw, each default program follows
+    walls well enough to collect a fifth of the wall targets, and together they beat
+    the best of as many random trees of the default's initial depths."""
+    grids = [build_grid(r) for r in resolve_rooms("gen:indoor?count=6&seed=424242&size=7-15")]
+    ev = Evaluator(grids, "wall")
+    followers = ev.evaluate([parse(p) for p in DEFAULT_INITIAL]).score
+    assert followers.min() > 20
+    random_start, _ = Evolution(
+        RunSettings(rooms="learning", population=200, seed=1, gp={"initial": []}), grids
+    ).init()
+    randoms = ev.evaluate(random_start.population).score
+    assert followers.mean() > randoms.max()
+
+
+def test_evolve_takes_initial_programs_from_a_file(tmp_path):
+    programs = tmp_path / "start.txt"
+    programs.write_text(f"# two followers\n\n{FOLLOWER}\n  {DEFAULT_INITIAL[0]}  \n")
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [
+            ISLANDGP,
+            "evolve",
+            "--rooms",
+            "learning",
+            "--population",
+            "20",
+            "--generations",
+            "1",
+            "--initial",
+            str(programs),
+            "--quiet",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    settings = json.loads((out / "settings.json").read_text())
+    assert settings["settings"]["gp"]["initial"] == [FOLLOWER, DEFAULT_INITIAL[0]]
+
+
+@pytest.mark.parametrize(
+    "text, fault",
+    [
+        ("(IFLTE S00 MF)\n", "initial program 0: at offset 13"),
+        ("# nothing here\n", "holds no program"),
+    ],
+)
+def test_evolve_refuses_a_bad_initial_file_in_one_line(tmp_path, text, fault):
+    programs = tmp_path / "start.txt"
+    programs.write_text(text)
+    proc = subprocess.run(
+        [
+            ISLANDGP,
+            "evolve",
+            "--rooms",
+            "learning",
+            "--initial",
+            str(programs),
+            "--out",
+            str(tmp_path / "run"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2
+    err = proc.stderr.strip()
+    assert "Traceback" not in err and len(err.splitlines()) == 1, err
+    assert fault in err
+
+
+def test_the_followers_template_holds_every_default_program():
+    programs = list(template())
+    assert len(programs) == len(set(programs)) == 4680
+    assert set(DEFAULT_INITIAL) <= set(programs)
+    best = search(("gen:indoor?count=2&seed=7001&size=6-16",))
+    assert len(best) == 4680
+    assert [s.mean for s in best] == sorted((s.mean for s in best), reverse=True)
+
+
+@pytest.mark.slow
+def test_the_followers_search_gives_the_default_initial_programs():
+    """The provenance of DEFAULT_INITIAL: the search it documents picks exactly them."""
+    assert tuple(s.program for s in search()[: len(DEFAULT_INITIAL)]) == DEFAULT_INITIAL
+
+
+def test_the_followers_command_prints_and_writes_the_best_of_the_template(tmp_path):
+    out = tmp_path / "start.txt"
+    rooms = "gen:indoor?count=2&seed=7001&size=6-16"
+    proc = subprocess.run(
+        [
+            ISLANDGP,
+            "followers",
+            "--rooms",
+            rooms,
+            "--rooms",
+            "rect-01",
+            "--top",
+            "3",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    kept = out.read_text().splitlines()
+    assert len(kept) == 3 and all(p.startswith("(IFLTE S00 (PROGN2 MF S00) ") for p in kept)
+    lines = proc.stdout.splitlines()
+    assert lines[0].split()[:4] == ["set", "1", "set", "2"]
+    assert [line.split(None, 3)[3] for line in lines[1:]] == kept
+    # what it wrote starts an evolution
+    run = tmp_path / "run"
+    proc = subprocess.run(
+        [
+            ISLANDGP,
+            "evolve",
+            "--rooms",
+            "rect-01",
+            "--population",
+            "10",
+            "--generations",
+            "0",
+            "--initial",
+            str(out),
+            "--quiet",
+            "--out",
+            str(run),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_the_followers_command_names_an_unknown_room_set_in_one_line():
+    proc = subprocess.run(
+        [ISLANDGP, "followers", "--rooms", "no-such-set"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2
+    assert "no-such-set" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
