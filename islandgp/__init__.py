@@ -32,6 +32,7 @@ _EXPORTS = {
     "GPSettings": "islandgp.common.settings",
     "WorldSettings": "islandgp.common.settings",
     "MigrationSettings": "islandgp.common.settings",
+    "DEFAULT_INITIAL": "islandgp.common.settings",
     # programs and rooms
     "parse": "islandgp.common.program",
     "to_text": "islandgp.common.program",
@@ -46,6 +47,7 @@ _EXPORTS = {
     "ProgramResult": "islandgp.common.evaluator",
     "RoomResult": "islandgp.common.evaluator",
     "Evolution": "islandgp.common.evolution",
+    "search_followers": "islandgp.experiments.followers",
     "GenerationReport": "islandgp.common.report",
     "BestProgram": "islandgp.common.report",
     "evolve": "islandgp.island.evolve",
@@ -69,7 +71,7 @@ _EXPORTS = {
     "RoomError": "islandgp.common.errors",
     "SettingsError": "islandgp.common.errors",
 }
-_RENAMED = {"register_behaviour": "register"}
+_RENAMED = {"register_behaviour": "register", "search_followers": "search"}
 
 __all__ = [*_EXPORTS, "__version__", "run_archipelago", "score"]
 
