@@ -260,3 +260,38 @@ def test_the_followers_command_names_an_unknown_room_set_in_one_line():
     )
     assert proc.returncode == 2
     assert "no-such-set" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_a_default_protocol_run_folder_resumes_with_its_followers(tmp_path):
+    """The run folder records the followers; a run stopped after generation 1 resumes
+    (the checkpoint's settings must match) and ends exactly as the whole run did."""
+    import threading
+
+    from islandgp.island.evolve import evolve, resume
+
+    settings = RunSettings(
+        population=16,
+        generations=3,
+        seed=5,
+        learning={"draw": 2, "validation": "rect-01", "test": "rect-01"},
+    )
+    assert settings.gp.initial == DEFAULT_INITIAL
+    whole = evolve(settings, out=tmp_path / "whole", pictures=False)
+    stop = threading.Event()
+    part = evolve(
+        settings,
+        out=tmp_path / "part",
+        checkpoint_every=1,
+        stop=stop,
+        on_generation=lambda report: stop.set() if report.generation == 1 else None,
+        pictures=False,
+    )
+    assert part.interrupted
+    stored = json.loads((tmp_path / "part" / "settings.json").read_text())
+    assert stored["settings"]["gp"]["initial"] == list(DEFAULT_INITIAL)
+    again = resume(tmp_path / "part", pictures=False)
+    assert (again.best.program, again.best.score, again.best.steps) == (
+        whole.best.program,
+        whole.best.score,
+        whole.best.steps,
+    )
