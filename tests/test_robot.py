@@ -298,7 +298,8 @@ def test_the_default_world_is_the_spec_and_hashes_as_before():
     spec = JobSpec(rooms="rect-01")
     doc = spec.model_dump(mode="json")
     doc["world"] = old
-    for later in ("point_mutation_rate", "point_node_rate"):  # added since; off, not hashed
+    # added since; while off (empty), not hashed
+    for later in ("point_mutation_rate", "point_node_rate", "initial"):
         doc["gp"].pop(later)
     want = "j" + hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:12]
     assert spec.job_id() == want
