@@ -24,6 +24,12 @@ ISLANDGP = shutil.which("islandgp", path=str(Path(sys.executable).parent))
 FOLLOWER = "(IFLTE S00 (PROGN2 MF S00) (PROGN2 TR TR) (IFLTE S03 S04 S00 TL))"
 
 
+def cli(*args: str) -> subprocess.CompletedProcess:
+    """The `islandgp` console script, run as a user would."""
+    assert ISLANDGP, "the islandgp console script is not installed"
+    return subprocess.run([ISLANDGP, *args], capture_output=True, text=True, timeout=300)
+
+
 def test_the_default_protocol_starts_from_the_followers_and_named_rooms_from_random_trees():
     assert RunSettings().gp.initial == DEFAULT_INITIAL
     assert JobSpec(learning={"draw": 4}).gp.initial == DEFAULT_INITIAL
@@ -129,26 +135,8 @@ def test_evolve_takes_initial_programs_from_a_file(tmp_path):
     programs = tmp_path / "start.txt"
     programs.write_text(f"# two followers\n\n{FOLLOWER}\n  {DEFAULT_INITIAL[0]}  \n")
     out = tmp_path / "run"
-    proc = subprocess.run(
-        [
-            ISLANDGP,
-            "evolve",
-            "--rooms",
-            "learning",
-            "--population",
-            "20",
-            "--generations",
-            "1",
-            "--initial",
-            str(programs),
-            "--quiet",
-            "--out",
-            str(out),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    small = "evolve --rooms learning --population 20 --generations 1 --quiet".split()
+    proc = cli(*small, "--initial", str(programs), "--out", str(out))
     assert proc.returncode == 0, proc.stderr
     settings = json.loads((out / "settings.json").read_text())
     assert settings["settings"]["gp"]["initial"] == [FOLLOWER, DEFAULT_INITIAL[0]]
@@ -164,20 +152,8 @@ def test_evolve_takes_initial_programs_from_a_file(tmp_path):
 def test_evolve_refuses_a_bad_initial_file_in_one_line(tmp_path, text, fault):
     programs = tmp_path / "start.txt"
     programs.write_text(text)
-    proc = subprocess.run(
-        [
-            ISLANDGP,
-            "evolve",
-            "--rooms",
-            "learning",
-            "--initial",
-            str(programs),
-            "--out",
-            str(tmp_path / "run"),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
+    proc = cli(
+        "evolve", "--rooms", "learning", "--initial", str(programs), "--out", str(tmp_path / "run")
     )
     assert proc.returncode == 2
     err = proc.stderr.strip()
@@ -203,23 +179,7 @@ def test_the_followers_search_gives_the_default_initial_programs():
 def test_the_followers_command_prints_and_writes_the_best_of_the_template(tmp_path):
     out = tmp_path / "start.txt"
     rooms = "gen:indoor?count=2&seed=7001&size=6-16"
-    proc = subprocess.run(
-        [
-            ISLANDGP,
-            "followers",
-            "--rooms",
-            rooms,
-            "--rooms",
-            "rect-01",
-            "--top",
-            "3",
-            "--out",
-            str(out),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    proc = cli("followers", "--rooms", rooms, "--rooms", "rect-01", "--top", "3", "--out", str(out))
     assert proc.returncode == 0, proc.stderr
     kept = out.read_text().splitlines()
     assert len(kept) == 3 and all(p.startswith("(IFLTE S00 (PROGN2 MF S00) ") for p in kept)
@@ -228,36 +188,13 @@ def test_the_followers_command_prints_and_writes_the_best_of_the_template(tmp_pa
     assert [line.split(None, 3)[3] for line in lines[1:]] == kept
     # what it wrote starts an evolution
     run = tmp_path / "run"
-    proc = subprocess.run(
-        [
-            ISLANDGP,
-            "evolve",
-            "--rooms",
-            "rect-01",
-            "--population",
-            "10",
-            "--generations",
-            "0",
-            "--initial",
-            str(out),
-            "--quiet",
-            "--out",
-            str(run),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    small = "evolve --rooms rect-01 --population 10 --generations 0 --quiet".split()
+    proc = cli(*small, "--initial", str(out), "--out", str(run))
     assert proc.returncode == 0, proc.stderr
 
 
 def test_the_followers_command_names_an_unknown_room_set_in_one_line():
-    proc = subprocess.run(
-        [ISLANDGP, "followers", "--rooms", "no-such-set"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    proc = cli("followers", "--rooms", "no-such-set")
     assert proc.returncode == 2
     assert "no-such-set" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
 
