@@ -163,14 +163,11 @@ def cmd_eval(args: argparse.Namespace) -> int:
 def cmd_followers(args: argparse.Namespace) -> int:
     from rich.console import Console
 
-    from islandgp.common.settings import RunSettings, parse_settings
     from islandgp.experiments.followers import SEARCH_ROOMS, search
 
     rooms = tuple(args.rooms or SEARCH_ROOMS)
-    for spec in rooms:  # a wrong room set or behaviour is one line before any work
-        parse_settings(RunSettings, {"rooms": spec, "behaviour": args.behaviour})
     console = Console(stderr=True)
-    with console.status("scoring the template") as status:
+    with console.status("loading the rooms") as status:
         best = search(rooms, args.behaviour, lambda spec: status.update(f"scoring on {spec}"))
     best = best[: args.top]
     print("  ".join(f"set {k + 1:<2}" for k in range(len(rooms))) + "   mean  program")

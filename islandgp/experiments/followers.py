@@ -5,8 +5,8 @@ The template is a wall follower in the spec's program language. Its first test,
 `(IFLTE S00 (PROGN2 MF S00) BLOCKED MOVED)`, reads the front before a forward move and
 again after it: without sensor noise the two readings are equal exactly when the move
 was blocked. So it knows when it bumped into a wall without a constant, which the
-language lacks. Then
-`MOVED` compares two other readings and either does nothing more or turns:
+language lacks. Then `MOVED` compares two other readings and either does nothing more
+or turns:
 
     (IFLTE S00 (PROGN2 MF S00) TURN (IFLTE Sx Sy S00 SEEK))
 
@@ -27,9 +27,9 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 from islandgp.common.evaluator import Evaluator
+from islandgp.common.learning import grids_for
 from islandgp.common.program import parse
-from islandgp.common.room import build_grid
-from islandgp.common.roomsets import resolve_rooms
+from islandgp.common.settings import RunSettings, parse_settings
 
 # floors of the default pool's two kinds, seeds used for nothing else
 SEARCH_ROOMS = (
@@ -70,14 +70,19 @@ def search(
     progress: Callable[[str], None] | None = None,
 ) -> list[Scored]:
     """Every program of the template, best first (by mean score over the room sets, then
-    text). `progress` hears of each room set as its scoring starts."""
+    text). Every set is loaded and checked before any scoring (SettingsError,
+    RoomSetError or RoomError on a fault); `progress` hears of each set as its scoring
+    starts."""
+    grid_sets = [
+        grids_for(parse_settings(RunSettings, {"rooms": spec, "behaviour": behaviour}))
+        for spec in rooms
+    ]
     programs = list(template())
     codes = [parse(p) for p in programs]
     per_set = []
-    for spec in rooms:
+    for spec, grids in zip(rooms, grid_sets, strict=True):
         if progress is not None:
             progress(spec)
-        grids = [build_grid(r) for r in resolve_rooms(spec)]
         per_set.append(Evaluator(grids, behaviour).evaluate(codes).score)
     scored = [Scored(p, tuple(float(s[i]) for s in per_set)) for i, p in enumerate(programs)]
     return sorted(scored, key=lambda s: (-s.mean, s.program))
