@@ -467,7 +467,7 @@ class RunSettings(FrozenModel):
     def _elitism_fits(self) -> RunSettings:
         if self.gp.elitism >= self.population:
             raise ValueError("gp.elitism must be smaller than the population")
-        if self.gp.initial and self.world.sensor_count != 12:
+        if self.gp.initial:
             from islandgp.common.errors import ProgramError
             from islandgp.common.program import check_sensors, parse
 

@@ -81,6 +81,8 @@ def test_a_bad_initial_program_is_one_line_naming_it(gp, fault):
 
 
 def test_a_program_for_sensors_the_robot_lacks_is_refused():
+    with pytest.raises(SettingsError, match="S13: the robot has 12 sensors"):
+        parse_settings(RunSettings, {"rooms": "learning", "gp": {"initial": ["(PROGN2 S13 MF)"]}})
     with pytest.raises(SettingsError, match="S09: the robot has 8 sensors"):
         parse_settings(
             RunSettings,
