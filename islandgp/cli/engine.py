@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from islandgp.cli.evolve import add_rooms_args, add_world_args, world_fields
-from islandgp.cli.options import add, count, number
+from islandgp.cli.options import add, count, number, read_program_lines
 from islandgp.common.errors import IslandGPError, ProgramError, SettingsError
 
 
@@ -117,18 +117,8 @@ def _read_programs(args: argparse.Namespace) -> list[tuple[str, np.ndarray]]:
 
     texts: list[tuple[str, str]] = [("--program", t) for t in args.program or []]
     if args.programs:
-        try:
-            if args.programs == "-":
-                lines = sys.stdin.read().splitlines()
-            else:
-                lines = Path(args.programs).read_text(encoding="utf-8").splitlines()
-        except OSError as exc:
-            raise SettingsError(f"{args.programs}: cannot read: {exc.strerror}") from None
-        except UnicodeDecodeError:
-            raise SettingsError(f"{args.programs}: not a text file of programs") from None
-        for n, line in enumerate(lines, 1):
-            if line.strip() and not line.lstrip().startswith("#"):
-                texts.append((f"{args.programs}:{n}", line))
+        for n, line in read_program_lines(args.programs):
+            texts.append((f"{args.programs}:{n}", line))
     if not texts:
         raise SettingsError("give --program TEXT or --programs FILE")
     out = []

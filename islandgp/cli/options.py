@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -132,16 +133,31 @@ def choice(*names: str) -> Callable[[str], str]:
     return parse
 
 
-def programs_file(path: str) -> list[str]:
-    """The programs of a text file, one per line (blank lines and # comments skipped)."""
+def read_program_lines(path: str) -> list[tuple[int, str]]:
+    """The program lines of a text file ('-': standard input) with their 1-based line
+    numbers; blank lines and # comments are skipped. SettingsError names a fault."""
     try:
-        lines = Path(path).read_text(encoding="utf-8").splitlines()
+        if path == "-":
+            lines = sys.stdin.read().splitlines()
+        else:
+            lines = Path(path).read_text(encoding="utf-8").splitlines()
     except OSError as exc:
-        raise argparse.ArgumentTypeError(f"{path}: cannot read: {exc.strerror}") from None
+        raise SettingsError(f"{path}: cannot read: {exc.strerror}") from None
     except UnicodeDecodeError:
-        raise argparse.ArgumentTypeError(f"{path}: not a text file of programs") from None
-    texts = [line.strip() for line in lines]
-    texts = [t for t in texts if t and not t.startswith("#")]
+        raise SettingsError(f"{path}: not a text file of programs") from None
+    return [
+        (n, line)
+        for n, line in enumerate(lines, 1)
+        if line.strip() and not line.lstrip().startswith("#")
+    ]
+
+
+def programs_file(path: str) -> list[str]:
+    """An argparse type: the programs of a text file, one per line, stripped."""
+    try:
+        texts = [line.strip() for _, line in read_program_lines(path)]
+    except SettingsError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
     if not texts:
         raise argparse.ArgumentTypeError(f"{path}: holds no program")
     return texts
