@@ -10,7 +10,15 @@ import hashlib
 import json
 from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeVar
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
 from islandgp.common.errors import SettingsError
 
@@ -250,16 +258,20 @@ class GPSettings(FrozenModel):
 
     @field_validator("initial")
     @classmethod
-    def _programs(cls, value: tuple[str, ...]) -> tuple[str, ...]:
+    def _programs(cls, value: tuple[str, ...], info: ValidationInfo) -> tuple[str, ...]:
+        """Each program parses, fits the function set and the depth limit (declared
+        before it), and is kept in its printed form."""
         from islandgp.common.errors import ProgramError
-        from islandgp.common.program import parse, to_text
+        from islandgp.common.program import check_program, parse, to_text
 
+        functions, max_depth = info.data.get("functions"), info.data.get("max_depth")
         out = []
         for k, text in enumerate(value):
             try:
-                out.append(to_text(parse(text)))
+                code = check_program(parse(text), functions=functions, max_depth=max_depth)
             except ProgramError as e:
                 raise ValueError(f"initial program {k}: {e}") from None
+            out.append(to_text(code))
         return tuple(out)
 
     @field_validator("init_depth")
@@ -282,15 +294,6 @@ class GPSettings(FrozenModel):
             )
         if self.mutation_depth > self.max_depth:
             raise ValueError("mutation_depth must not exceed max_depth")
-        if self.initial:
-            from islandgp.common.errors import ProgramError
-            from islandgp.common.program import check_program, parse
-
-            for k, text in enumerate(self.initial):
-                try:
-                    check_program(parse(text), functions=self.functions, max_depth=self.max_depth)
-                except ProgramError as e:
-                    raise ValueError(f"initial program {k}: {e.reason}") from None
         return self
 
 
