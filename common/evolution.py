@@ -266,7 +266,10 @@ class Evolution:
 
     def _hall_of_fame(self, state: IslandState) -> Champion | None:
         """The best of this generation's `hall_of_fame` best distinct programs on the
-        validation rooms (ties: fewer steps, then the better learning rank)."""
+        validation rooms (ties: fewer steps, then the better learning rank). Generation
+        0's hall of fame also holds every initial program (`gp.initial`), so the run's
+        result is never worse on the validation rooms than the best program it started
+        from."""
         if self.validator is None:
             return None
         chosen: list[int] = []
@@ -278,6 +281,12 @@ class Evolution:
                 chosen.append(int(i))
                 if len(chosen) == self.settings.learning.hall_of_fame:
                     break
+        if state.generation == 0:
+            for i in range(min(len(self.settings.gp.initial), len(state.population))):
+                key = state.population[i].tobytes()
+                if key not in seen:
+                    seen.add(key)
+                    chosen.append(i)
         vs, vsteps, _ = self.validator.fitness(
             [state.population[i] for i in chosen], generation=state.generation
         )

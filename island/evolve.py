@@ -23,8 +23,10 @@ from pathlib import Path
 from islandgp.common.errors import SettingsError
 from islandgp.common.evaluator import Evaluator
 from islandgp.common.evolution import Evolution, IslandState
+from islandgp.common.held_out import held_out_report
 from islandgp.common.learning import LearningRooms
 from islandgp.common.program import parse
+from islandgp.common.ranking import rank_order
 from islandgp.common.report import BestProgram, GenerationReport
 from islandgp.common.room import RoomGrid
 from islandgp.common.settings import RunSettings
@@ -144,7 +146,9 @@ def _continue(
             {
                 "generation": result.best.generation,
                 "interrupted": result.interrupted,
-                **held_out_scores(settings, best, result.best, engine.rooms),
+                **held_out_scores(
+                    settings, best, result.best, engine.rooms, final_hall(engine, state)
+                ),
             },
             pictures=pictures,
         )
@@ -157,20 +161,28 @@ def shown_grids(engine: Evolution) -> list[RoomGrid]:
 
 
 def held_out_scores(
-    settings: RunSettings, program, best: BestProgram, rooms: LearningRooms | None = None
+    settings: RunSettings,
+    program,
+    best: BestProgram,
+    rooms: LearningRooms | None = None,
+    candidates: list | None = None,
 ) -> dict:
-    """The result's scores beside each other: learning, validation, and the held-out
-    test rooms (scored here, at the end, and never used to choose anything)."""
-    out: dict = {"learning_score": best.learning_score}
-    if best.validated:
-        out["validation_score"] = best.score
-    test = (rooms or LearningRooms(settings)).test
-    if test:
-        (res,) = Evaluator(test, settings.behaviour, settings.world, seed=settings.seed).results(
-            [program]
-        )
-        out["test_score"] = res.score
-        out["test_rooms"] = len(test)
+    """The result's scores beside each other: learning, validation, the held-out test
+    rooms (scored here, at the end, and never used to choose anything), and the gain
+    over the best initial program on each (`islandgp.common.held_out`)."""
+    return held_out_report(settings, program, best, rooms, candidates or [])
+
+
+def final_hall(engine: Evolution, state: IslandState) -> list:
+    """The final generation's `hall_of_fame` best distinct programs (by learning score)."""
+    out, seen = [], set()
+    for i in rank_order(state.scores, state.steps):
+        key = state.population[i].tobytes()
+        if key not in seen:
+            seen.add(key)
+            out.append(state.population[i])
+            if len(out) == engine.settings.learning.hall_of_fame:
+                break
     return out
 
 

@@ -91,6 +91,20 @@ def island_history(reports: Reports, island: int) -> list[dict]:
     return [m.model_dump(exclude={"applied"}) for _, m in sorted(reports.get(island, {}).items())]
 
 
+def hall(reports: Reports, limit: int = 50) -> list:
+    """The job's hall of fame for the rank correlation: the distinct champions and
+    generation bests its islands reported, the latest first (at most `limit`)."""
+    out, seen = [], set()
+    for g in sorted({g for r in reports.values() for g in r}, reverse=True):
+        for i in sorted(reports):
+            m = reports[i].get(g)
+            for text in (m.champion_program, m.best_program) if m is not None else ():
+                if text is not None and text not in seen and len(out) < limit:
+                    seen.add(text)
+                    out.append(parse(text))
+    return out
+
+
 @dataclass
 class IslandEnd:
     """How one island ended, for islands.json."""
@@ -166,7 +180,7 @@ def write_job_folder(
             {
                 "island": best.island,
                 "generation": history[-1].generation if history else 0,
-                **held_out_scores(settings, program, best),
+                **held_out_scores(settings, program, best, candidates=hall(reports)),
             },
         )
     return folder, pictures
