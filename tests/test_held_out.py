@@ -82,9 +82,7 @@ def test_the_rank_correlation_is_spearmans_rho_over_the_programs_given():
     rooms = LearningRooms(settings)
     best = Evolution(settings).init()[0].result()
     programs = list(DEFAULT_INITIAL) + ["(PROGN2 MF TR)", "MF", "(IFLTE S00 S03 MF TL)"]
-    doc = held_out_report(
-        settings, parse(best.program), best, rooms, [parse(p) for p in programs]
-    )
+    doc = held_out_report(settings, parse(best.program), best, rooms, [parse(p) for p in programs])
     pool = list(dict.fromkeys([best.program, *programs]))
     v, t = _scores(settings, VALIDATION, pool), _scores(settings, TEST, pool)
     assert doc["spearman"]["programs"] == len(pool)
