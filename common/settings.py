@@ -602,10 +602,17 @@ class MigrationSettings(FrozenModel):
         json_schema_extra={"examples": ["worst", "random", "tournament_worst"]},
     )
     mode: Literal["async", "sync"] = Field(
-        "async", description="async never waits; sync waits for every neighbour's batch"
+        "sync",
+        description="sync (the default: the same seed gives the same result) waits at "
+        "every migration point for each neighbour's batch; async never waits, so what "
+        "arrives, and the result, depend on timing",
     )
     sync_timeout: float = Field(
-        60.0, gt=0, le=86_400, description="sync: seconds to wait per point"
+        600.0,
+        gt=0,
+        le=86_400,
+        description="sync: seconds to wait per point; a neighbour that misses a whole "
+        "wait is no longer waited for (and the run is no longer reproducible)",
     )
     start_timeout: float = Field(
         30.0,

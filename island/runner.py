@@ -140,6 +140,8 @@ class IslandRunner:
         self.migrants_in = 0
         self.migrants_out = 0
         self.sync_timeouts = 0
+        self.awaited = set(self.accepts)  # sync: the senders each point still waits for
+        self.gone: set[int] = set()  # sync: neighbours whose presence token went
         self.history: list[GenerationMessage] = []
         self.on_publish = on_publish  # called with (kind, encoded message) for each publish
         self.credentials = credentials
@@ -177,6 +179,12 @@ class IslandRunner:
         self.control = s.declare_subscriber(
             island_key(job, keys.CONTROL, me), zenoh.handlers.RingChannel(8)
         )
+        if self.spec.migration.mode == "sync" and self.spec.islands > 1:
+            # sync waits for each neighbour's batch: one whose presence token goes (it
+            # crashed, or froze past its lease) is no longer waited for
+            self.presence = s.liveliness().declare_subscriber(
+                island_key(job, keys.PRESENCE), zenoh.handlers.RingChannel(1024), history=True
+            )
 
     def _undeclare(self) -> None:
         for sub in getattr(self, "subs", []):
@@ -186,6 +194,7 @@ class IslandRunner:
                 pass
         for name in (
             "token",
+            "presence",
             "control",
             "pub_migrants",
             "pub_stats",
@@ -370,18 +379,43 @@ class IslandRunner:
             return batches
         deadline = time.monotonic() + self.spec.migration.sync_timeout
         while True:
+            gone = self._vanished() & self.awaited
+            if gone:  # what it sent before it went has arrived by now
+                self._drain()
+                self.awaited -= gone
             have = {b.source for b in self.inbox.pending if b.generation == generation}
-            if self.accepts <= have or self.stop.is_set():
+            if self.awaited <= have or self.stop.is_set():
                 break
             if time.monotonic() > deadline:
+                # a neighbour that missed a whole wait is lost: later points go on without
+                # waiting for it (the run is then no longer reproducible, and says so)
                 self.sync_timeouts += 1
                 self.inbox.rejected["sync_timeout"] += 1
+                self.awaited = self.awaited & have
                 break
             time.sleep(0.001)
             self._drain()
         now = [b for b in self.inbox.pending if b.generation == generation]
         self.inbox.pending = [b for b in self.inbox.pending if b.generation > generation]
         return sorted(now, key=lambda b: b.source)
+
+    def _vanished(self) -> set[int]:
+        """Neighbours whose presence token went since it was seen (sync mode)."""
+        sub = getattr(self, "presence", None)
+        if sub is None:
+            return set()
+        index = {island_key(self.job, keys.PRESENCE, i): i for i in range(self.spec.islands)}
+        while (sample := sub.try_recv()) is not None:
+            i = index.get(str(sample.key_expr))
+            if i is None:
+                continue
+            if sample.kind == zenoh.SampleKind.DELETE:
+                self.gone.add(i)
+            elif i in self.gone:  # back (restarted from its checkpoint): wait for it again
+                self.gone.discard(i)
+                if i in self.accepts:
+                    self.awaited.add(i)
+        return self.gone
 
     def _migrate(self, state: IslandState) -> tuple[IslandState, list[MigrationRecord]]:
         m = self.spec.migration

@@ -39,7 +39,10 @@ def test_the_default_protocol_starts_from_the_followers_and_named_rooms_from_ran
     assert RunSettings(behaviour="coverage").gp.initial == ()
     # the study's protocol (named rooms) is untouched, and so are its job ids
     assert RunSettings(rooms="learning").gp.initial == ()
-    assert JobSpec(rooms="learning").job_id() == "j72cb27fe3858"
+    # (the old default migration, async with 60 s waits, spelled out: the sync default
+    # gives new ids, since the same spec now means a reproducible run)
+    old_migration = {"mode": "async", "sync_timeout": 60}
+    assert JobSpec(rooms="learning", migration=old_migration).job_id() == "j72cb27fe3858"
     assert "initial" not in JobSpec(rooms="learning").gp.identity()
     # a spec may turn them off or give its own
     assert RunSettings(gp={"initial": []}).gp.initial == ()

@@ -9,6 +9,7 @@ import time
 
 import msgpack
 import numpy as np
+import pytest
 import zenoh
 
 from islandgp.common.program import parse
@@ -126,8 +127,9 @@ def test_a_ring_island_is_sent_only_its_senders_batches():
 
 
 def test_sync_mode_is_bit_identical(tmp_path):
-    """Synchronous mode: a seeded 3-island run gives identical results twice."""
-    s = spec(islands=3, generations=8, migration={"mode": "sync"})
+    """Synchronous mode, the default: a seeded 3-island run gives identical results twice."""
+    s = spec(islands=3, generations=8)
+    assert s.migration.mode == "sync"
 
     # Clock readings differ between runs, and so does `batches_in`: it counts the batches
     # received by the time of a report, and a neighbour that is ahead may already have
@@ -165,7 +167,7 @@ def wait_for_generation(arch: Archipelago, island: int, generation: int, timeout
 
 def test_stopped_island_does_not_stall_the_others(tmp_path):
     """Asynchronous mode: with one island frozen by SIGSTOP the others still finish."""
-    s = spec(islands=3, generations=30, population=40)
+    s = spec(islands=3, generations=30, population=40, migration={"mode": "async"})
     arch = Archipelago(s, tmp_path / "run")
     try:
         arch.start()
@@ -188,9 +190,13 @@ def test_stopped_island_does_not_stall_the_others(tmp_path):
         arch.close()
 
 
-def test_killed_island_does_not_stop_the_others(tmp_path):
-    """Asynchronous mode: after SIGKILL of one island the others finish every generation."""
-    s = spec(islands=3, generations=30, population=40)
+@pytest.mark.parametrize("mode", ["async", "sync"])
+def test_killed_island_does_not_stop_the_others(tmp_path, mode):
+    """After SIGKILL of one island the others finish every generation: in sync mode too,
+    where they stop waiting for it when its presence token goes (long before the
+    sync_timeout of 600 s)."""
+    s = spec(islands=3, generations=30, population=40, migration={"mode": mode})
+    assert s.migration.sync_timeout == 600
     arch = Archipelago(s, tmp_path / "run")
     try:
         arch.start()
