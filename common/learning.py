@@ -65,11 +65,12 @@ def is_generator_pool(rooms: str | list[str]) -> bool:
 
 def check_pool(settings: RunSettings) -> None:
     """The pool of a resampling run can be drawn from (RoomSetError naming the fault)."""
-    if is_generator_pool(settings.rooms):
-        for g in generators(settings.rooms):
-            parse_gen(pool_item(g, settings.learning.draw, 0))
-    else:
-        expand(settings.rooms)
+    gens = generators(settings.rooms)
+    for g in gens:
+        parse_gen(pool_item(g, settings.learning.draw, 0))
+    named = [i for i in spec_items(settings.rooms) if i not in set(gens)]
+    if named:
+        expand(named)
 
 
 class LearningRooms:
@@ -146,6 +147,8 @@ class LearningRooms:
             rooms = resolve_rooms(self.settings.rooms, allow_paths=self.allow_paths)
         elif is_generator_pool(self.settings.rooms):
             rooms = self._generate(k)
+        elif generators(self.settings.rooms):
+            rooms = self._mix(k)
         else:
             rooms = self._sample(k)
         grids = self._grids(rooms)
@@ -163,17 +166,40 @@ class LearningRooms:
                 rooms += resolve_item(pool_item(gen, count, seed))
         return [r for r in rooms if r.digest not in self._held_out]
 
-    def _sample(self, k: int) -> list[Room]:
+    def _named_pool(self) -> list[Room]:
+        """The pool's named rooms (every item but its generators), less held-out ones."""
         if self._pool is None:
-            items = expand(self.settings.rooms, allow_paths=self.allow_paths)
+            gens = set(generators(self.settings.rooms))
+            named = [i for i in spec_items(self.settings.rooms) if i not in gens]
+            items = expand(named, allow_paths=self.allow_paths)
             rooms = [r for item in items for r in resolve_item(item)]
             self._pool = [r for r in rooms if r.digest not in self._held_out]
-        pool = self._pool
-        if not pool:
+        if not self._pool:
             raise RoomSetError("the learning pool holds no room that is not held out")
-        rng = _stream(self.settings, _DRAW, k)
-        pick = rng.choice(len(pool), size=min(self.learning.draw, len(pool)), replace=False)
+        return self._pool
+
+    def _pick(self, rng: np.random.Generator, count: int) -> list[Room]:
+        pool = self._named_pool()
+        pick = rng.choice(len(pool), size=min(count, len(pool)), replace=False)
         return [pool[int(i)] for i in sorted(pick)]
+
+    def _sample(self, k: int) -> list[Room]:
+        return self._pick(_stream(self.settings, _DRAW, k), self.learning.draw)
+
+    def _mix(self, k: int) -> list[Room]:
+        """Draw k from a pool of named rooms and generators: the named rooms are one
+        source and each generator another, and the `draw` rooms are shared among them
+        in turn, the named rooms first (`real:learning,gen:indoor?size=6-16`: 4 + 4)."""
+        gens = generators(self.settings.rooms)
+        sources = 1 + len(gens)
+        rng = _stream(self.settings, _DRAW, k)
+        seeds = [int(rng.integers(0, 2**63 - 1)) for _ in gens]
+        rooms = self._pick(rng, len(range(0, self.learning.draw, sources)))
+        for j, (gen, seed) in enumerate(zip(gens, seeds, strict=True), start=1):
+            count = len(range(j, self.learning.draw, sources))
+            if count:
+                rooms += [r for r in resolve_item(pool_item(gen, count, seed))]
+        return [r for r in rooms if r.digest not in self._held_out]
 
     def _poses(self, grid: RoomGrid, k: int, q: int) -> list[RoomGrid]:
         """The room from its own start, and `starts - 1` more poses."""

@@ -7,6 +7,11 @@ generated rooms.
     resolve_rooms(["/data/my-room.json"])        # any file, when paths are allowed
     resolve_rooms("/data/floors/")               # every room file in a folder, by name
     resolve_rooms("gen:indoor?count=20&seed=7")  # 20 generated rooms (no files)
+    resolve_rooms("real:validation")             # real buildings' floors, one split
+
+Real buildings are named by ``real:<split>`` (``real:learning``, ``real:validation``,
+``real:test``): the floors of scanned buildings, split by building
+(`islandgp.rooms.buildings`, prepared once per machine into its cache).
 
 Names are checked so they cannot escape the rooms folder; paths are accepted only
 where the caller allows them (the command line does, a REST job does not).
@@ -47,6 +52,7 @@ from pathlib import Path
 
 from islandgp.common.errors import RoomError, RoomSetError
 from islandgp.common.room import Room, load_room
+from islandgp.rooms.buildings import SPLITS, building_rooms, cache_dir
 from islandgp.rooms.indoor import COUNTED, RANGED, IndoorParams, indoor_rooms
 
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$")
@@ -97,6 +103,35 @@ _INT = re.compile(r"^[0-9]{1,30}$")
 _NUMBER = r"[0-9]{1,6}(?:\.[0-9]{1,6})?"
 _FLOAT = re.compile(rf"^{_NUMBER}$")
 _RANGE = re.compile(rf"^({_NUMBER})(?:-({_NUMBER}))?$")
+
+
+REAL_PREFIX = "real:"
+
+
+def is_real(item: str) -> bool:
+    """Whether a room spec item names a split of the real buildings (``real:...``)."""
+    return item.strip().startswith(REAL_PREFIX)
+
+
+def real_split(item: str) -> str:
+    """The split a ``real:`` item names (RoomSetError naming the known ones)."""
+    split = item.strip()[len(REAL_PREFIX) :]
+    if split not in SPLITS:
+        raise RoomSetError(
+            f"room {item.strip()!r}: unknown split of the real buildings; "
+            f"known: {', '.join(REAL_PREFIX + s for s in SPLITS)}"
+        )
+    return split
+
+
+def _real(split: str) -> tuple[Room, ...]:
+    return _real_in(split, cache_dir())
+
+
+@functools.lru_cache(maxsize=8)
+def _real_in(split: str, cache: Path) -> tuple[Room, ...]:
+    """A split's rooms, kept for the next caller (a process resolves them often)."""
+    return tuple(building_rooms(split, cache))
 
 
 def is_generated(item: str) -> bool:
@@ -258,6 +293,8 @@ def expand(
             raise RoomSetError("empty room name in the room list")
         if is_generated(item):
             out.append(parse_gen(item).text)
+        elif is_real(item):
+            out.append(REAL_PREFIX + real_split(item))
         elif _looks_like_path(item):
             if not allow_paths:
                 raise RoomSetError(f"room {item!r}: paths are not accepted here, use a room name")
@@ -281,6 +318,8 @@ def resolve_item(item: str, base: Traversable | None = None) -> list[Room]:
     """The rooms of one item that `expand` returned: a room name, a path or a gen item."""
     if is_generated(item):
         return list(_generated(parse_gen(item)))
+    if is_real(item):
+        return list(_real(real_split(item)))
     base = base or rooms_dir()
     path = Path(item) if _looks_like_path(item) else base / f"{item}.json"
     if isinstance(path, Path) and path.is_dir():  # a folder: its room files, by name

@@ -486,8 +486,6 @@ class RunSettings(FrozenModel):
                 f"rooms {pools[0]!r} is a pool (a generator without count and seed): "
                 "set learning.resample to draw from it, or give count= and seed="
             )
-        if pools and len(pools) != len(items):
-            raise ValueError("a pool is generators only (gen: without count) or named rooms only")
         return self
 
 

@@ -94,7 +94,8 @@ def island_history(reports: Reports, island: int) -> list[dict]:
 def hall(reports: Reports, limit: int = 50) -> list:
     """The job's hall of fame for the rank correlation: the distinct champions and
     generation bests its islands reported, the latest first (at most `limit`)."""
-    out, seen = [], set()
+    out: list = []
+    seen: set[str] = set()
     for g in sorted({g for r in reports.values() for g in r}, reverse=True):
         for i in sorted(reports):
             m = reports[i].get(g)

@@ -15,6 +15,7 @@ import pytest
 
 from islandgp.common.evolution import Evolution, selection_order
 from islandgp.common.learning import LearningRooms, grids_for
+from islandgp.common.roomsets import resolve_rooms
 from islandgp.common.settings import JobSpec, RunSettings
 
 ISLANDGP = shutil.which("islandgp", path=str(Path(sys.executable).parent))
@@ -75,6 +76,23 @@ def test_a_pool_of_several_generators_draws_from_each_in_turn():
     assert digests(listed.at(0)) == digests(joined.at(0))
     walls = [len(g.room.walls) for g in joined.at(0)]
     assert len(walls) == 4 and max(walls[2:]) > 4 * max(walls[:2])  # 2 smooth, then 2 rough
+
+
+def test_a_pool_of_named_rooms_and_generators_draws_from_each_in_turn():
+    """Named rooms are one source and each generator another: a draw of 5 from the
+    learning set and two generators is 2 named rooms, 2 + 1 generated ones."""
+    pool = "learning,gen:indoor?size=5-8,gen:indoor?size=5-8&rough=0.1"
+    s = small(rooms=pool, learning={**SMALL, "draw": 5, "validation": "rect-01"})
+    rooms = LearningRooms(s)
+    named = {r.digest for r in resolve_rooms("learning")}
+    for g in (0, 2, 4):
+        drawn = rooms.at(g)
+        assert len(drawn) == 5
+        assert [d in named for d in digests(drawn)] == [True, True, False, False, False]
+        assert not set(digests(drawn)) & set(digests(rooms.validation))
+    assert digests(rooms.at(0)) != digests(rooms.at(2))
+    assert digests(LearningRooms(s).at(4)) == digests(rooms.at(4))
+    assert RunSettings(rooms=pool, learning={"resample": 1}).learning.resample == 1
 
 
 def test_held_out_rooms_are_never_drawn():
