@@ -103,3 +103,18 @@ def held_out_report(
             "programs": len(pool),
         }
     return out
+
+
+def gain_lines(doc: dict) -> list[str]:
+    """What a result document (best.json, the API's job best) says of its gain over the
+    best initial program and of its rank correlation, as lines for a person."""
+    lines = []
+    if doc.get("gain"):
+        named = {"validation": "validation rooms", "test": "held-out rooms"}
+        gains = ", ".join(f"{named.get(k, k)} {v:+.1f}" for k, v in doc["gain"].items())
+        lines.append(f"gain over the best initial program: {gains}")
+    rho = (doc.get("spearman") or {}).get("rho")
+    if rho is not None:
+        n = doc["spearman"]["programs"]
+        lines.append(f"validation vs held-out rank correlation (Spearman, {n} programs): {rho:.2f}")
+    return lines

@@ -22,6 +22,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from islandgp.common.errors import IslandGPError
+from islandgp.common.held_out import gain_lines
 from islandgp.coordinator.client import Client, ClientError
 from islandgp.island.processes import free_ports, stop_processes
 
@@ -159,6 +160,8 @@ def run_service(out: Path, workers: int, job: dict, watch: Watch) -> int:
             f"best program (score {best['score']:.2f}, {best['steps']} steps, island "
             f"{best['island']}) in {out / 'best.txt'}"
         )
+        for line in gain_lines(json.loads((out / "best.json").read_text(encoding="utf-8"))):
+            print(line)
         if pictures:
             where = f"{len(pictures)} rooms in {pictures[0].parent}"
             print(f"picture of its path: {pictures[0]} ({where})")

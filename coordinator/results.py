@@ -6,9 +6,11 @@ import functools
 import json
 
 from islandgp.common.evaluator import Evaluator
+from islandgp.common.held_out import held_out_report
 from islandgp.common.learning import LearningRooms, grids_for
 from islandgp.common.program import parse
 from islandgp.common.ranking import rank_key
+from islandgp.common.report import BestProgram
 from islandgp.common.settings import JobSpec
 from islandgp.coordinator.store import Store
 
@@ -42,7 +44,8 @@ def best_so_far(islands: list) -> dict | None:
 def job_best(store: Store, job_id: str, spec: JobSpec, held_out: bool = False) -> dict | None:
     """The job's best program with its figures on the rooms it is shown on (its
     validation rooms, when it has them); `held_out` adds its score on the job's test
-    rooms (scored here, never used to choose it)."""
+    rooms (scored here, never used to choose it) and its gain over the best initial
+    program on each held-out set (`islandgp.common.held_out`)."""
     best = best_so_far(store.islands(job_id))
     if best is None:
         return None
@@ -60,11 +63,21 @@ def job_best(store: Store, job_id: str, spec: JobSpec, held_out: bool = False) -
         "validated": spec.learning.validation is not None,
         "learning_score": _learning_score(store, job_id, best),
     }
-    if held_out and spec.learning.test is not None:
-        test = LearningRooms(spec.run_settings(), allow_paths=False).test or []
-        (res,) = Evaluator(test, spec.behaviour, spec.world).results([program])
-        out["test_score"] = res.score
-        out["test_rooms"] = len(test)
+    if held_out:
+        settings = spec.run_settings()
+        chosen = BestProgram(
+            program=best["program"],
+            score=best["score"],
+            steps=best["steps"],
+            island=best["island"],
+            learning_score=out["learning_score"],
+            validated=out["validated"],
+        )
+        hall = [parse(r["best_program"]) for r in store.islands(job_id) if r["best_program"]]
+        report = held_out_report(
+            settings, program, chosen, LearningRooms(settings, allow_paths=False), hall
+        )
+        out |= {k: v for k, v in report.items() if k not in ("learning_score",)}
     return out
 
 

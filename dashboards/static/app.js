@@ -461,6 +461,12 @@ async function loadBest() {
     let figures = where + best.score.toFixed(2) + ", " + best.steps + " steps, island " + best.island;
     if (best.learning_score != null) figures += ", learning " + best.learning_score.toFixed(2);
     if (best.test_score != null) figures += ", held-out " + best.test_score.toFixed(2);
+    if (best.gain) {
+      const signed = v => (v >= 0 ? "+" : "") + v.toFixed(2);
+      const parts = Object.entries(best.gain).map(([set, v]) => (set === "test" ? "held-out" : set) + " " + signed(v));
+      figures += "; gain over the best initial program: " + parts.join(", ");
+    }
+    if (best.spearman && best.spearman.rho != null) figures += "; validation/held-out rank correlation " + best.spearman.rho.toFixed(2);
     $("best-figures").textContent = figures + (TERMINAL.has(state.status) ? " (final)" : " (so far)");
     $("best-tree").replaceChildren(tree(parse(best.program)));
     const sel = $("room");

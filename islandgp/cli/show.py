@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from islandgp.common.held_out import gain_lines
+
 
 def scores_line(doc: dict) -> str:
     """A best program's scores side by side: where it learnt, where it was chosen, and on
@@ -16,4 +18,5 @@ def scores_line(doc: dict) -> str:
         parts.append(f"validation rooms {validation:.1f}%")
     if doc.get("test_score") is not None:
         parts.append(f"held-out rooms ({doc['test_rooms']}) {doc['test_score']:.1f}%")
-    return "targets visited: " + (", ".join(parts) or f"{doc['score']:.1f}%")
+    line = "targets visited: " + (", ".join(parts) or f"{doc['score']:.1f}%")
+    return "\n".join([line, *gain_lines(doc)])
