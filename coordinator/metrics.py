@@ -1,6 +1,6 @@
 """The coordinator's Prometheus figures (`GET /metrics`), kept cheap to scrape.
 
-Cumulative figures are counters (`_total`), what holds now are gauges (the README's
+Cumulative figures are counters (`_total`), what holds now are gauges (docs/rest.md's
 "Metrics" lists them all): jobs by status, reports stored (gauges); reports ingested,
 migrants, refused messages, read cache hits and misses (counters); workers by state
 with `gone`, slots busy and idle, in all and per host (gauges); HTTP request durations

@@ -30,8 +30,7 @@ ROOT = Path(__file__).resolve().parent.parent
 K8S = ROOT / "deploy" / "kubernetes"
 SBATCH = ROOT / "deploy" / "slurm" / "islandgp.sbatch"
 DOCS = ROOT / "docs" / "deploy.md"
-README = ROOT / "README.md"
-README_SECTION = "## Deploying beyond one machine"
+DEPLOY_SECTION = "## Deploying beyond one machine"
 ISLANDGP = shutil.which("islandgp", path=str(Path(sys.executable).parent))
 # the Kubernetes version the manifests must be valid for (the schemas ship with the package)
 K8S_VERSION = "1.32.0"
@@ -222,17 +221,17 @@ def _create_secret_commands(text: str) -> dict[str, set[str]]:
     return found
 
 
-def _readme_deploy_section() -> str:
-    text = README.read_text()
-    assert README_SECTION in text, f"README.md has no section {README_SECTION!r}"
-    return text.split(README_SECTION, 1)[1].split("\n## ", 1)[0]
+def _deploy_section() -> str:
+    text = DOCS.read_text()
+    assert DEPLOY_SECTION in text, f"docs/deploy.md has no section {DEPLOY_SECTION!r}"
+    return text.split(DEPLOY_SECTION, 1)[1].split("\n## ", 1)[0]
 
 
-def test_the_readme_deploys_fifty_islands_three_ways_with_security_on():
-    """The README's deployment section runs the 50-island job with compose (one worker of
-    5 slots per machine), Kubernetes (`kubectl apply -k`) and Slurm (`sbatch -N 10`), with
+def test_the_docs_deploy_fifty_islands_three_ways_with_security_on():
+    """docs/deploy.md's short deployment section runs the 50-island job with compose (one
+    worker of 5 slots per machine), Kubernetes (`kubectl apply -k`) and Slurm (`sbatch -N 10`), with
     the REST token and both Zenoh passwords; every deployment file it names exists."""
-    text = _readme_deploy_section()
+    text = _deploy_section()
     for needed in (
         "docker/worker-only.yml -f deploy/compose/worker-slots.yml",
         "ISLANDGP_SLOTS=5",
@@ -254,13 +253,15 @@ def test_the_readme_deploys_fifty_islands_three_ways_with_security_on():
 
 
 def test_the_documented_secret_commands_create_the_referenced_secrets():
-    """The `kubectl create secret` commands (in the template, in docs/deploy.md and in the
-    README's deployment section) create exactly the secrets and keys the pods read, from
-    generated values."""
+    """The `kubectl create secret` commands (in the template, in docs/deploy.md and in its
+    short deployment section alone) create exactly the secrets and keys the pods read,
+    from generated values."""
     keys = _secret_keys()
-    sources = [(K8S / SECRETS_TEMPLATE).read_text(), _readme_deploy_section()]
+    sources = [(K8S / SECRETS_TEMPLATE).read_text(), _deploy_section()]
     sources += [DOCS.read_text()] if DOCS.exists() else []
-    for source, text in zip(("template", "README", "docs/deploy.md"), sources, strict=False):
+    for source, text in zip(
+        ("template", "deploy section", "docs/deploy.md"), sources, strict=False
+    ):
         assert _create_secret_commands(text) == keys, source
         for value in re.findall(r"--from-literal=[\w-]+=(\S+)", text):
             assert value.startswith(('"$(', "$(", '"$')), f"{source}: a literal secret {value}"

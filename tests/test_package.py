@@ -1,5 +1,6 @@
 """The built wheel, installed into a fresh virtual environment: one top-level package,
-and the README's Python API block runs there, outside the checkout."""
+and the Python API page's block runs there, outside the checkout; the README's own
+Python block runs as it stands."""
 
 from __future__ import annotations
 
@@ -16,10 +17,30 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def readme_python_api_block() -> str:
+def python_api_block() -> str:
+    """The first Python block of docs/python-api.md (the whole API tour)."""
+    text = (ROOT / "docs" / "python-api.md").read_text()
+    return re.search(r"```python\n(.*?)```", text, re.S).group(1)
+
+
+def readme_python_block() -> str:
+    """The README's Python block (its short example)."""
     text = (ROOT / "README.md").read_text()
-    section = text.split("## Python API", 1)[1]
+    section = text.split("\n## Python\n", 1)[1]
     return re.search(r"```python\n(.*?)```", section, re.S).group(1)
+
+
+def test_the_readme_python_block_runs(tmp_path):
+    """The README's Python example runs as it stands, in a folder of its own."""
+    script = tmp_path / "readme.py"
+    script.write_text(readme_python_block())
+    proc = subprocess.run(
+        [sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=600
+    )
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert proc.stdout.startswith("best: ")
+    assert len(proc.stdout.splitlines()) == 3
+    assert (tmp_path / "runs" / "readme-demo" / "best.json").is_file()
 
 
 @pytest.fixture(scope="module")
@@ -58,12 +79,12 @@ def test_the_wheel_holds_one_top_level_package_with_its_data(wheel):
             assert f"islandgp/{part}/{rel}" in names, rel
 
 
-# slow: a fresh virtual environment and the README's whole Python API block (about 35 s)
+# slow: a fresh virtual environment and the Python API page's whole block (about 35 s)
 @pytest.mark.slow
 def test_the_python_api_block_runs_from_a_fresh_venv_outside_the_checkout(wheel, tmp_path):
     """pip installs the wheel into a new venv (its dependencies come from the test venv's
     site-packages, added by a .pth file: this machine has no index to fetch them from);
-    the README's first Python block then runs as it stands, in a folder of its own."""
+    docs/python-api.md's first Python block then runs as it stands, in a folder of its own."""
     venv = tmp_path / "venv"
     env = {
         k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "ISLANDGP", "VIRTUAL"))
@@ -91,7 +112,7 @@ def test_the_python_api_block_runs_from_a_fresh_venv_outside_the_checkout(wheel,
     script.write_text(
         "import islandgp\n"
         f"assert islandgp.__file__.startswith({str(venv)!r}), islandgp.__file__\n"
-        + readme_python_api_block()
+        + python_api_block()
     )
     env["PATH"] = f"{venv / 'bin'}:{env.get('PATH', '')}"
     env["NUMBA_CACHE_DIR"] = str(tmp_path / "numba-cache")

@@ -11,7 +11,7 @@ from islandgp.wire.session import ZenohSettings
 
 
 def add_zenoh_args(p: argparse.ArgumentParser) -> None:
-    """Flags that say how a process joins the Zenoh network (see README: Connecting)."""
+    """Flags that say how a process joins the Zenoh network (see docs/islands.md: Connecting)."""
     g = p.add_argument_group("Zenoh")
     add(
         g,
