@@ -637,7 +637,7 @@ class IslandOverride(FrozenModel):
 
 
 class JobSpec(RunSettings):
-    """A whole island-model job: what REST, `islandgp island --job-file` and experiments take.
+    """A whole island-model job: what REST, `islandgp island --config` and experiments take.
 
     `population` is per island; `seed` is the job seed (island i draws from (seed, i)).
     """

@@ -141,7 +141,7 @@ class Archipelago:
                 "-m",
                 "islandgp",
                 "island",
-                "--job-file",
+                "--config",
                 str(spec_file),
                 "--island",
                 str(i),

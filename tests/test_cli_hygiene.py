@@ -3,6 +3,7 @@ impossible counts. Each mistake is one line and exit 2; nothing ends in a traceb
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import socket
@@ -35,31 +36,72 @@ def one_line_error(proc, *words):
 
 def test_every_flag_of_every_command_has_help():
     """`islandgp COMMAND --help` explains every flag."""
-    parser = build_parser()
-    (sub,) = [a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction"]
     missing = []
-    for name, p in sub.choices.items():
-        for action in p._actions:
-            if action.option_strings and action.dest != "help" and not action.help:
-                missing.append(f"{name} {action.option_strings[0]}")
-            if not action.option_strings and not action.help:
-                missing.append(f"{name} {action.dest}")
+
+    def walk(parser, command):
+        (sub,) = [a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction"]
+        for name, p in sub.choices.items():
+            for action in p._actions:
+                if action.option_strings and action.dest != "help" and not action.help:
+                    missing.append(f"{command}{name} {action.option_strings[0]}")
+                if not action.option_strings and not action.help:
+                    missing.append(f"{command}{name} {action.dest}")
+                if action.__class__.__name__ == "_SubParsersAction":
+                    walk(p, f"{command}{name} ")
+
+    walk(build_parser(), "")
     assert not missing, missing
 
 
 @pytest.mark.parametrize(
     "variable, value, args",
     [
-        ("ISLANDGP_POPULATION", "abc", ["--help"]),
-        ("ISLANDGP_PORT", "abc", ["jobs"]),
-        ("ISLANDGP_BUDGET", "-3", ["eval", "--program", "MF", "--rooms", "rect-01"]),
-        ("ISLANDGP_QUIET", "perhaps", ["evolve", "--generations", "1"]),
+        ("ISLANDGP_EVOLVE_POPULATION", "abc", ["evolve", "--generations", "1"]),
+        ("ISLANDGP_COORDINATOR_PORT", "abc", ["coordinator"]),
+        ("ISLANDGP_EVAL_BUDGET", "-3", ["eval", "--program", "MF", "--rooms", "rect-01"]),
+        ("ISLANDGP_EVOLVE_QUIET", "perhaps", ["evolve", "--generations", "1"]),
+        ("ISLANDGP_MODE", "hub", ["worker", "--connect", "tcp/127.0.0.1:9"]),
+        ("ISLANDGP_ROOMS_IMPORT_RESOLUTION", "x", ["rooms", "import", "map.png"]),
     ],
 )
-def test_a_bad_environment_variable_is_one_line_naming_it(variable, value, args):
-    """ISLANDGP_* values are parsed with the flag's own type; a bad one names itself."""
+def test_a_bad_environment_variable_is_one_line_naming_it_and_its_command(variable, value, args):
+    """A variable is parsed with its flag's own type (and choices); a bad one names itself
+    and the command that read it."""
     proc = run(*args, env={variable: value})
-    one_line_error(proc, variable, repr(value))
+    one_line_error(proc, variable, repr(value), "islandgp " + " ".join(args[:1]))
+
+
+def test_a_variable_is_read_only_by_the_command_whose_flag_it_sets():
+    """Bad values for flags of other commands, or of no command, break nothing: `--version`,
+    `rooms list` and `eval` run; `eval` reads ISLANDGP_EVAL_BUDGET and not render's."""
+    bad = {
+        "ISLANDGP_BUDGET": "abc",
+        "ISLANDGP_LIMIT": "x",
+        "ISLANDGP_JOBS_LIMIT": "x",
+        "ISLANDGP_EVOLVE_BUDGET": "abc",
+        "ISLANDGP_PORT": "abc",
+        "ISLANDGP_OUT": "/no/such/folder",
+        "ISLANDGP_JSON": "perhaps",
+    }
+    version = run("--version", env=bad)
+    assert version.returncode == 0 and version.stdout.startswith("islandgp "), version.stderr
+    listed = run("rooms", "list", env=bad)
+    assert listed.returncode == 0 and "rooms; sets:" in listed.stdout, listed.stderr
+    args = ["eval", "--program", "(PROGN2 MF TL)", "--rooms", "rect-01", "--json"]
+    plain = run(*args, env={**bad, "ISLANDGP_RENDER_BUDGET": "5"})
+    short = run(*args, env={**bad, "ISLANDGP_EVAL_BUDGET": "5"})
+    assert plain.returncode == 0 and short.returncode == 0, plain.stderr + short.stderr
+    assert json.loads(plain.stdout)["steps"] > 5
+    assert json.loads(short.stdout)["steps"] <= 5
+
+
+def test_help_names_each_flags_own_variable():
+    """The help of a command names its own variables, and the declared shared ones."""
+    text = " ".join(run("eval", "--help").stdout.split())  # unwrapped
+    assert "ISLANDGP_EVAL_BUDGET" in text and "ISLANDGP_BUDGET)" not in text
+    worker = " ".join(run("worker", "--help").stdout.split())
+    assert "(env ISLANDGP_CONNECT)" in worker and "(env ISLANDGP_SLOTS)" in worker
+    assert "(env ISLANDGP_WORKER_ID)" in worker
 
 
 @pytest.mark.parametrize(
@@ -94,7 +136,9 @@ def test_an_unreachable_router_is_one_line_naming_the_endpoint():
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]  # bound, never listening: nothing answers there
-        proc = run("worker", "--connect", f"tcp/127.0.0.1:{port}", env={"ISLANDGP_ID": "w-x"})
+        proc = run(
+            "worker", "--connect", f"tcp/127.0.0.1:{port}", env={"ISLANDGP_WORKER_ID": "w-x"}
+        )
     one_line_error(proc, f"tcp/127.0.0.1:{port}", "unreachable")
 
 
@@ -118,17 +162,109 @@ def test_unreadable_program_and_job_files_are_one_line(tmp_path):
 
 @pytest.mark.parametrize("kind", [{"action": "store_true"}, {"action": "append"}, {}])
 def test_a_flag_without_an_environment_variable_claims_none(monkeypatch, kind):
-    """A flag added with env=False neither reads ISLANDGP_<FLAG> nor says it does in its
-    help, whatever its action; with env (the default) it does both."""
-    import argparse
-
-    from islandgp.cli.options import add
+    """A flag added with env=False neither reads a variable nor says it does in its help,
+    whatever its action; with env (the default) it reads its command's own variable, and
+    with env=SHARED the command-free ISLANDGP_<FLAG>."""
+    from islandgp.cli import Parser
+    from islandgp.cli.options import SHARED, add, resolve_env, scope_env
 
     monkeypatch.setenv("ISLANDGP_SOME_FLAG", "1")
-    bare, read = argparse.ArgumentParser(), argparse.ArgumentParser()
-    add(bare, "--some-flag", env=False, help="a flag", **kind)
-    add(read, "--some-flag", help="a flag", **kind)
-    (b,) = [a for a in bare._actions if "--some-flag" in a.option_strings]
-    (r,) = [a for a in read._actions if "--some-flag" in a.option_strings]
-    assert b.help == "a flag" and b.default in (None, False)
-    assert r.help == "a flag (env ISLANDGP_SOME_FLAG)" and r.default in ("1", ["1"], True)
+    monkeypatch.setenv("ISLANDGP_CMD_OWN_FLAG", "1")
+    parser = Parser(prog="islandgp")
+    cmd = parser.add_subparsers(dest="command").add_parser("cmd")
+    bare = add(cmd, "--bare-flag", env=False, help="a flag", **kind)
+    own = add(cmd, "--own-flag", help="a flag", **kind)
+    shared = add(cmd, "--some-flag", env=SHARED, help="a flag", **kind)
+    scope_env(parser)
+    args = parser.parse_args(["cmd"])
+    resolve_env(parser, args)
+    assert bare.help == "a flag" and args.bare_flag in (None, False)
+    assert own.help == "a flag (env ISLANDGP_CMD_OWN_FLAG)"
+    assert shared.help == "a flag (env ISLANDGP_SOME_FLAG)"
+    assert args.own_flag in ("1", ["1"], True) and args.some_flag in ("1", ["1"], True)
+
+
+def test_each_rooms_action_has_its_own_parser():
+    """`rooms list --help` shows list's flags only, `rooms list --json` is one JSON line per
+    room, and an unknown flag is one line with the prefix once."""
+    text = run("rooms", "list", "--help").stdout
+    assert "--json" in text
+    for other in ("--start", "--resolution", "--plan", "--cache", "--behaviour"):
+        assert other not in text, other
+    proc = run("rooms", "list", "--json")
+    assert proc.returncode == 0, proc.stderr
+    docs = [json.loads(line) for line in proc.stdout.splitlines()]
+    assert len(docs) == 70 and {"name", "walls", "sets"} <= set(docs[0])
+    named = run("rooms", "list", "rect-01", "--rooms", "doors-04", "--json")
+    assert [json.loads(x)["name"] for x in named.stdout.splitlines()] == ["rect-01", "doors-04"]
+    bad = run("rooms", "list", "--bogus")
+    one_line_error(bad, "unrecognized arguments: --bogus")
+    assert bad.stderr.count("islandgp") == 1, bad.stderr
+
+
+def test_rooms_import_into_a_missing_folder_is_one_line(tmp_path):
+    """An --out whose folder does not exist is a user error: one line naming it."""
+    import numpy as np
+    from PIL import Image
+
+    img = np.zeros((40, 60), dtype=np.uint8)
+    img[5:35, 5:55] = 254
+    Image.fromarray(img).save(tmp_path / "map.png")
+    out = tmp_path / "missing-folder" / "room.json"
+    proc = run(
+        "rooms", "import", str(tmp_path / "map.png"), "--resolution", "0.1", "--out", str(out)
+    )
+    one_line_error(proc, str(out), "cannot write")
+
+
+def test_a_start_heading_is_in_degrees(tmp_path):
+    """`--start X,Y,90` starts the room at 90 degrees (index 3 in the room file); a heading
+    off the 30-degree lattice is one line saying the unit."""
+    import numpy as np
+    from PIL import Image
+
+    img = np.zeros((40, 60), dtype=np.uint8)
+    img[5:35, 5:55] = 254
+    Image.fromarray(img).save(tmp_path / "map.png")
+    out = tmp_path / "room.json"
+    args = ["rooms", "import", str(tmp_path / "map.png"), "--resolution", "0.1", "--out", str(out)]
+    proc = run(*args, "--start", "2.7,2.1,90")
+    assert proc.returncode == 0, proc.stderr
+    assert "heading 90 degrees" in proc.stdout
+    assert json.loads(out.read_text())["start"]["heading"] == 3
+    one_line_error(run(*args, "--start", "2.7,2.1,45"), "degrees", "multiple of 30")
+
+
+def test_one_name_per_concept_across_commands(tmp_path):
+    """A job spec is --config, rooms are --rooms, a program can come from --run DIR, and
+    every command that lists or reports has --json; the old spellings still work."""
+    for command in (["evolve"], ["run"], ["island"], ["submit"]):
+        assert "--config JOB.json" in run(*command, "--help").stdout, command
+    for command in (["eval"], ["render"], ["trace"], ["evolve"], ["followers"], ["rooms", "show"]):
+        assert "--rooms" in run(*command, "--help").stdout, command
+    for command in (["eval"], ["render"], ["trace"], ["export"]):
+        assert "--run DIR" in run(*command, "--help").stdout, command
+    reporting = [["eval"], ["trace"], ["jobs"], ["submit"], ["watch"], ["fetch"], ["cancel"]]
+    for command in [*reporting, ["rooms", "list"], ["rooms", "check"]]:
+        assert "--json" in run(*command, "--help").stdout, command
+    out = tmp_path / "run"
+    evolve = ["evolve", "--rooms", "rect-01", "--population", "10", "--generations", "1"]
+    proc = run(*evolve, "--seed", "1", "--out", str(out), "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    best = (out / "best.txt").read_text().strip()
+    traced = run("trace", "--run", str(out), "--rooms", "rect-01", "--json")
+    assert traced.returncode == 0, traced.stderr
+    same = run("trace", "--program", best, "--room", "rect-01", "--json")  # old spelling
+    assert same.returncode == 0 and same.stdout == traced.stdout, same.stderr
+    scored = run("eval", "--run", str(out), "--rooms", "rect-01", "--json")
+    assert json.loads(scored.stdout)["program"] == best, scored.stderr
+    picture = tmp_path / "path.png"
+    drawn = run("render", "--run", str(out), "--rooms", "rect-01", "--out", str(picture))
+    assert drawn.returncode == 0 and picture.is_file(), drawn.stderr
+
+
+def test_a_trial_the_world_does_not_run_is_refused():
+    """`trace --trial 5` on a 2-trial world is one line naming the trials it has."""
+    args = ["trace", "--program", "(PROGN2 MF TL)", "--rooms", "rect-01", "--trials", "2"]
+    assert run(*args, "--trial", "1", "--json").returncode == 0
+    one_line_error(run(*args, "--trial", "5"), "--trial 5", "2 trials")

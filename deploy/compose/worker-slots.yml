@@ -2,7 +2,7 @@
 # docker/worker-only.yml, on a machine that joins a coordinator's router elsewhere:
 #   ISLANDGP_ROUTER=tcp/MAIN:7447 ISLANDGP_WORKER_PASSWORD=... ISLANDGP_SLOTS=5 \
 #     docker-compose -f docker/worker-only.yml -f deploy/compose/worker-slots.yml up -d
-# Every worker flag is also read from ISLANDGP_<FLAG>: this passes ISLANDGP_SLOTS in.
+# The worker reads its slots from ISLANDGP_SLOTS: this passes it in.
 services:
   island:
     environment:

@@ -18,6 +18,7 @@ import logging
 import os
 import sys
 
+from islandgp.cli.options import resolve_env, scope_env
 from islandgp.common.errors import IslandGPError
 from islandgp.common.logs import LOG_FORMAT as LOG_FORMAT  # kept here for importers
 from islandgp.common.logs import configure_logging as _configure
@@ -32,7 +33,8 @@ class Parser(argparse.ArgumentParser):
     usage text: `islandgp COMMAND --help` shows that."""
 
     def error(self, message: str):  # type: ignore[override]
-        raise UsageError(f"{self.prog.removeprefix('islandgp ')}: {message}")
+        command = self.prog.removeprefix("islandgp").strip()
+        raise UsageError(f"{command}: {message}" if command else message)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -50,6 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
     service.add_parsers(sub)
     client.add_parsers(sub)
     experiment.add_parser(sub)
+    scope_env(parser)
     return parser
 
 
@@ -65,6 +68,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
+        resolve_env(parser, args)
         if getattr(args, "log_level", None):
             os.environ["ISLANDGP_LOG_LEVEL"] = args.log_level
         configure_logging()

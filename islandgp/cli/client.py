@@ -6,22 +6,32 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from pathlib import Path
 
-from islandgp.cli.connect import load_job_file
-from islandgp.cli.options import add, choice, count
-from islandgp.cli.show import scores_line
+from islandgp.cli.connect import add_config_arg, load_job_file
+from islandgp.cli.options import SHARED, add, choice, count
+from islandgp.cli.show import scores_line, waiting
+from islandgp.common.errors import SettingsError
 from islandgp.coordinator.client import Client
 from islandgp.wire.status import JOB_TERMINAL, JobStatus
 
 
 def _add_url(p: argparse.ArgumentParser) -> None:
-    add(p, "--url", default="http://127.0.0.1:8080", help="the coordinator (default %(default)s)")
-    add(p, "--token", help="the coordinator's bearer token")
+    add(
+        p,
+        "--url",
+        default="http://127.0.0.1:8080",
+        env=SHARED,
+        help="the coordinator (default %(default)s)",
+    )
+    add(p, "--token", env=SHARED, help="the coordinator's bearer token")
 
 
 def add_parsers(sub) -> None:
     p = sub.add_parser("submit", help="submit a job spec file; prints the job id")
-    p.add_argument("spec", help="job spec JSON file")
+    add_config_arg(p, "the job spec (JSON, as POST /api/v1/jobs)")
+    p.add_argument("spec", nargs="?", help="the job spec, as --config")
+    add(p, "--json", action="store_true", help="print the job document the API answered")
     _add_url(p)
     p.set_defaults(func=cmd_submit)
 
@@ -34,25 +44,34 @@ def add_parsers(sub) -> None:
 
     p = sub.add_parser("watch", help="follow a job live")
     p.add_argument("job", help="job id")
+    add(p, "--json", action="store_true", help="no bars: the job's final document as JSON")
     _add_url(p)
     p.set_defaults(func=cmd_watch)
 
     p = sub.add_parser("fetch", help="download a job's run folder (history, pictures, best)")
     p.add_argument("job", help="job id")
     add(p, "--out", help="the folder to write (default: the job id)")
+    add(p, "--json", action="store_true", help="what was written, as JSON")
     _add_url(p)
     p.set_defaults(func=cmd_fetch)
 
     p = sub.add_parser("cancel", help="cancel a queued or running job")
     p.add_argument("job", help="job id")
+    add(p, "--json", action="store_true", help="print the job document the API answered")
     _add_url(p)
     p.set_defaults(func=cmd_cancel)
 
 
 def cmd_submit(args: argparse.Namespace) -> int:
-    spec = load_job_file(args.spec)
+    if args.config and args.spec:
+        raise SettingsError("give the job spec once: --config JOB.json (or JOB.json)")
+    path = args.config or args.spec
+    if not path:
+        raise SettingsError("submit needs the job spec: --config JOB.json")
+    spec = load_job_file(path)
     with Client(args.url, args.token) as client:
-        print(client.submit(spec)["id"])
+        job = client.submit(spec)
+    print(json.dumps(job) if args.json else job["id"])
     return 0
 
 
@@ -78,18 +97,32 @@ def cmd_jobs(args: argparse.Namespace) -> int:
 def cmd_cancel(args: argparse.Namespace) -> int:
     with Client(args.url, args.token) as client:
         job = client.cancel(args.job)
-    print(f"job {args.job} {job['status']}")
+    print(json.dumps(job) if args.json else f"job {args.job} {job['status']}")
     return 0
 
 
 def cmd_fetch(args: argparse.Namespace) -> int:
     with Client(args.url, args.token) as client:
-        out = client.fetch(args.job, args.out or args.job)
-    print(f"job {args.job}: run folder in {out}")
+        # the coordinator scores the best on every room and draws its paths first
+        with waiting(
+            f"job {args.job}: the coordinator writes its run folder (scoring the best "
+            "program and drawing its paths), then it downloads"
+        ):
+            out = client.fetch(args.job, args.out or args.job)
+    files = sorted(p.relative_to(out).as_posix() for p in Path(out).rglob("*") if p.is_file())
+    if args.json:
+        print(json.dumps({"job": args.job, "out": str(out), "files": files}))
+    else:
+        print(f"job {args.job}: run folder in {out} ({len(files)} files)")
     return 0
 
 
 def cmd_watch(args: argparse.Namespace) -> int:
+    if args.json:
+        with Client(args.url, args.token) as client:
+            job = client.wait(args.job)
+        print(json.dumps(job))
+        return 0 if job["status"] == "finished" else 3
     return watch_job(args.job, args.url, args.token)
 
 

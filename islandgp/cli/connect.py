@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from islandgp.cli.options import add, read_json_file
+from islandgp.cli.options import SHARED, add, read_json_file
 from islandgp.common.errors import SettingsError
 from islandgp.common.settings import JobSpec, parse_settings
 from islandgp.wire.session import ZenohSettings
@@ -13,39 +13,38 @@ from islandgp.wire.session import ZenohSettings
 def add_zenoh_args(p: argparse.ArgumentParser) -> None:
     """Flags that say how a process joins the Zenoh network (see docs/islands.md: Connecting)."""
     g = p.add_argument_group("Zenoh")
-    add(
-        g,
+
+    def shared(*flags: str, **kw) -> None:  # one concept in every command: ISLANDGP_<FLAG>
+        add(g, *flags, env=SHARED, **kw)
+
+    shared(
         "--connect",
         action="append",
         help="Zenoh endpoint to connect to, e.g. tcp/HOST:7447 (repeatable; env: comma-separated)",
     )
-    add(
-        g,
+    shared(
         "--listen",
         action="append",
         help="Zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7448 (repeatable)",
     )
-    add(
-        g,
+    shared(
         "--mode",
         choices=["peer", "client", "router"],
         help="Zenoh mode (default: client with --connect only, else peer)",
     )
-    add(g, "--multicast", action="store_true", help="enable multicast scouting")
-    add(g, "--tls-root-ca", metavar="FILE", help="CA certificate that signed the router's (TLS)")
-    add(g, "--tls-cert", metavar="FILE", help="own certificate (a router's, or mTLS client's)")
-    add(g, "--tls-key", metavar="FILE", help="private key of --tls-cert")
-    add(g, "--tls-mtls", action="store_true", help="mutual TLS: require client certificates")
-    add(g, "--user", help="Zenoh user/password authentication: user")
-    add(g, "--password", help="Zenoh user/password authentication: password")
-    add(
-        g,
+    shared("--multicast", action="store_true", help="enable multicast scouting")
+    shared("--tls-root-ca", metavar="FILE", help="CA certificate that signed the router's (TLS)")
+    shared("--tls-cert", metavar="FILE", help="own certificate (a router's, or mTLS client's)")
+    shared("--tls-key", metavar="FILE", help="private key of --tls-cert")
+    shared("--tls-mtls", action="store_true", help="mutual TLS: require client certificates")
+    shared("--user", help="Zenoh user/password authentication: user")
+    shared("--password", help="Zenoh user/password authentication: password")
+    shared(
         "--credentials-file",
         metavar="FILE",
         help="router side: file of user:password lines",
     )
-    add(
-        g,
+    shared(
         "--zenoh-users",
         type=users,
         metavar="USER:PASSWORD,...",
@@ -90,6 +89,13 @@ def users(text: str) -> dict[str, str]:
             raise argparse.ArgumentTypeError("expected USER:PASSWORD,USER:PASSWORD")
         out[user] = password
     return out
+
+
+def add_config_arg(p: argparse.ArgumentParser, help: str) -> None:
+    """--config JOB.json, the job spec of every command that takes one (--job-file, the old
+    spelling of island and run, still works)."""
+    add(p, "--config", metavar="JOB.json", env=False, help=help)
+    p.add_argument("--job-file", dest="config", help=argparse.SUPPRESS)
 
 
 def load_job_file(path: str) -> JobSpec:

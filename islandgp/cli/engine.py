@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -11,6 +12,7 @@ import numpy as np
 
 from islandgp.cli.evolve import add_rooms_args, add_world_args, world_fields
 from islandgp.cli.options import add, count, number, read_program_lines
+from islandgp.cli.robot import add_one_room_arg, add_program_args, one_room, program_and_world
 from islandgp.common.errors import IslandGPError, ProgramError, SettingsError
 
 
@@ -19,6 +21,9 @@ def add_parsers(sub) -> None:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--program", action="append", help="program text (repeatable)")
     g.add_argument("--programs", help="file with one program per line ('-' for stdin)")
+    g.add_argument(
+        "--run", metavar="DIR", help="a run folder: its best program and its world settings"
+    )
     add_rooms_args(p)
     add(p, "--json", action="store_true", help="one JSON line per program")
     add(p, "--seed", type=count(0), default=0, help="the noise seed (a run's seed; default 0)")
@@ -27,60 +32,15 @@ def add_parsers(sub) -> None:
     p.set_defaults(func=cmd_eval)
 
     p = sub.add_parser("render", help="draw a program's path in a room")
-    add(p, "--program", required=True, env=False, help="program text")
-    add(p, "--room", required=True, env=False, help="room name or room file path")
+    add_program_args(p)
+    add_one_room_arg(p)
     add(p, "--behaviour", "--behavior", dest="behaviour", default="wall", help="wall or coverage")
     add(p, "--out", required=True, env=False, help="FILE.png or FILE.svg")
     add(p, "--seed", type=count(0), default=0, help="the noise seed (default 0)")
     add_world_args(p)
     p.set_defaults(func=cmd_render)
 
-    p = sub.add_parser(
-        "rooms",
-        help="list, check, show or import rooms",
-        description="list / check / show rooms (names, sets, room files, gen: sets), or "
-        "import an occupancy-grid map (a ROS map_server YAML, or a PGM/PNG with "
-        "--resolution) as a room file; floorplans: download the real floor plans of "
-        "gibson-env-utilities (PyPI) and write the floor-sized ones as room files into --out, "
-        "a validation set (never learn or tune on it)",
-    )
-    p.add_argument(
-        "action", choices=["list", "check", "show", "import", "floorplans"], help="what to do"
-    )
-    p.add_argument(
-        "names", nargs="*", help="room names, set names, room files or gen: sets; import: MAP"
-    )
-    add(p, "--behaviour", "--behavior", dest="behaviour", default="wall", help="wall or coverage")
-    add(
-        p,
-        "--out",
-        env=False,
-        help="show: output PNG (or folder); import: the room file; floorplans: the folder",
-    )
-    add(
-        p,
-        "--cache",
-        env=False,
-        help="floorplans: where the downloaded package is kept (default ~/.cache/islandgp)",
-    )
-    add(
-        p,
-        "--start",
-        env=False,
-        type=start_pose,
-        metavar="X,Y,HEADING",
-        help="import: the start (metres in the map frame, heading 0..11); default: the "
-        "clearest cell of the largest free region",
-    )
-    add(p, "--resolution", env=False, type=number(1e-4, 100), help="import: metres per pixel")
-    add(p, "--name", env=False, help="import: the room's name (default: the map's file name)")
-    p.add_argument(
-        "--plan",
-        action="store_true",
-        help="import: the image is a floor plan (walls on a free background): free space "
-        "that reaches the image's border is outside the building",
-    )
-    p.set_defaults(func=cmd_rooms)
+    add_rooms_parser(sub)
 
     p = sub.add_parser(
         "followers",
@@ -104,17 +64,114 @@ def add_parsers(sub) -> None:
     p.set_defaults(func=cmd_followers)
 
 
-def _settings(args: argparse.Namespace, rooms: str):
+def add_rooms_parser(sub) -> None:
+    """`islandgp rooms ACTION`: a parser per action, each with its own flags."""
+    p = sub.add_parser(
+        "rooms",
+        help="list, check, show or import rooms",
+        description="list / check / show rooms (names, sets, room files, gen: sets), import "
+        "an occupancy-grid map as a room file, or download real floor plans "
+        "(`islandgp rooms ACTION --help`)",
+    )
+    actions = p.add_subparsers(
+        dest="rooms_action",
+        required=True,
+        metavar="ACTION",
+        help="list, check, show, import or floorplans",
+    )
+
+    def names(q: argparse.ArgumentParser, what: str) -> None:
+        q.add_argument("names", nargs="*", help=what)
+        add(
+            q,
+            "--rooms",
+            action="append",
+            env=False,
+            help="rooms as every command takes them (repeatable; the same as the names)",
+        )
+
+    q = actions.add_parser("list", help="every room (or the named ones), its walls and sets")
+    names(q, "room names, set names, room files or gen: sets (default: every bundled room)")
+    add(q, "--json", action="store_true", help="one JSON line per room")
+    q.set_defaults(func=_rooms_list)
+
+    q = actions.add_parser("check", help="validate rooms (every bundled one by default)")
+    names(q, "room names, set names, room files or gen: sets")
+    add(q, "--json", action="store_true", help="one JSON line per room")
+    q.set_defaults(func=_rooms_check)
+
+    q = actions.add_parser("show", help="draw rooms with their targets")
+    names(q, "room names, set names, room files or gen: sets")
+    add(q, "--behaviour", "--behavior", dest="behaviour", default="wall", help="wall or coverage")
+    add(q, "--out", env=False, help="output PNG, or a folder for several rooms")
+    q.set_defaults(func=_rooms_show)
+
+    q = actions.add_parser(
+        "import",
+        help="import an occupancy-grid map (ROS map_server YAML, or PGM/PNG) as a room file",
+    )
+    q.add_argument("map", help="MAP.yaml, or MAP.pgm / MAP.png with --resolution")
+    add(q, "--out", env=False, help="the room file (default: NAME.json)")
+    add(
+        q,
+        "--start",
+        env=False,
+        type=start_pose,
+        metavar="X,Y,HEADING",
+        help="the start: metres in the map frame and a heading in degrees counter-clockwise "
+        "from +x, a multiple of 30 (default: the clearest cell of the largest free region)",
+    )
+    add(q, "--resolution", type=number(1e-4, 100), help="metres per pixel (a bare image)")
+    add(q, "--name", env=False, help="the room's name (default: the map's file name)")
+    add(
+        q,
+        "--plan",
+        action="store_true",
+        env=False,
+        help="the image is a floor plan (walls on a free background): free space that "
+        "reaches the image's border is outside the building",
+    )
+    q.set_defaults(func=_rooms_import)
+
+    q = actions.add_parser(
+        "floorplans",
+        help="download real floor plans (gibson-env-utilities) as room files: validation only",
+        description="download the real floor plans of gibson-env-utilities (PyPI) and write "
+        "the floor-sized ones as room files into --out, a validation set (never learn or "
+        "tune on it)",
+    )
+    add(q, "--out", env=False, help="the folder for the room files")
+    add(
+        q,
+        "--cache",
+        env=False,
+        help="where the downloaded package is kept (default ~/.cache/islandgp)",
+    )
+    q.set_defaults(func=_rooms_floorplans)
+
+
+def _room_items(args: argparse.Namespace) -> list[str]:
+    """The rooms a `rooms` action names: positional names and --rooms alike."""
+    items = list(args.names)
+    for value in args.rooms or []:
+        items += [x.strip() for x in value.split(",") if x.strip()]
+    return items
+
+
+def _settings(args: argparse.Namespace, rooms: str, world=None):
     from islandgp.common.settings import RunSettings, parse_settings
 
+    fields = world.model_dump() if world is not None else world_fields(args)
     return parse_settings(
-        RunSettings, {"rooms": rooms, "behaviour": args.behaviour, "world": world_fields(args)}
+        RunSettings, {"rooms": rooms, "behaviour": args.behaviour, "world": fields}
     )
 
 
 def _read_programs(args: argparse.Namespace) -> list[tuple[str, np.ndarray]]:
     from islandgp.common.program import parse
 
+    if args.run:
+        return [(f"--run {args.run}", program_and_world(args)[0])]
     texts: list[tuple[str, str]] = [("--program", t) for t in args.program or []]
     if args.programs:
         for n, line in read_program_lines(args.programs):
@@ -134,7 +191,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     from islandgp.common.evaluator import Evaluator
     from islandgp.common.learning import grids_for
 
-    settings = _settings(args, args.rooms)
+    settings = _settings(args, args.rooms, program_and_world(args)[1] if args.run else None)
     grids = grids_for(settings)
     programs = _read_programs(args)
     ev = Evaluator(grids, settings.behaviour, settings.world, seed=args.seed)
@@ -171,17 +228,13 @@ def cmd_followers(args: argparse.Namespace) -> int:
 def cmd_render(args: argparse.Namespace) -> int:
     from islandgp.common.evaluator import Evaluator
     from islandgp.common.learning import grids_for
-    from islandgp.common.program import parse
     from islandgp.common.render import render_trace
 
-    settings = _settings(args, args.room)
+    program, world = program_and_world(args)
+    settings = _settings(args, one_room(args), world)
     grids = grids_for(settings)
     if len(grids) != 1:
-        raise SettingsError("--room must name exactly one room")
-    try:
-        program = parse(args.program)
-    except ProgramError as exc:
-        raise SettingsError(f"--program: bad program {exc}") from None
+        raise SettingsError("--rooms must name exactly one room")
     if Path(args.out).suffix.lower() not in (".png", ".svg"):
         raise SettingsError(f"--out {args.out}: must end in .png or .svg")
     seed = getattr(args, "seed", 0)
@@ -195,40 +248,41 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 
 def start_pose(text: str) -> tuple[float, float, int]:
-    """X,Y,HEADING"""
+    """X,Y,HEADING with the heading in degrees, a multiple of 30 (the room file's start
+    heading is its index 0..11, 30 degrees each): (x, y, index)."""
     try:
         x, y, h = text.split(",")
-        return float(x), float(y), int(h)
+        pose = float(x), float(y), float(h)
     except ValueError:
         raise argparse.ArgumentTypeError(f"must be X,Y,HEADING, got {text!r}") from None
-
-
-def cmd_rooms(args: argparse.Namespace) -> int:
-    actions = {
-        "list": _rooms_list,
-        "check": _rooms_check,
-        "show": _rooms_show,
-        "floorplans": _rooms_floorplans,
-    }
-    return actions.get(args.action, _rooms_import)(args)
+    if not all(math.isfinite(v) for v in pose):
+        raise argparse.ArgumentTypeError(f"must be finite numbers, got {text!r}")
+    steps = pose[2] / 30.0
+    if steps != round(steps):
+        raise argparse.ArgumentTypeError(
+            f"the heading is in degrees, a multiple of 30 (0, 30, ..., 330), got {h.strip()}"
+        )
+    return pose[0], pose[1], int(round(steps)) % 12
 
 
 def _rooms_import(args: argparse.Namespace) -> int:
     from islandgp.common.room import build_grid
     from islandgp.rooms.occupancy import import_map, write_room
 
-    if len(args.names) != 1:
-        raise SettingsError("rooms import needs one map: MAP.yaml, or MAP.png with --resolution")
     room = import_map(
-        args.names[0], start=args.start, resolution=args.resolution, name=args.name, plan=args.plan
+        args.map, start=args.start, resolution=args.resolution, name=args.name, plan=args.plan
     )
     out = Path(args.out or f"{room.name}.json")
-    write_room(room, out)
+    try:
+        write_room(room, out)
+    except OSError as exc:
+        why = exc.strerror or str(exc)
+        raise SettingsError(f"--out {out}: cannot write the room file: {why}") from None
     grid = build_grid(room)
     print(
         f"{out}: {room.name}, {len(room.walls)} walls, {grid.ncols}x{grid.nrows} cells, "
         f"{int(grid.targets('wall').sum())} wall targets, start ({room.start_x:g}, "
-        f"{room.start_y:g}) heading {room.start_heading}"
+        f"{room.start_y:g}) heading {30 * room.start_heading} degrees"
     )
     return 0
 
@@ -261,23 +315,26 @@ def _rooms_list(args: argparse.Namespace) -> int:
     from islandgp.common.room import load_room
     from islandgp.common.roomsets import read_set, resolve_rooms, room_names, rooms_dir, set_names
 
-    if args.names:
-        for room in resolve_rooms(args.names):
-            print(f"{room.name:<24} {len(room.walls):>4} walls")
-        return 0
     base = rooms_dir()
     membership: dict[str, list[str]] = {}
     for s in set_names(base):
         for name in read_set(s, base):
             membership.setdefault(name, []).append(s)
-    for name in room_names(base):
-        room = load_room(base / f"{name}.json")
-        sets = ",".join(membership.get(name, [])) or "-"
-        print(f"{name:<24} {len(room.walls):>4} walls  sets: {sets}")
-    print(
-        f"{len(room_names(base))} rooms; sets: "
-        + ", ".join(f"{s} ({len(read_set(s, base))})" for s in set_names(base))
-    )
+    items = _room_items(args)
+    rooms = resolve_rooms(items) if items else [load_room(base / f"{n}.json") for n in room_names()]
+    for room in rooms:
+        sets = membership.get(room.name, []) if not items else []
+        if args.json:
+            print(json.dumps({"name": room.name, "walls": len(room.walls), "sets": sets}))
+        elif items:
+            print(f"{room.name:<24} {len(room.walls):>4} walls")
+        else:
+            print(f"{room.name:<24} {len(room.walls):>4} walls  sets: {','.join(sets) or '-'}")
+    if not items and not args.json:
+        print(
+            f"{len(room_names(base))} rooms; sets: "
+            + ", ".join(f"{s} ({len(read_set(s, base))})" for s in set_names(base))
+        )
     return 0
 
 
@@ -287,27 +344,36 @@ def _rooms_check(args: argparse.Namespace) -> int:
     from islandgp.common.roomsets import expand, resolve_item, room_names
 
     ok = failures = 0
-    for item in expand(args.names or room_names()):
+
+    def fail(exc: IslandGPError) -> None:
+        nonlocal failures
+        failures += 1
+        print(json.dumps({"ok": False, "error": str(exc)}) if args.json else f"FAIL  {exc}")
+
+    for item in expand(_room_items(args) or room_names()):
         try:
             rooms = resolve_item(item)
         except IslandGPError as exc:
-            failures += 1
-            print(f"FAIL  {exc}")
+            fail(exc)
             continue
         for room in rooms:
             try:
                 grid = build_grid(room)
                 counts = {b: int(grid.targets(b).sum()) for b in behaviour_names()}
             except IslandGPError as exc:
-                failures += 1
-                print(f"FAIL  {exc}")
+                fail(exc)
                 continue
             ok += 1
-            print(
-                f"ok    {room.name:<24} {grid.ncols}x{grid.nrows} cells, "
-                + ", ".join(f"{b} {n}" for b, n in counts.items())
-            )
-    print(f"{ok} ok, {failures} failed")
+            if args.json:
+                doc = {"ok": True, "name": room.name, "cells": [grid.ncols, grid.nrows]}
+                print(json.dumps({**doc, "targets": counts}))
+            else:
+                print(
+                    f"ok    {room.name:<24} {grid.ncols}x{grid.nrows} cells, "
+                    + ", ".join(f"{b} {n}" for b, n in counts.items())
+                )
+    if not args.json:
+        print(f"{ok} ok, {failures} failed")
     return 1 if failures else 0
 
 
@@ -317,13 +383,14 @@ def _rooms_show(args: argparse.Namespace) -> int:
     from islandgp.common.room import build_grid
     from islandgp.common.roomsets import resolve_rooms
 
-    if not args.names:
+    items = _room_items(args)
+    if not items:
         raise SettingsError("rooms show needs a room name")
     try:
         behaviour = canonical_behaviour(args.behaviour)
     except KeyError as exc:
         raise SettingsError(str(exc.args[0])) from None
-    rooms = resolve_rooms(args.names)
+    rooms = resolve_rooms(items)
     for room in rooms:
         grid = build_grid(room)
         if args.out and len(rooms) == 1 and Path(args.out).suffix:

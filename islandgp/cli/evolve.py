@@ -7,6 +7,7 @@ import threading
 from pathlib import Path
 
 from islandgp.cli.options import (
+    SHARED,
     add,
     choice,
     count,
@@ -146,7 +147,7 @@ def add_parser(sub) -> None:
     add(p, "--seed", type=count(0), help="random seed (default 0)")
     add(p, "--islands", type=count(1, 256), help="island processes on this machine (default 1)")
     add(p, "--out", default="runs/evolve", help="run folder (default: runs/evolve)")
-    add(p, "--threads", type=count(1), help="evaluator threads (default: every core)")
+    add(p, "--threads", type=count(1), env=SHARED, help="evaluator threads (default: every core)")
     add(
         p,
         "--checkpoint-every",

@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-from islandgp.cli.options import add, choice, count
+from islandgp.cli.options import SHARED, add, choice, count
 from islandgp.experiments import SCALES, STUDIES
 
 
@@ -22,7 +22,7 @@ def add_parser(sub) -> None:
     add(p, "--scale", type=choice(*SCALES), default="smoke", help=", ".join(SCALES))
     add(p, "--repetitions", type=count(2), help="runs per configuration (default: the scale's)")
     add(p, "--coordinator", metavar="URL", help="run every run as a job on this coordinator")
-    add(p, "--token", help="the coordinator's bearer token")
+    add(p, "--token", env=SHARED, help="the coordinator's bearer token")
     add(
         p,
         "--workers",

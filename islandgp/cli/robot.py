@@ -20,8 +20,8 @@ def add_parsers(sub) -> None:
         "before it (x, y, heading in degrees), the sensor readings the program saw (noise "
         "included) and the action.",
     )
-    add(p, "--program", required=True, env=False, help="program text")
-    add(p, "--room", required=True, env=False, help="room name, room file path or gen: item")
+    add_program_args(p)
+    add_one_room_arg(p)
     add(p, "--behaviour", "--behavior", dest="behaviour", default="wall", help="wall or coverage")
     add(p, "--seed", type=count(0), default=0, help="the noise seed (a run's seed; default 0)")
     add(p, "--generation", type=count(0), default=0, help="the generation whose noise (0)")
@@ -38,13 +38,44 @@ def add_parsers(sub) -> None:
         "a source: a state struct and islandgp_controller_act). The file records the world "
         "settings it assumes.",
     )
-    g = p.add_mutually_exclusive_group(required=True)
-    g.add_argument("--program", help="program text")
-    g.add_argument("--run", metavar="DIR", help="a run folder: its best program and world")
+    add_program_args(p)
     add(p, "--lang", type=choice("python", "c"), default="python", help="python or c")
     add(p, "--out", required=True, env=False, help="FILE.py, or FILE.c (FILE.h beside it)")
     add_world_args(p)
     p.set_defaults(func=cmd_export)
+
+
+def add_program_args(p: argparse.ArgumentParser, required: bool = True) -> None:
+    """--program TEXT or --run DIR (a run folder's best program, with its world)."""
+    g = p.add_mutually_exclusive_group(required=required)
+    g.add_argument("--program", help="program text")
+    g.add_argument(
+        "--run", metavar="DIR", help="a run folder: its best program and its world settings"
+    )
+
+
+def add_one_room_arg(p: argparse.ArgumentParser) -> None:
+    """--rooms naming exactly one room (--room, the old spelling, still works)."""
+    add(p, "--rooms", env=False, help="the room: a name, a room file path or a gen: item")
+    p.add_argument("--room", dest="rooms", help=argparse.SUPPRESS)
+
+
+def one_room(args: argparse.Namespace) -> str:
+    if not args.rooms:
+        raise SettingsError("give the room: --rooms ROOM")
+    return args.rooms
+
+
+def program_and_world(args: argparse.Namespace) -> tuple:
+    """The program of --program or --run, and the world: the run's, then --world and the
+    world flags on top."""
+    from islandgp.common.settings import WorldSettings, parse_settings
+
+    if getattr(args, "run", None):
+        program, world_doc = _from_run(args.run)
+    else:
+        program, world_doc = _program(args.program), {}
+    return program, parse_settings(WorldSettings, {**world_doc, **world_fields(args)})
 
 
 def _program(text: str, flag: str = "--program"):
@@ -61,18 +92,23 @@ def cmd_trace(args: argparse.Namespace) -> int:
     from islandgp.common.learning import grids_for
     from islandgp.common.settings import RunSettings, parse_settings
 
+    program, world = program_and_world(args)
     settings = parse_settings(
         RunSettings,
-        {"rooms": args.room, "behaviour": args.behaviour, "world": world_fields(args)},
+        {"rooms": one_room(args), "behaviour": args.behaviour, "world": world.model_dump()},
     )
+    if args.trial >= settings.world.trials:
+        raise SettingsError(
+            f"--trial {args.trial}: this world runs {settings.world.trials} "
+            f"trial{'s' if settings.world.trials > 1 else ''} per room (0.."
+            f"{settings.world.trials - 1}); set --trials for more"
+        )
     grids = grids_for(settings)
     if len(grids) != 1:
-        raise SettingsError("--room must name exactly one room")
+        raise SettingsError("--rooms must name exactly one room")
     ev = Evaluator(grids, settings.behaviour, settings.world, seed=args.seed)
     try:
-        trace = ev.trace(
-            _program(args.program), 0, generation=args.generation, trial=args.trial, readings=True
-        )
+        trace = ev.trace(program, 0, generation=args.generation, trial=args.trial, readings=True)
     except ProgramError as exc:
         raise SettingsError(f"--program: {exc}") from None
     for record in trace.action_records():
@@ -104,13 +140,8 @@ def _from_run(path: str):
 
 def cmd_export(args: argparse.Namespace) -> int:
     from islandgp.common.export import export_controller
-    from islandgp.common.settings import WorldSettings, parse_settings
 
-    if args.run:
-        program, world_doc = _from_run(args.run)
-    else:
-        program, world_doc = _program(args.program), {}
-    world = parse_settings(WorldSettings, {**world_doc, **world_fields(args)})
+    program, world = program_and_world(args)
     out = Path(args.out)
     try:
         files = export_controller(program, world, args.lang, name=out.stem)

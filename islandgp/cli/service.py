@@ -6,8 +6,8 @@ import argparse
 import os
 from pathlib import Path
 
-from islandgp.cli.connect import add_zenoh_args, load_job_file, zenoh_settings
-from islandgp.cli.options import add, choice, count, number
+from islandgp.cli.connect import add_config_arg, add_zenoh_args, load_job_file, zenoh_settings
+from islandgp.cli.options import SHARED, add, choice, count, number
 from islandgp.common.errors import SettingsError
 from islandgp.island.processes import cores
 from islandgp.wire.trust import CREDENTIALS_ENV, Credentials
@@ -21,7 +21,7 @@ def add_parsers(sub) -> None:
         "in its environment it signs what it publishes and accepts only signed migrants and "
         "control (local archipelagos do this); without, it is unauthenticated.",
     )
-    add(p, "--job-file", required=True, env=False, help="the job spec (JSON, as POST /api/v1/jobs)")
+    add_config_arg(p, "the job spec (JSON, as POST /api/v1/jobs); required")
     add(p, "--island", type=count(0), required=True, env=False, help="island index 0..islands-1")
     add(p, "--job", env=False, help="job id (default: derived from the spec)")
     add(p, "--resume", env=False, help="checkpoint file to resume from")
@@ -44,12 +44,14 @@ def add_parsers(sub) -> None:
         "--slots",
         type=count(1, 4096),
         default=cores(),
+        env=SHARED,
         help=f"islands run at once (default: this machine's cores, {cores()})",
     )
     add(
         p,
         "--threads",
         type=count(1, 4096),
+        env=SHARED,
         help="evaluator threads per island (default: max(1, cores // slots))",
     )
     add(
@@ -69,8 +71,14 @@ def add_parsers(sub) -> None:
     add(p, "--host", default="127.0.0.1", help="HTTP address to listen on (default 127.0.0.1)")
     add(p, "--port", type=count(0, 65535), default=8080, help="HTTP port (default 8080)")
     add(p, "--db", default="islandgp.db", help="SQLite file (default islandgp.db)")
-    add(p, "--token", help="bearer token for submit and cancel (and closed reads)")
-    add(p, "--closed-reads", action="store_true", help="reading endpoints need the token too")
+    add(p, "--token", env=SHARED, help="bearer token for submit and cancel (and closed reads)")
+    add(
+        p,
+        "--closed-reads",
+        action="store_true",
+        env=SHARED,
+        help="reading endpoints need the token too",
+    )
     add(
         p,
         "--zenoh-listen",
@@ -89,6 +97,7 @@ def add_parsers(sub) -> None:
         "--log-level",
         type=choice("debug", "info", "warning", "error"),
         default="info",
+        env=SHARED,
         help="log level (default info)",
     )
     for flag, default in (
@@ -120,7 +129,7 @@ def add_parsers(sub) -> None:
         default=5,
         help="islands at once: one local worker of this many slots (default 5)",
     )
-    add(p, "--job-file", env=False, help="job spec (default: the built-in demo job)")
+    add_config_arg(p, "job spec (default: the built-in demo job)")
     add(p, "--out", default="runs/make-run", help="folder for the database, logs and results")
     p.set_defaults(func=cmd_run)
 
@@ -130,7 +139,9 @@ def cmd_island(args: argparse.Namespace) -> int:
     from islandgp.island.draw_share import SharedDraws
     from islandgp.island.process import run_island_process
 
-    spec = load_job_file(args.job_file)
+    if not args.config:
+        raise SettingsError("island needs the job spec: --config JOB.json")
+    spec = load_job_file(args.config)
     if not 0 <= args.island < spec.islands:
         raise SettingsError(f"--island {args.island} is outside 0..{spec.islands - 1}")
     resume = None
@@ -252,6 +263,6 @@ def cmd_run(args: argparse.Namespace) -> int:
     from islandgp.coordinator.local import DEFAULT_JOB, run_service
 
     job = dict(DEFAULT_JOB)
-    if args.job_file:
-        job = load_job_file(args.job_file).model_dump(mode="json")
+    if args.config:
+        job = load_job_file(args.config).model_dump(mode="json")
     return run_service(Path(args.out), args.workers, job, watch_job)

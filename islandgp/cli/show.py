@@ -1,6 +1,10 @@
-"""Lines the commands print about a result."""
+"""Lines the commands print about a result, and what a wait is for."""
 
 from __future__ import annotations
+
+import contextlib
+import sys
+from collections.abc import Iterator
 
 
 def scores_line(doc: dict) -> str:
@@ -17,3 +21,17 @@ def scores_line(doc: dict) -> str:
     if doc.get("test_score") is not None:
         parts.append(f"held-out rooms ({doc['test_rooms']}) {doc['test_score']:.1f}%")
     return "targets visited: " + (", ".join(parts) or f"{doc['score']:.1f}%")
+
+
+@contextlib.contextmanager
+def waiting(message: str) -> Iterator[None]:
+    """Say what a wait of more than a moment is for, on stderr: a spinner on a terminal,
+    else one line (a log or a pipe shows it too)."""
+    if sys.stderr.isatty():
+        from rich.console import Console
+
+        with Console(stderr=True).status(message):
+            yield
+    else:
+        print(f"{message} ...", file=sys.stderr, flush=True)
+        yield
