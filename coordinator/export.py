@@ -11,7 +11,7 @@ from pathlib import Path
 
 from islandgp.common.report import BestProgram
 from islandgp.common.settings import JobSpec
-from islandgp.coordinator.results import evaluator_for
+from islandgp.coordinator.results import evaluator_for, job_best
 from islandgp.coordinator.store import Store
 from islandgp.island.job_folder import IslandEnd, write_job_folder
 from islandgp.wire.messages import GenerationMessage
@@ -33,9 +33,11 @@ def write_export(store: Store, job_id: str, out: Path) -> Path:
         ck = store.checkpoint(job_id, i)
         if ck is not None:
             checkpoints[i] = ck[1]
+    # a job that ended without a final best (cancelled, failed) has the best of its
+    # islands' latest reports, as GET /best answers
+    doc = json.loads(job["best"]) if job["best"] else job_best(store, job_id, spec)
     best = None
-    if job["best"]:
-        doc = json.loads(job["best"])
+    if doc:
         best = BestProgram(
             program=doc["program"],
             score=doc["score"],

@@ -67,10 +67,17 @@ class AssignmentInfo:
 
 
 class Refused(Exception):
-    def __init__(self, reason: str, assignment: AssignmentInfo | None = None):
+    """A message the gate does not store; `expected` when it is the normal tail of a job's
+    life (its own islands finishing the generation in progress after a cancel), which is
+    counted and logged at INFO, not as a warning."""
+
+    def __init__(
+        self, reason: str, assignment: AssignmentInfo | None = None, expected: bool = False
+    ):
         super().__init__(reason)
         self.reason = reason
         self.assignment = assignment
+        self.expected = expected
 
 
 class Gate:
@@ -142,18 +149,21 @@ class Gate:
         except Refused as exc:
             kind = (channel, exc.reason)
             self.rejected[kind] += 1
-            self._log(kind, exc.assignment)
+            self._log(kind, exc.assignment, exc.expected)
             if exc.reason == "superseded" and exc.assignment is not None:
                 self.on_superseded(exc.assignment)
             return None
 
-    def _log(self, kind: tuple[str, str], a: AssignmentInfo | None) -> None:
+    def _log(self, kind: tuple[str, str], a: AssignmentInfo | None, expected: bool) -> None:
         now = time.monotonic()
         if now - self._logged.get(kind, -REFUSAL_LOG_EVERY) < REFUSAL_LOG_EVERY:
             return
         self._logged[kind] = now
         who = f" (job {a.job} island {a.island}, worker {a.worker})" if a is not None else ""
-        log.warning("refused a %s message: %s%s; %d such so far", *kind, who, self.rejected[kind])
+        level = logging.INFO if expected else logging.WARNING
+        log.log(
+            level, "refused a %s message: %s%s; %d such so far", *kind, who, self.rejected[kind]
+        )
 
     def _check(self, channel: str, blob: bytes) -> dict:
         try:
@@ -175,7 +185,10 @@ class Gate:
         job = self._cached(("job", info.job), lambda: self.store.job(info.job))
         spec = self.spec(info.job)
         if job is None or spec is None or job["status"] != JobStatus.RUNNING:
-            raise Refused("job_not_running")
+            # signed by one of the job's own assignments: after a cancel its islands
+            # finish the generation in progress, and their last messages arrive late
+            cancelled = job is not None and job["status"] == JobStatus.CANCELLED
+            raise Refused("job_not_running", info, expected=cancelled)
         if channel == keys.STATS:
             self._check_report(msg, info, spec)
         else:

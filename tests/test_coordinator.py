@@ -434,6 +434,58 @@ def test_cancel_a_running_job(tmp_path):
         c.close()
 
 
+def test_a_cancelled_job_from_the_command_line_fetches_its_best_without_warnings(tmp_path):
+    """submit, watch, cancel and fetch with --json, through the CLI: a job cancelled after
+    a few generations fetches as a run folder with its best (best.txt, best.json, path
+    pictures, as GET /best answers), fetch says what it waits for, and the cancel's normal
+    tail (the islands' last messages, refused as the job is no longer running) logs no
+    WARNING line."""
+    from cluster import ISLANDGP
+
+    c = Cluster(tmp_path)
+    env = {**os.environ, "ISLANDGP_TOKEN": TOKEN, "ISLANDGP_URL": c.url}
+
+    def cli(*args, check=True):
+        proc = subprocess.run(
+            [ISLANDGP, *args], capture_output=True, text=True, env=env, timeout=300
+        )
+        assert not check or proc.returncode == 0, proc.stderr
+        return proc
+
+    try:
+        c.start_coordinator()
+        c.start_workers(1)
+        c.wait_workers(1)
+        spec = tmp_path / "job.json"
+        spec.write_text(json.dumps(small_job(islands=1, generations=5000, population=30)))
+        job = json.loads(cli("submit", "--config", str(spec), "--json").stdout)["id"]
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            j = c.get(f"/api/v1/jobs/{job}").json()
+            if j["status"] == "running" and j["islands"][0]["generation"] >= 3:
+                break
+            time.sleep(0.1)
+        assert json.loads(cli("cancel", job, "--json").stdout)["status"] == "cancelled"
+        watched = cli("watch", job, "--json", check=False)
+        assert watched.returncode == 3 and json.loads(watched.stdout)["status"] == "cancelled"
+        c.wait_workers(1, timeout=60)
+        out = tmp_path / "fetched"
+        fetched = cli("fetch", job, "--out", str(out), "--json")
+        assert "scoring the best program" in fetched.stderr
+        files = json.loads(fetched.stdout)["files"]
+        assert {"best.txt", "best.json", "islands.json"} <= set(files), files
+        assert any(f.startswith("paths/") for f in files), files
+        best = c.get(f"/api/v1/jobs/{job}/best").json()
+        assert (out / "best.txt").read_text().strip() == best["program"]
+        assert json.loads((out / "best.json").read_text())["score"] == best["score"]
+    finally:
+        c.close()
+    log = (tmp_path / "coordinator.log").read_text()
+    assert "refused a" in log  # the tail arrived, and was refused
+    warnings = [line for line in log.splitlines() if " WARNING " in line]
+    assert not warnings, warnings
+
+
 def test_token_is_required_off_loopback(tmp_path):
     """The coordinator refuses to start on a non-loopback address without a token."""
     import subprocess
