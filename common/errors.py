@@ -32,3 +32,8 @@ class RoomSetError(IslandGPError, LookupError):
 
 class SettingsError(IslandGPError, ValueError):
     """A setting is invalid (wraps pydantic validation errors into one line)."""
+
+
+class IslandsFailed(IslandGPError, RuntimeError):
+    """No island of a local archipelago reported a generation: the message names each
+    island's cause (from its final status, or the last error line of its log)."""

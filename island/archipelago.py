@@ -22,6 +22,7 @@ from pathlib import Path
 
 import zenoh
 
+from islandgp.common.errors import IslandsFailed
 from islandgp.common.learning import grids_for
 from islandgp.common.ranking import best_of
 from islandgp.common.report import BestProgram, GenerationReport
@@ -62,6 +63,7 @@ class ArchipelagoResult:
     statuses: dict[int, str]
     folder: RunFolder
     pictures: list[Path] = field(default_factory=list)
+    errors: dict[int, str] = field(default_factory=dict)  # island -> why it did not finish
 
     @property
     def finished(self) -> bool:
@@ -325,16 +327,37 @@ class Archipelago:
     def island_history(self, i: int) -> list[dict]:
         return island_history(self.reports, i)
 
+    def _end_state(self, i: int) -> str:
+        """The final status's state; without one `failed` for a process that exited with
+        an error (it failed at start, say), else `lost`."""
+        if i in self.status:
+            return self.status[i].state
+        code = self.procs[i].returncode if i < len(self.procs) else None
+        return IslandStatus.FAILED if code not in (None, 0) else IslandStatus.LOST
+
+    def cause(self, i: int) -> str:
+        """Why island i ended without a final status: its process's exit and the last
+        error line of its log (`islandgp: error: ...`, or a traceback's last line)."""
+        code = self.procs[i].returncode if i < len(self.procs) else None
+        exited = f"exited {code}" if code is not None else "still running"
+        try:
+            lines = (self.out / "logs" / f"island-{i}.log").read_text(errors="replace")
+        except OSError:
+            return f"{exited}, no final status"
+        tail = [line.strip() for line in lines.splitlines() if line.strip()]
+        errors = [line for line in tail if line.startswith("islandgp: error:")]
+        last = errors[-1].removeprefix("islandgp: error:").strip() if errors else None
+        if last is None and tail and code not in (None, 0):
+            last = tail[-1]
+        return f"{exited}, no final status: {last}" if last else f"{exited}, no final status"
+
     def write_folder(self, grids: list[RoomGrid]) -> ArchipelagoResult:
         """The run folder of this archipelago (see `islandgp.island.job_folder`)."""
-        statuses = {
-            i: (self.status[i].state if i in self.status else "lost")
-            for i in range(self.spec.islands)
-        }
+        statuses = {i: self._end_state(i) for i in range(self.spec.islands)}
         ends = {
             i: IslandEnd(
                 statuses[i],
-                self.status[i].error if i in self.status else "no final status",
+                self.status[i].error if i in self.status else self.cause(i),
                 self.procs[i].returncode,
             )
             for i in range(self.spec.islands)
@@ -350,7 +373,8 @@ class Archipelago:
             best,
             grids,
         )
-        return ArchipelagoResult(self.job, best, statuses, folder, pictures)
+        errors = {i: end.error for i, end in ends.items() if end.error}
+        return ArchipelagoResult(self.job, best, statuses, folder, pictures, errors)
 
 
 def run_local(
@@ -402,7 +426,14 @@ def run_local(
             live.console.print()
     finally:
         arch.close()
-    return arch.write_folder(grids)
+    result = arch.write_folder(grids)
+    if result.best is None:
+        causes = "; ".join(f"island {i}: {why}" for i, why in sorted(result.errors.items()))
+        raise IslandsFailed(
+            f"no island reported a generation ({causes or 'no cause reported'}); "
+            f"the logs are in {Path(out) / 'logs'}"
+        )
+    return result
 
 
 def report_best(report: GenerationReport, island: int) -> BestProgram:

@@ -67,6 +67,7 @@ _EXPORTS = {
     "replacements": "islandgp.common.migration",
     # errors
     "IslandGPError": "islandgp.common.errors",
+    "IslandsFailed": "islandgp.common.errors",
     "ProgramError": "islandgp.common.errors",
     "RoomError": "islandgp.common.errors",
     "SettingsError": "islandgp.common.errors",
@@ -108,7 +109,9 @@ def score(
 
 def run_archipelago(spec: Any, out: str, quiet: bool = True) -> Any:
     """Run a job as local island processes over Zenoh; returns an `ArchipelagoResult`
-    (its best program, each island's end, the run folder)."""
+    (its best program, each island's end and `errors`, the run folder). Raises
+    `IslandsFailed`, naming each island's cause, when no island reported a generation
+    (a behaviour registered only in this script, say: put it in a plugin)."""
     from islandgp.island.archipelago import run_local
 
     return run_local(spec, out, quiet=quiet)
@@ -117,7 +120,13 @@ def run_archipelago(spec: Any, out: str, quiet: bool = True) -> Any:
 if TYPE_CHECKING:  # for type checkers and IDEs: the lazy names, imported for real
     from islandgp.common.behaviours import behaviours
     from islandgp.common.behaviours import register as register_behaviour
-    from islandgp.common.errors import IslandGPError, ProgramError, RoomError, SettingsError
+    from islandgp.common.errors import (
+        IslandGPError,
+        IslandsFailed,
+        ProgramError,
+        RoomError,
+        SettingsError,
+    )
     from islandgp.common.evaluator import Evaluator, ProgramResult, RoomResult
     from islandgp.common.evolution import Evolution
     from islandgp.common.learning import grids_for

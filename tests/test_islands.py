@@ -339,3 +339,35 @@ def test_two_jobs_on_one_network_do_not_mix(tmp_path):
             assert last.rejected == {} and last.dropped == 0
         assert {(r["source"], r["generation"]) for r in arch.migrations()} <= set(arch.batches)
     assert np.all([b.job == "job-a" for b in arch_a.batches.values()])
+
+
+def test_islands_that_fail_at_start_report_their_cause_to_the_caller(tmp_path):
+    """A behaviour registered only in the script is unknown to the island processes: they
+    fail at start. run_archipelago raises IslandsFailed naming the cause (not a result
+    whose best is None), and islands.json carries it from the islands' logs."""
+    import json
+    import subprocess
+    import sys
+
+    script = tmp_path / "middle.py"
+    script.write_text(
+        "import islandgp as ig\n"
+        "@ig.register_behaviour('middle')\n"
+        "def middle(grid):\n"
+        "    return grid.targets('coverage')\n"
+        "spec = ig.JobSpec(behaviour='middle', rooms='rect-01', islands=2, population=10,\n"
+        "                  generations=1, migration={'start_timeout': 5})\n"
+        "try:\n"
+        "    ig.run_archipelago(spec, 'run')\n"
+        "except ig.IslandsFailed as exc:\n"
+        "    print('failed:', exc)\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert proc.stdout.startswith("failed: no island reported a generation"), proc.stdout
+    assert "island 0: exited 2" in proc.stdout and "middle" in proc.stdout, proc.stdout
+    islands = json.loads((tmp_path / "run" / "islands.json").read_text())["islands"]
+    for island in islands:
+        assert island["state"] == "failed" and "middle" in island["error"], island

@@ -401,10 +401,9 @@ def _print_result(result) -> int:
 def _evolve_islands(args: argparse.Namespace, spec: JobSpec, out: Path) -> int:
     from islandgp.island.archipelago import run_local
 
-    result = run_local(spec, out, quiet=args.quiet)
+    result = run_local(spec, out, quiet=args.quiet)  # IslandsFailed names each cause
     best = result.best
-    if best is None:
-        raise SettingsError("no island reported any generation (see the logs/ folder)")
+    assert best is not None
     print(
         f"best program over {spec.islands} islands (island {best.island}, score {best.score:.2f}, "
         f"steps {best.steps}):"
@@ -421,5 +420,7 @@ def _evolve_islands(args: argparse.Namespace, spec: JobSpec, out: Path) -> int:
     lost = [i for i, st in result.statuses.items() if st != "finished"]
     if lost:
         print(f"islands that did not finish: {lost} (see {out / 'logs'})")
+        for i in lost:
+            print(f"  island {i}: {result.errors.get(i) or result.statuses[i]}")
         return 3
     return 0
