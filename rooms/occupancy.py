@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from decimal import Decimal
 from pathlib import Path
 
 import numpy as np
@@ -66,12 +67,17 @@ class OccupancyMap:
     source: str
 
     def to_map(self, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Pixel-corner coordinates (column, row counted from the bottom) to map x, y."""
+        """Pixel-corner coordinates (column, row counted from the bottom) to map x, y.
+
+        Without yaw, `origin + i * resolution` is computed in exact decimal arithmetic on
+        the numbers as the map file writes them, then rounded once to a float: a map of
+        0.6 m cells has a wall at 1.8, not at 3 * 0.6 = 1.7999999999999998 (the spec's
+        exact arithmetic then sees the same room as one built from the plan directly)."""
         ox, oy, yaw = self.origin
+        if yaw == 0.0:
+            return _exact_axis(ox, self.resolution, u), _exact_axis(oy, self.resolution, v)
         lx = u.astype(np.float64) * self.resolution
         ly = v.astype(np.float64) * self.resolution
-        if yaw == 0.0:
-            return ox + lx, oy + ly
         c, s = math.cos(yaw), math.sin(yaw)
         return ox + (c * lx - s * ly), oy + (s * lx + c * ly)
 
@@ -83,6 +89,15 @@ class OccupancyMap:
             c, s = math.cos(yaw), math.sin(yaw)
             dx, dy = c * dx + s * dy, -s * dx + c * dy
         return math.floor(dy / self.resolution), math.floor(dx / self.resolution)
+
+
+def _exact_axis(origin: float, resolution: float, index: np.ndarray) -> np.ndarray:
+    """origin + index * resolution, each exact in decimal (a float's repr is the shortest
+    decimal that reads back as it: what the map file wrote), rounded once to a float."""
+    o, r = Decimal(repr(float(origin))), Decimal(repr(float(resolution)))
+    values, inverse = np.unique(np.asarray(index, dtype=np.int64), return_inverse=True)
+    exact = np.array([float(o + int(k) * r) for k in values], dtype=np.float64)
+    return exact[inverse.reshape(np.shape(index))]
 
 
 # --- pixels to walls --------------------------------------------------------------------

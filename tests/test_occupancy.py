@@ -412,3 +412,20 @@ def test_rooms_import_plan_flag(tmp_path):
     )
     assert bad.returncode == 2 and "outside the building" in bad.stderr
     assert len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_wall_coordinates_are_exact_in_the_map_files_decimals(tmp_path):
+    """origin + i * resolution is exact: with 0.6 m cells a wall lies at 1.8 (the float
+    nearest 1.8), not at 3 * 0.6 = 1.7999999999999998; with an origin y of -0.2 the bottom of
+    row 3 is 1.6, not -0.2 + 3 * 0.6 = 1.5999999999999999."""
+    img = np.full((12, 12), OCCUPIED, dtype=np.uint8)
+    img[2:9, 3:10] = FREE  # columns 3..9: x from 3 * 0.6 to 10 * 0.6
+    room = import_map(save_map(tmp_path, img, resolution=0.6, origin=[0.0, 0.0, 0.0]))
+    xs = {v for w in room.walls for v in (float(w[0]), float(w[2]))}
+    assert 1.8 in xs and 6.0 in xs, sorted(xs)
+    for v in {float(c) for w in room.walls for c in w}:
+        assert v == round(v, 9), v
+    shifted = import_map(save_map(tmp_path, img, resolution=0.6, origin=[0.1, -0.2, 0.0]))
+    for v in {float(c) for w in shifted.walls for c in w}:
+        assert v == round(v, 9), v
+    assert 1.6 in {float(w[1]) for w in shifted.walls} | {float(w[3]) for w in shifted.walls}
