@@ -186,7 +186,8 @@ def check_program(
 
 
 def check_sensors(code: np.ndarray, sensors: int) -> None:
-    """ProgramError at the first sensor terminal that a robot of `sensors` sensors lacks."""
+    """ProgramError at the first sensor terminal that a robot of `sensors` sensors lacks;
+    its offset is the node's index (check_sensors_text gives the character offset)."""
     k = np.where(code < SS, code, np.where(code >= S12, code.astype(np.int64) - S12 + 12, -1))
     bad = np.flatnonzero(k >= sensors)
     if bad.size:
@@ -194,6 +195,31 @@ def check_sensors(code: np.ndarray, sensors: int) -> None:
         raise ProgramError(
             i, f"{NAMES[code[i]]}: the robot has {sensors} sensors (S00..S{sensors - 1:02d})"
         )
+
+
+def node_offsets(text: str) -> list[int]:
+    """The character offset of each node of a program text, in prefix order (the order
+    of `parse(text)`'s opcodes): a terminal's name, a function's '('."""
+    offsets, after_open = [], False
+    for off, tok in _tokens(text):
+        if tok == "(":
+            offsets.append(off)
+            after_open = True
+        elif tok != ")":
+            if not after_open:
+                offsets.append(off)
+            after_open = False
+    return offsets
+
+
+def check_sensors_text(text: str, sensors: int) -> None:
+    """check_sensors on a program text: ProgramError at the character offset of the first
+    sensor terminal the robot lacks (check_sensors gives a node index)."""
+    code = parse(text)
+    try:
+        check_sensors(code, sensors)
+    except ProgramError as exc:
+        raise ProgramError(node_offsets(text)[exc.offset], exc.reason, text) from None
 
 
 def _as_opcodes(code: np.ndarray) -> np.ndarray:

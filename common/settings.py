@@ -472,13 +472,13 @@ class RunSettings(FrozenModel):
             raise ValueError("gp.elitism must be smaller than the population")
         if self.gp.initial:
             from islandgp.common.errors import ProgramError
-            from islandgp.common.program import check_sensors, parse
+            from islandgp.common.program import check_sensors_text
 
             for k, text in enumerate(self.gp.initial):
                 try:
-                    check_sensors(parse(text), self.world.sensor_count)
+                    check_sensors_text(text, self.world.sensor_count)
                 except ProgramError as e:
-                    raise ValueError(f"gp.initial program {k}: {e.reason}") from None
+                    raise ValueError(f"gp.initial program {k}: {e}") from None
         items = [self.rooms] if isinstance(self.rooms, str) else self.rooms
         pools = [i for i in items if i.startswith("gen:") and "count=" not in i]
         if pools and self.learning.resample == 0:
@@ -532,11 +532,12 @@ def settings_document(settings: BaseModel | dict) -> dict:
     return doc
 
 
-def one_line(error: ValidationError) -> str:
-    """Flatten a pydantic error into 'field.path: reason; ...' for a one-line message."""
+def one_line(error: ValidationError, where: str = "") -> str:
+    """Flatten a pydantic error into 'field.path: reason; ...' for a one-line message;
+    `where` is the path of the model in a job spec ('world': world.robot.turn)."""
     parts = []
     for item in error.errors():
-        loc = ".".join(str(p) for p in item["loc"]) or "settings"
+        loc = ".".join(str(p) for p in (where, *item["loc"]) if p != "") or "settings"
         msg = item["msg"].removeprefix("Value error, ")
         parts.append(f"{loc}: {msg}")
     return "; ".join(parts)
@@ -545,12 +546,13 @@ def one_line(error: ValidationError) -> str:
 M = TypeVar("M", bound=BaseModel)
 
 
-def parse_settings(model: type[M], data: dict) -> M:
-    """Validate `data` as `model`, raising SettingsError with a one-line message."""
+def parse_settings(model: type[M], data: dict, where: str = "") -> M:
+    """Validate `data` as `model`, raising SettingsError with a one-line message whose
+    fields are named from `where` (the model's place in a job spec, e.g. 'world')."""
     try:
         return model.model_validate(data)
     except ValidationError as exc:
-        raise SettingsError(one_line(exc)) from None
+        raise SettingsError(one_line(exc, where)) from None
 
 
 # --- islands and jobs -----------------------------------------------------------------------

@@ -268,3 +268,26 @@ def test_a_trial_the_world_does_not_run_is_refused():
     args = ["trace", "--program", "(PROGN2 MF TL)", "--rooms", "rect-01", "--trials", "2"]
     assert run(*args, "--trial", "1", "--json").returncode == 0
     one_line_error(run(*args, "--trial", "5"), "--trial 5", "2 trials")
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["eval", "--rooms", "rect-01"],
+        ["trace", "--rooms", "rect-01"],
+        ["render", "--rooms", "rect-01", "--out", "x.png"],
+        ["export", "--out", "x.py"],
+    ],
+)
+def test_program_and_world_faults_name_what_the_user_wrote(tmp_path, args):
+    """A sensor the robot lacks is named at its character offset in the program text (S11
+    at offset 11 of "(PROGN2 MF S11)", not node 2); a bad world field is named as in a job
+    spec (world.robot.turn), by every command that reads a world."""
+    eight = tmp_path / "eight.json"
+    eight.write_text(json.dumps({"robot": {"sensors": [0, 45, 90, 135, 180, 225, 270, 315]}}))
+    out = [str(tmp_path / a) if a.startswith("x.") else a for a in args]
+    proc = run(*out, "--program", "(PROGN2 MF S11)", "--world", str(eight))
+    one_line_error(proc, "at offset 11", "S11", "8 sensors")
+    wide = tmp_path / "wide.json"
+    wide.write_text(json.dumps({"robot": {"turn": 400}}))
+    one_line_error(run(*out, "--program", "MF", "--world", str(wide)), "world.robot.turn")

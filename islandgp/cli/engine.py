@@ -12,7 +12,13 @@ import numpy as np
 
 from islandgp.cli.evolve import add_rooms_args, add_world_args, world_fields
 from islandgp.cli.options import add, count, number, read_program_lines
-from islandgp.cli.robot import add_one_room_arg, add_program_args, one_room, program_and_world
+from islandgp.cli.robot import (
+    add_one_room_arg,
+    add_program_args,
+    check_text_sensors,
+    one_room,
+    program_and_world,
+)
 from islandgp.common.errors import IslandGPError, ProgramError, SettingsError
 
 
@@ -167,7 +173,9 @@ def _settings(args: argparse.Namespace, rooms: str, world=None):
     )
 
 
-def _read_programs(args: argparse.Namespace) -> list[tuple[str, np.ndarray]]:
+def _read_programs(
+    args: argparse.Namespace, sensors: int | None = None
+) -> list[tuple[str, np.ndarray]]:
     from islandgp.common.program import parse
 
     if args.run:
@@ -184,6 +192,8 @@ def _read_programs(args: argparse.Namespace) -> list[tuple[str, np.ndarray]]:
             out.append((where, parse(text)))
         except ProgramError as exc:
             raise SettingsError(f"{where}: bad program {exc}") from None
+        if sensors is not None:
+            check_text_sensors(text, sensors, where)
     return out
 
 
@@ -193,7 +203,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
     settings = _settings(args, args.rooms, program_and_world(args)[1] if args.run else None)
     grids = grids_for(settings)
-    programs = _read_programs(args)
+    programs = _read_programs(args, settings.world.sensor_count)
     ev = Evaluator(grids, settings.behaviour, settings.world, seed=args.seed)
     try:
         results = ev.results([p for _, p in programs], generation=args.generation)

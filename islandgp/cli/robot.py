@@ -75,7 +75,21 @@ def program_and_world(args: argparse.Namespace) -> tuple:
         program, world_doc = _from_run(args.run)
     else:
         program, world_doc = _program(args.program), {}
-    return program, parse_settings(WorldSettings, {**world_doc, **world_fields(args)})
+    world = parse_settings(WorldSettings, {**world_doc, **world_fields(args)}, "world")
+    if getattr(args, "program", None):
+        check_text_sensors(args.program, world.sensor_count, "--program")
+    return program, world
+
+
+def check_text_sensors(text: str, sensors: int, where: str) -> None:
+    """SettingsError at the character offset of the first sensor terminal of a program
+    text that a robot of `sensors` sensors lacks."""
+    from islandgp.common.program import check_sensors_text
+
+    try:
+        check_sensors_text(text, sensors)
+    except ProgramError as exc:
+        raise SettingsError(f"{where}: bad program for this robot: {exc}") from None
 
 
 def _program(text: str, flag: str = "--program"):
@@ -135,7 +149,7 @@ def _from_run(path: str):
         world = folder.settings["settings"].get("world", {})
     except (OSError, KeyError, ValueError, AttributeError) as exc:
         raise SettingsError(f"--run {path}: not a finished run folder ({exc})") from None
-    return _program(text, "--run"), parse_settings(WorldSettings, world).model_dump()
+    return _program(text, "--run"), parse_settings(WorldSettings, world, "world").model_dump()
 
 
 def cmd_export(args: argparse.Namespace) -> int:
