@@ -147,6 +147,7 @@ def _continue(
                 **held_out_scores(settings, best, result.best, engine.rooms),
             },
             pictures=pictures,
+            generation=result.best.generation,
         )
     return result
 

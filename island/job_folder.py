@@ -160,7 +160,7 @@ def write_job_folder(
         program = parse(best.program)
         settings = spec.run_settings()
         pictures = folder.write_best(
-            Evaluator(grids, spec.behaviour, spec.world),
+            Evaluator(grids, spec.behaviour, spec.world, seed=spec.seed),
             program,
             settings,
             {
@@ -168,5 +168,6 @@ def write_job_folder(
                 "generation": history[-1].generation if history else 0,
                 **held_out_scores(settings, program, best),
             },
+            generation=best.generation,
         )
     return folder, pictures

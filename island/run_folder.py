@@ -111,12 +111,15 @@ class RunFolder:
         settings: RunSettings,
         extra: dict | None = None,
         pictures: bool = True,
+        generation: int = 0,
     ) -> list[Path]:
-        """best.txt, best.json and a path picture per room; returns the picture paths."""
+        """best.txt, best.json and a path picture per room; returns the picture paths.
+        In a noisy world the figures are those of `generation`'s noise: the generation
+        that scored the program, so best.json's score is the one the run reported."""
         from islandgp.common.render import render_trace
 
         self.write_file("best.txt", to_text(program) + "\n")
-        (result,) = evaluator.results([program])
+        (result,) = evaluator.results([program], generation=generation)
         doc = result.to_json()
         doc.update(
             {"behaviour": settings.behaviour, "world": settings.world.model_dump(mode="json")}
@@ -127,7 +130,7 @@ class RunFolder:
             return []
         out = []
         for q, grid in enumerate(evaluator.grids):
-            trace = evaluator.trace(program, q)
+            trace = evaluator.trace(program, q, generation=generation)
             out.append(render_trace(trace, grid, self.path / "paths" / f"{grid.room.name}.png"))
         return out
 

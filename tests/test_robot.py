@@ -421,3 +421,25 @@ def test_the_api_takes_a_robot_in_the_job_spec(tmp_path):
         assert bad.status_code == 422 and "turn" in bad.text
     finally:
         c.close()
+
+
+def test_a_noisy_runs_best_json_has_the_score_the_run_reported(tmp_path):
+    """In a noisy world best.json's score is the one the run reports (the generation that
+    scored the best, with the run's seed), not generation 0's noise draw."""
+    import json
+
+    from islandgp.island.evolve import evolve
+
+    world = world_of("noisy", 150)
+    settings = RunSettings(
+        rooms="rect-01,doors-04", population=16, generations=4, seed=3, world=world.model_dump()
+    )
+    result = evolve(settings, out=tmp_path / "run", pictures=False)
+    doc = json.loads((tmp_path / "run" / "best.json").read_text())
+    assert result.best.generation > 0
+    assert doc["generation"] == result.best.generation
+    assert doc["score"] == result.best.score and doc["steps"] == result.best.steps
+    grids = [build_grid(bundled(n), world) for n in ("rect-01", "doors-04")]
+    ev = Evaluator(grids, "wall", world, seed=3)
+    (again,) = ev.results([parse(result.best.program)], generation=result.best.generation)
+    assert again.score == doc["score"]
