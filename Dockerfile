@@ -25,12 +25,15 @@ RUN /opt/islandgp/bin/pip install --no-cache-dir --no-deps --no-build-isolation 
 
 FROM ${BASE_IMAGE}
 RUN (getent passwd islandgp >/dev/null || useradd --create-home --uid 10001 islandgp) \
- && mkdir -p /data && chown islandgp /data
+ && mkdir -p /data /opt/numba-cache && chown islandgp /data /opt/numba-cache
 COPY --from=build /opt/islandgp /opt/islandgp
+# numba's cache lives in the image: the kernels are compiled once, here, and every
+# container loads them (a host whose CPU differs compiles once into the same folder)
 ENV PATH=/opt/islandgp/bin:$PATH \
     PYTHONUNBUFFERED=1 \
-    NUMBA_CACHE_DIR=/tmp/numba-cache
+    NUMBA_CACHE_DIR=/opt/numba-cache
 USER islandgp
+RUN islandgp compile
 WORKDIR /home/islandgp
 # A worker or router has no HTTP port: the default check is that islandgp answers;
 # the compose file gives the coordinator and the router sharper checks.

@@ -13,6 +13,7 @@ $(STAMP): pyproject.toml tests/plugin/pyproject.toml
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev]'
 	$(PY) -m pip install --quiet -e tests/plugin
+	$(BIN)/islandgp compile
 	@touch $(STAMP)
 
 install: $(STAMP)

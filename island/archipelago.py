@@ -10,6 +10,7 @@ histories, `migrations.jsonl` and the latest checkpoint of each island.
 from __future__ import annotations
 
 import json
+import logging
 import os
 import queue
 import shutil
@@ -28,6 +29,7 @@ from islandgp.common.ranking import best_of
 from islandgp.common.report import BestProgram, GenerationReport
 from islandgp.common.room import RoomGrid
 from islandgp.common.settings import JobSpec
+from islandgp.common.warm import compile_kernels
 from islandgp.island.draw_share import ENV as SHARED_DRAWS_ENV
 from islandgp.island.draw_share import new_folder
 from islandgp.island.job_folder import (
@@ -52,6 +54,8 @@ from islandgp.wire.messages import (
 from islandgp.wire.session import ZenohSettings, open_session
 from islandgp.wire.status import ISLAND_DONE, IslandStatus
 from islandgp.wire.trust import CREDENTIALS_ENV, Credentials, new_secret, open_hmac
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -386,6 +390,9 @@ def run_local(
     from rich.table import Table
 
     grids = grids_for(spec)
+    # compile the kernels here, once, so that the islands load numba's cache instead of
+    # all compiling at the same time (minutes on a small machine, on a first run)
+    compile_kernels(spec.world, spec.behaviour, on_slow=lambda msg: log.info("%s", msg))
 
     def table(arch: Archipelago) -> Table:
         t = Table(

@@ -739,3 +739,18 @@ def test_the_tls_override_puts_every_process_on_tls():
     assert worker["command"][:3] == ["worker", "--connect", "tls/10.0.0.5:7447"]
     assert worker["environment"]["ISLANDGP_TLS_ROOT_CA"] == "/tls/ca.pem"
     assert any("/etc/islandgp/ca.pem:/tls/ca.pem:ro" in str(v) for v in worker["volumes"])
+
+
+def test_the_kernels_are_compiled_once_per_image_and_per_install():
+    """The image keeps numba's cache in a folder of its own (not /tmp, which every new
+    container starts empty), owned by its user, and compiles the kernels into it at build
+    time as that user; `make install` compiles them too."""
+    text = (ROOT / "Dockerfile").read_text()
+    final = text.rsplit("\nFROM ", 1)[1]  # the runtime stage
+    (cache,) = re.findall(r"NUMBA_CACHE_DIR=(\S+)", final)
+    assert not cache.startswith("/tmp"), cache
+    assert re.search(rf"chown islandgp [^\n]*{re.escape(cache)}", final), final
+    user = final.index("USER islandgp")
+    assert final.index("RUN islandgp compile") > user > final.index("NUMBA_CACHE_DIR")
+    install = (ROOT / "Makefile").read_text().split("$(STAMP):", 1)[1].split("\n\n", 1)[0]
+    assert "islandgp compile" in install, install

@@ -311,6 +311,9 @@ def cmd_evolve(args: argparse.Namespace) -> int:
         return _resume(args, stop)
     spec = job_from_args(args)
     out = Path(args.out)
+    from islandgp.cli.service import compile_first
+
+    compile_first(spec)  # before the first generation (and before the islands start)
     if spec.islands > 1:
         return _evolve_islands(args, spec, out)
     from islandgp.island.evolve import evolve

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 from pathlib import Path
 
 from islandgp.cli.connect import add_config_arg, add_zenoh_args, load_job_file, zenoh_settings
@@ -121,6 +122,16 @@ def add_parsers(sub) -> None:
     add_zenoh_args(p)
     p.set_defaults(func=cmd_coordinator)
 
+    p = sub.add_parser(
+        "compile",
+        help="compile the evaluator into numba's cache (once per machine; make install does)",
+        description="Compile the evaluator's numba kernels into numba's on-disk cache "
+        "($NUMBA_CACHE_DIR, else __pycache__ beside the code), so that every later process "
+        "loads them in about a second. make install and the image build run it; run, "
+        "evolve and worker do it themselves before they start islands.",
+    )
+    p.set_defaults(func=cmd_compile)
+
     p = sub.add_parser("run", help="coordinator + local workers + one job, with live progress")
     add(
         p,
@@ -187,6 +198,7 @@ def cmd_worker(args: argparse.Namespace) -> int:
             f"--listen {fixed[0]}: each of the {args.slots} slots is a session of its own and "
             "cannot share a port; listen on port 0, connect to a router, or use --slots 1"
         )
+    compile_first()  # before any slot starts: the slots load the cache
     if args.slots == 1:  # the worker itself runs the island: no supervisor
         return run_worker(z, args.id, args.max_islands, threads)
     return run_supervisor(z, args.slots, threads, args.id, args.max_islands)
@@ -258,11 +270,39 @@ def cmd_coordinator(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_compile(args: argparse.Namespace) -> int:
+    from islandgp.common.warm import compile_kernels
+
+    say("compiling the evaluator's kernels into numba's cache, or loading them if done")
+    seconds = compile_kernels()
+    where = os.environ.get("NUMBA_CACHE_DIR") or "__pycache__ beside the code"
+    print(f"evaluator ready in {seconds:.1f} s (numba cache: {where})")
+    return 0
+
+
+def say(message: str) -> None:
+    """A line on stderr about a wait (a log or a pipe shows it too)."""
+    print(f"{message} ...", file=sys.stderr, flush=True)
+
+
+def compile_first(spec=None) -> None:
+    """Compile the kernels a job needs before islands start (they then load the cache),
+    saying so when it takes more than a moment."""
+    from islandgp.common.warm import compile_kernels
+
+    if spec is None:
+        compile_kernels(on_slow=say)
+    else:
+        compile_kernels(spec.world, spec.behaviour, on_slow=say)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from islandgp.cli.client import watch_job
+    from islandgp.common.settings import JobSpec
     from islandgp.coordinator.local import DEFAULT_JOB, run_service
 
     job = dict(DEFAULT_JOB)
     if args.config:
         job = load_job_file(args.config).model_dump(mode="json")
+    compile_first(JobSpec.model_validate(job))
     return run_service(Path(args.out), args.workers, job, watch_job)
