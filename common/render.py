@@ -78,12 +78,28 @@ def render_trace(trace: Trace, grid: RoomGrid, out: str | Path, title: str | Non
 
 
 def render_convergence(history: Sequence[dict], out: str | Path, title: str = "") -> Path:
-    """Best and mean score, and the best program's steps, over generations."""
+    """convergence_figure, saved to `out`."""
+    return _save(convergence_figure(history, title), out)
+
+
+def convergence_figure(history: Sequence[dict], title: str = ""):
+    """Best and mean score on the learning rooms and, when the run has validation rooms,
+    the validation score of the generation's best and of the champion (the best on them
+    so far: the run's result); and the best program's steps, over generations."""
     gens = [h["generation"] for h in history]
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
-    a1.plot(gens, [h["best_score"] for h in history], label="best score")
-    a1.plot(gens, [h["mean_score"] for h in history], label="mean score")
+    a1.plot(gens, [h["best_score"] for h in history], label="best score (learning rooms)")
+    a1.plot(gens, [h["mean_score"] for h in history], label="mean score (learning rooms)")
     a1.plot(gens, [h["median_score"] for h in history], label="median score", alpha=0.6)
+    for field, label, style in (
+        ("validation_score", "its validation score", ":"),
+        ("champion_score", "champion's validation score (the result)", "-"),
+    ):
+        points = [(g, h.get(field)) for g, h in zip(gens, history, strict=True)]
+        points = [(g, v) for g, v in points if v is not None and v == v]
+        if points:
+            xs, ys = zip(*points, strict=True)
+            a1.plot(xs, ys, style, color="tab:green", label=label, linewidth=1.6)
     a1.set_ylabel("score (% targets)")
     a1.set_ylim(0, 102)
     a1.legend(fontsize=8)
@@ -94,7 +110,7 @@ def render_convergence(history: Sequence[dict], out: str | Path, title: str = ""
     a2.grid(alpha=0.3)
     if title:
         a1.set_title(title, fontsize=10)
-    return _save(fig, out)
+    return fig
 
 
 def render_islands(histories: dict[int, Sequence[dict]], out: str | Path) -> Path:

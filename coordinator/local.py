@@ -152,13 +152,14 @@ def run_service(out: Path, workers: int, job: dict, watch: Watch) -> int:
             f"{job['generations']} generations; Ctrl-C stops everything"
         )
         rc = watch(job_id, service.url, service.token)
-        best = client.best(job_id)
+        print(
+            "writing the run folder (scoring the best program, drawing its paths) ...",
+            file=sys.stderr,
+            flush=True,
+        )
         client.fetch(job_id, out)  # the run folder: history, pictures, checkpoints, best
         pictures = sorted((out / "paths").glob("*.png"))
-        print(
-            f"best program (score {best['score']:.2f}, {best['steps']} steps, island "
-            f"{best['island']}) in {out / 'best.txt'}"
-        )
+        print(f"the best program: {out / 'best.txt'}, its figures: {out / 'best.json'}")
         if pictures:
             where = f"{len(pictures)} rooms in {pictures[0].parent}"
             print(f"picture of its path: {pictures[0]} ({where})")

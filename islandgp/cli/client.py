@@ -10,7 +10,7 @@ from pathlib import Path
 
 from islandgp.cli.connect import add_config_arg, load_job_file
 from islandgp.cli.options import SHARED, add, choice, count
-from islandgp.cli.show import scores_line, waiting
+from islandgp.cli.show import best_lines, waiting
 from islandgp.common.errors import SettingsError
 from islandgp.coordinator.client import Client
 from islandgp.wire.status import JOB_TERMINAL, JobStatus
@@ -153,7 +153,7 @@ def watch_job(job_id: str, url: str, token: str | None) -> int:
             TextColumn("island {task.fields[island]}"),
             BarColumn(),
             TextColumn(
-                "gen {task.completed:>4.0f}/{task.total:.0f}  best "
+                "gen {task.completed:>4.0f}/{task.total:.0f}  learning "
                 "{task.fields[best]:6.2f}  steps {task.fields[steps]:>6}  "
                 "{task.fields[validation]}{task.fields[state]}"
             ),
@@ -190,11 +190,7 @@ def watch_job(job_id: str, url: str, token: str | None) -> int:
                         break
         job = client.job(job_id)
     best = job.get("best") or {}
-    line = f"job {job_id} {job['status']}"
+    print(f"job {job_id} {job['status']}")
     if best:
-        line += f": best {best['score']:.2f} ({best['steps']} steps, island {best['island']})"
-    print(line)
-    if best:
-        print(best["program"])
-        print(scores_line(best))
+        print(best_lines(best))
     return 0 if job["status"] == "finished" else 3

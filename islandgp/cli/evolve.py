@@ -16,7 +16,7 @@ from islandgp.cli.options import (
     programs_file,
     read_json_file,
 )
-from islandgp.cli.show import scores_line
+from islandgp.cli.show import best_lines
 from islandgp.common.errors import SettingsError
 from islandgp.common.settings import JobSpec, RunSettings, parse_settings
 
@@ -383,12 +383,8 @@ class _progress:
 def _print_result(result) -> int:
     best = result.best
     state = "interrupted" if result.interrupted else "finished"
-    print(
-        f"best program ({state} at generation {best.generation}; "
-        f"score {best.score:.2f}, steps {best.steps}):"
-    )
-    print(best.program)
-    print(scores_line(result.folder.best_results))
+    print(f"{state} at generation {result.history[-1].generation}")
+    print(best_lines({**result.folder.best_results, "generation": best.generation}))
     folder = result.folder.path
     print(f"run folder: {folder}")
     if result.pictures:
@@ -407,12 +403,9 @@ def _evolve_islands(args: argparse.Namespace, spec: JobSpec, out: Path) -> int:
     result = run_local(spec, out, quiet=args.quiet)  # IslandsFailed names each cause
     best = result.best
     assert best is not None
-    print(
-        f"best program over {spec.islands} islands (island {best.island}, score {best.score:.2f}, "
-        f"steps {best.steps}):"
-    )
-    print(best.program)
-    print(scores_line(result.folder.best_results))
+    print(f"{spec.islands} islands ended")
+    doc = result.folder.best_results
+    print(best_lines({**doc, "island": best.island, "generation": best.generation}))
     print(f"run folder: {out}  (job {result.job})")
     if result.pictures:
         print(
