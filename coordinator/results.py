@@ -89,8 +89,9 @@ def best_path(spec: JobSpec, program: str, room: str | None) -> dict:
         "steps": tr.steps,
         "visited": tr.visited,
         "targets": tr.targets,
+        # [x, y, heading in degrees counter-clockwise from +x], one per time step
         "path": [
-            [float(x), float(y), int(h)] for x, y, h in zip(tr.x, tr.y, tr.heading, strict=True)
+            [float(x), float(y), float(a)] for x, y, a in zip(tr.x, tr.y, tr.angle, strict=True)
         ],
         "walls": grid.room.walls.tolist(),
         "grid": {
