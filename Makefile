@@ -14,6 +14,7 @@ $(STAMP): pyproject.toml tests/plugin/pyproject.toml
 	$(PY) -m pip install --quiet -e '.[dev]'
 	$(PY) -m pip install --quiet -e tests/plugin
 	$(PY) -m islandgp.cli.buildings
+	$(BIN)/islandgp compile
 	@touch $(STAMP)
 
 install: $(STAMP)

@@ -10,6 +10,7 @@ histories, `migrations.jsonl` and the latest checkpoint of each island.
 from __future__ import annotations
 
 import json
+import logging
 import os
 import queue
 import shutil
@@ -22,11 +23,13 @@ from pathlib import Path
 
 import zenoh
 
+from islandgp.common.errors import IslandsFailed
 from islandgp.common.learning import grids_for
 from islandgp.common.ranking import best_of
 from islandgp.common.report import BestProgram, GenerationReport
 from islandgp.common.room import RoomGrid
 from islandgp.common.settings import JobSpec
+from islandgp.common.warm import compile_kernels
 from islandgp.island.draw_share import ENV as SHARED_DRAWS_ENV
 from islandgp.island.draw_share import new_folder
 from islandgp.island.job_folder import (
@@ -52,6 +55,8 @@ from islandgp.wire.session import ZenohSettings, open_session
 from islandgp.wire.status import ISLAND_DONE, IslandStatus
 from islandgp.wire.trust import CREDENTIALS_ENV, Credentials, new_secret, open_hmac
 
+log = logging.getLogger(__name__)
+
 
 @dataclass
 class ArchipelagoResult:
@@ -62,6 +67,7 @@ class ArchipelagoResult:
     statuses: dict[int, str]
     folder: RunFolder
     pictures: list[Path] = field(default_factory=list)
+    errors: dict[int, str] = field(default_factory=dict)  # island -> why it did not finish
 
     @property
     def finished(self) -> bool:
@@ -141,7 +147,7 @@ class Archipelago:
                 "-m",
                 "islandgp",
                 "island",
-                "--job-file",
+                "--config",
                 str(spec_file),
                 "--island",
                 str(i),
@@ -325,16 +331,37 @@ class Archipelago:
     def island_history(self, i: int) -> list[dict]:
         return island_history(self.reports, i)
 
+    def _end_state(self, i: int) -> str:
+        """The final status's state; without one `failed` for a process that exited with
+        an error (it failed at start, say), else `lost`."""
+        if i in self.status:
+            return self.status[i].state
+        code = self.procs[i].returncode if i < len(self.procs) else None
+        return IslandStatus.FAILED if code not in (None, 0) else IslandStatus.LOST
+
+    def cause(self, i: int) -> str:
+        """Why island i ended without a final status: its process's exit and the last
+        error line of its log (`islandgp: error: ...`, or a traceback's last line)."""
+        code = self.procs[i].returncode if i < len(self.procs) else None
+        exited = f"exited {code}" if code is not None else "still running"
+        try:
+            lines = (self.out / "logs" / f"island-{i}.log").read_text(errors="replace")
+        except OSError:
+            return f"{exited}, no final status"
+        tail = [line.strip() for line in lines.splitlines() if line.strip()]
+        errors = [line for line in tail if line.startswith("islandgp: error:")]
+        last = errors[-1].removeprefix("islandgp: error:").strip() if errors else None
+        if last is None and tail and code not in (None, 0):
+            last = tail[-1]
+        return f"{exited}, no final status: {last}" if last else f"{exited}, no final status"
+
     def write_folder(self, grids: list[RoomGrid]) -> ArchipelagoResult:
         """The run folder of this archipelago (see `islandgp.island.job_folder`)."""
-        statuses = {
-            i: (self.status[i].state if i in self.status else "lost")
-            for i in range(self.spec.islands)
-        }
+        statuses = {i: self._end_state(i) for i in range(self.spec.islands)}
         ends = {
             i: IslandEnd(
                 statuses[i],
-                self.status[i].error if i in self.status else "no final status",
+                self.status[i].error if i in self.status else self.cause(i),
                 self.procs[i].returncode,
             )
             for i in range(self.spec.islands)
@@ -350,7 +377,8 @@ class Archipelago:
             best,
             grids,
         )
-        return ArchipelagoResult(self.job, best, statuses, folder, pictures)
+        errors = {i: end.error for i, end in ends.items() if end.error}
+        return ArchipelagoResult(self.job, best, statuses, folder, pictures, errors)
 
 
 def run_local(
@@ -362,6 +390,9 @@ def run_local(
     from rich.table import Table
 
     grids = grids_for(spec)
+    # compile the kernels here, once, so that the islands load numba's cache instead of
+    # all compiling at the same time (minutes on a small machine, on a first run)
+    compile_kernels(spec.world, spec.behaviour, on_slow=lambda msg: log.info("%s", msg))
 
     def table(arch: Archipelago) -> Table:
         t = Table(
@@ -402,7 +433,14 @@ def run_local(
             live.console.print()
     finally:
         arch.close()
-    return arch.write_folder(grids)
+    result = arch.write_folder(grids)
+    if result.best is None:
+        causes = "; ".join(f"island {i}: {why}" for i, why in sorted(result.errors.items()))
+        raise IslandsFailed(
+            f"no island reported a generation ({causes or 'no cause reported'}); "
+            f"the logs are in {Path(out) / 'logs'}"
+        )
+    return result
 
 
 def report_best(report: GenerationReport, island: int) -> BestProgram:

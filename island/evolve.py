@@ -151,6 +151,7 @@ def _continue(
                 ),
             },
             pictures=pictures,
+            generation=result.best.generation,
         )
     return result
 

@@ -7,6 +7,7 @@ import threading
 from pathlib import Path
 
 from islandgp.cli.options import (
+    SHARED,
     add,
     choice,
     count,
@@ -15,7 +16,7 @@ from islandgp.cli.options import (
     programs_file,
     read_json_file,
 )
-from islandgp.cli.show import scores_line
+from islandgp.cli.show import best_lines
 from islandgp.common.errors import SettingsError
 from islandgp.common.settings import JobSpec, RunSettings, parse_settings
 
@@ -146,7 +147,7 @@ def add_parser(sub) -> None:
     add(p, "--seed", type=count(0), help="random seed (default 0)")
     add(p, "--islands", type=count(1, 256), help="island processes on this machine (default 1)")
     add(p, "--out", default="runs/evolve", help="run folder (default: runs/evolve)")
-    add(p, "--threads", type=count(1), help="evaluator threads (default: every core)")
+    add(p, "--threads", type=count(1), env=SHARED, help="evaluator threads (default: every core)")
     add(
         p,
         "--checkpoint-every",
@@ -310,6 +311,9 @@ def cmd_evolve(args: argparse.Namespace) -> int:
         return _resume(args, stop)
     spec = job_from_args(args)
     out = Path(args.out)
+    from islandgp.cli.service import compile_first
+
+    compile_first(spec)  # before the first generation (and before the islands start)
     if spec.islands > 1:
         return _evolve_islands(args, spec, out)
     from islandgp.island.evolve import evolve
@@ -379,12 +383,8 @@ class _progress:
 def _print_result(result) -> int:
     best = result.best
     state = "interrupted" if result.interrupted else "finished"
-    print(
-        f"best program ({state} at generation {best.generation}; "
-        f"score {best.score:.2f}, steps {best.steps}):"
-    )
-    print(best.program)
-    print(scores_line(result.folder.best_results))
+    print(f"{state} at generation {result.history[-1].generation}")
+    print(best_lines({**result.folder.best_results, "generation": best.generation}))
     folder = result.folder.path
     print(f"run folder: {folder}")
     if result.pictures:
@@ -400,16 +400,12 @@ def _print_result(result) -> int:
 def _evolve_islands(args: argparse.Namespace, spec: JobSpec, out: Path) -> int:
     from islandgp.island.archipelago import run_local
 
-    result = run_local(spec, out, quiet=args.quiet)
+    result = run_local(spec, out, quiet=args.quiet)  # IslandsFailed names each cause
     best = result.best
-    if best is None:
-        raise SettingsError("no island reported any generation (see the logs/ folder)")
-    print(
-        f"best program over {spec.islands} islands (island {best.island}, score {best.score:.2f}, "
-        f"steps {best.steps}):"
-    )
-    print(best.program)
-    print(scores_line(result.folder.best_results))
+    assert best is not None
+    print(f"{spec.islands} islands ended")
+    doc = result.folder.best_results
+    print(best_lines({**doc, "island": best.island, "generation": best.generation}))
     print(f"run folder: {out}  (job {result.job})")
     if result.pictures:
         print(
@@ -420,5 +416,7 @@ def _evolve_islands(args: argparse.Namespace, spec: JobSpec, out: Path) -> int:
     lost = [i for i, st in result.statuses.items() if st != "finished"]
     if lost:
         print(f"islands that did not finish: {lost} (see {out / 'logs'})")
+        for i in lost:
+            print(f"  island {i}: {result.errors.get(i) or result.statuses[i]}")
         return 3
     return 0

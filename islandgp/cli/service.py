@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 from pathlib import Path
 
-from islandgp.cli.connect import add_zenoh_args, load_job_file, zenoh_settings
-from islandgp.cli.options import add, choice, count, number
+from islandgp.cli.connect import add_config_arg, add_zenoh_args, load_job_file, zenoh_settings
+from islandgp.cli.options import SHARED, add, choice, count, number
 from islandgp.common.errors import SettingsError
 from islandgp.island.processes import cores
 from islandgp.wire.trust import CREDENTIALS_ENV, Credentials
@@ -21,7 +22,7 @@ def add_parsers(sub) -> None:
         "in its environment it signs what it publishes and accepts only signed migrants and "
         "control (local archipelagos do this); without, it is unauthenticated.",
     )
-    add(p, "--job-file", required=True, env=False, help="the job spec (JSON, as POST /api/v1/jobs)")
+    add_config_arg(p, "the job spec (JSON, as POST /api/v1/jobs); required")
     add(p, "--island", type=count(0), required=True, env=False, help="island index 0..islands-1")
     add(p, "--job", env=False, help="job id (default: derived from the spec)")
     add(p, "--resume", env=False, help="checkpoint file to resume from")
@@ -44,12 +45,14 @@ def add_parsers(sub) -> None:
         "--slots",
         type=count(1, 4096),
         default=cores(),
+        env=SHARED,
         help=f"islands run at once (default: this machine's cores, {cores()})",
     )
     add(
         p,
         "--threads",
         type=count(1, 4096),
+        env=SHARED,
         help="evaluator threads per island (default: max(1, cores // slots))",
     )
     add(
@@ -69,8 +72,14 @@ def add_parsers(sub) -> None:
     add(p, "--host", default="127.0.0.1", help="HTTP address to listen on (default 127.0.0.1)")
     add(p, "--port", type=count(0, 65535), default=8080, help="HTTP port (default 8080)")
     add(p, "--db", default="islandgp.db", help="SQLite file (default islandgp.db)")
-    add(p, "--token", help="bearer token for submit and cancel (and closed reads)")
-    add(p, "--closed-reads", action="store_true", help="reading endpoints need the token too")
+    add(p, "--token", env=SHARED, help="bearer token for submit and cancel (and closed reads)")
+    add(
+        p,
+        "--closed-reads",
+        action="store_true",
+        env=SHARED,
+        help="reading endpoints need the token too",
+    )
     add(
         p,
         "--zenoh-listen",
@@ -89,6 +98,7 @@ def add_parsers(sub) -> None:
         "--log-level",
         type=choice("debug", "info", "warning", "error"),
         default="info",
+        env=SHARED,
         help="log level (default info)",
     )
     for flag, default in (
@@ -112,6 +122,16 @@ def add_parsers(sub) -> None:
     add_zenoh_args(p)
     p.set_defaults(func=cmd_coordinator)
 
+    p = sub.add_parser(
+        "compile",
+        help="compile the evaluator into numba's cache (once per machine; make install does)",
+        description="Compile the evaluator's numba kernels into numba's on-disk cache "
+        "($NUMBA_CACHE_DIR, else __pycache__ beside the code), so that every later process "
+        "loads them in about a second. make install and the image build run it; run, "
+        "evolve and worker do it themselves before they start islands.",
+    )
+    p.set_defaults(func=cmd_compile)
+
     p = sub.add_parser("run", help="coordinator + local workers + one job, with live progress")
     add(
         p,
@@ -120,7 +140,7 @@ def add_parsers(sub) -> None:
         default=5,
         help="islands at once: one local worker of this many slots (default 5)",
     )
-    add(p, "--job-file", env=False, help="job spec (default: the built-in demo job)")
+    add_config_arg(p, "job spec (default: the built-in demo job)")
     add(p, "--out", default="runs/make-run", help="folder for the database, logs and results")
     p.set_defaults(func=cmd_run)
 
@@ -130,7 +150,9 @@ def cmd_island(args: argparse.Namespace) -> int:
     from islandgp.island.draw_share import SharedDraws
     from islandgp.island.process import run_island_process
 
-    spec = load_job_file(args.job_file)
+    if not args.config:
+        raise SettingsError("island needs the job spec: --config JOB.json")
+    spec = load_job_file(args.config)
     if not 0 <= args.island < spec.islands:
         raise SettingsError(f"--island {args.island} is outside 0..{spec.islands - 1}")
     resume = None
@@ -176,6 +198,7 @@ def cmd_worker(args: argparse.Namespace) -> int:
             f"--listen {fixed[0]}: each of the {args.slots} slots is a session of its own and "
             "cannot share a port; listen on port 0, connect to a router, or use --slots 1"
         )
+    compile_first()  # before any slot starts: the slots load the cache
     if args.slots == 1:  # the worker itself runs the island: no supervisor
         return run_worker(z, args.id, args.max_islands, threads)
     return run_supervisor(z, args.slots, threads, args.id, args.max_islands)
@@ -247,11 +270,39 @@ def cmd_coordinator(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_compile(args: argparse.Namespace) -> int:
+    from islandgp.common.warm import compile_kernels
+
+    say("compiling the evaluator's kernels into numba's cache, or loading them if done")
+    seconds = compile_kernels()
+    where = os.environ.get("NUMBA_CACHE_DIR") or "__pycache__ beside the code"
+    print(f"evaluator ready in {seconds:.1f} s (numba cache: {where})")
+    return 0
+
+
+def say(message: str) -> None:
+    """A line on stderr about a wait (a log or a pipe shows it too)."""
+    print(f"{message} ...", file=sys.stderr, flush=True)
+
+
+def compile_first(spec=None) -> None:
+    """Compile the kernels a job needs before islands start (they then load the cache),
+    saying so when it takes more than a moment."""
+    from islandgp.common.warm import compile_kernels
+
+    if spec is None:
+        compile_kernels(on_slow=say)
+    else:
+        compile_kernels(spec.world, spec.behaviour, on_slow=say)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from islandgp.cli.client import watch_job
+    from islandgp.common.settings import JobSpec
     from islandgp.coordinator.local import DEFAULT_JOB, run_service
 
     job = dict(DEFAULT_JOB)
-    if args.job_file:
-        job = load_job_file(args.job_file).model_dump(mode="json")
+    if args.config:
+        job = load_job_file(args.config).model_dump(mode="json")
+    compile_first(JobSpec.model_validate(job))
     return run_service(Path(args.out), args.workers, job, watch_job)
