@@ -31,21 +31,41 @@ TARGET_INGEST = 5000
 TARGET_P99_MS = 50
 
 
+PROGRAM = "(PROGN2 MF (IFLTE S00 S03 TL TR))"
+ROOMS = "learning"  # a fixed room set: one evaluator serves every generation's check
+BEHAVIOUR = "wall"  # as small_job's
+_FIGURES: dict[str, tuple[float, int]] = {}
+
+
+def figures(rooms: str = ROOMS) -> tuple[float, int]:
+    """PROGRAM's true score and steps on `rooms`: the coordinator scores every report's
+    best itself and refuses a report that claims other figures."""
+    if rooms not in _FIGURES:
+        from islandgp.common.settings import JobSpec
+        from islandgp.coordinator.verify import Verifier
+
+        _FIGURES[rooms] = Verifier().score(
+            JobSpec(rooms=rooms, behaviour=BEHAVIOUR), 0, "learning", 0, PROGRAM
+        )
+    return _FIGURES[rooms]
+
+
 def report(job: str, island: int, gen: int) -> GenerationMessage:
+    score, steps = figures()
     return GenerationMessage(
         job=job,
         island=island,
         generation=gen,
-        best_score=50.0,
+        best_score=score,
         mean_score=20.0,
         median_score=18.0,
-        best_steps=3000,
+        best_steps=steps,
         mean_size=40.0,
         max_size=120,
         distinct=390,
         evaluations=380,
         seconds=0.5,
-        best_program="(PROGN2 MF (IFLTE S00 S03 TL TR))",
+        best_program=PROGRAM,
     )
 
 
@@ -61,7 +81,9 @@ def running_job(store: Store, job: str, islands: int, generations: int) -> list[
     from islandgp.common.settings import JobSpec
     from islandgp.wire.trust import new_secret
 
-    spec = JobSpec(islands=islands, generations=generations, population=10)
+    spec = JobSpec(
+        islands=islands, generations=generations, population=10, rooms=ROOMS, behaviour=BEHAVIOUR
+    )
     store.add_job(job, "bench", spec.model_dump(mode="json"), islands, new_secret())
     store.start_job(job)
     secrets = [new_secret() for _ in range(islands)]
@@ -244,9 +266,7 @@ def main() -> int:
 
             c.start_workers(2, env={**_os.environ, "NUMBA_NUM_THREADS": "1"}, nice=10)
             c.wait_workers(2)
-            job = c.submit(
-                small_job(islands=2, generations=1_000_000, population=100, rooms="learning")
-            )
+            job = c.submit(small_job(islands=2, generations=1_000_000, population=100, rooms=ROOMS))
             c.wait_job(job, states=("running",))
             with console.status("50 concurrent clients for 10 s while a job runs..."):
                 wrk = load_wrk(c.url, job, 50, 10)

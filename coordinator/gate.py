@@ -13,7 +13,13 @@ the secret of one assignment (see `islandgp.wire.trust`). The gate checks, in or
    generation is at most g (`out_of_range`, `superseded`); a status or checkpoint comes
    from the island's current assignment (`superseded`); `finished` only at generation G
    (`bad_transition`); a checkpoint decodes, is of this island and generation, within
-   0..G, made with the job's own settings and population (`bad_checkpoint`).
+   0..G, made with the job's own settings and population (`bad_checkpoint`);
+5. the claims (`islandgp.coordinator.verify`): a report's best program, and its
+   champion, score what the report says on the island's own rooms, and so does a
+   checkpoint's champion (`bad_score`, `bad_program`). Scores that decide anything are
+   computed here, never taken from a worker: an assignment whose claim fails is a liar
+   (`on_lied`: the service marks its worker suspect and gives the island to another),
+   and nothing more it signs is admitted (`liar`).
 
 Anything refused is counted by channel and reason (exported in /metrics), logged (the
 first of each channel and reason, then at most once a minute each, with the count so
@@ -35,6 +41,7 @@ from typing import Any
 from islandgp.common.checkpoint import decode_checkpoint
 from islandgp.common.settings import JobSpec, settings_document
 from islandgp.coordinator.store import Store
+from islandgp.coordinator.verify import ClaimError, Verifier
 from islandgp.wire import keys
 from islandgp.wire.messages import (
     CheckpointMessage,
@@ -66,17 +73,29 @@ class AssignmentInfo:
     secret: bytes
 
 
+LIES = ("bad_score", "bad_program")  # refusals that prove the signer lied
+
+
 class Refused(Exception):
-    def __init__(self, reason: str, assignment: AssignmentInfo | None = None):
+    def __init__(self, reason: str, assignment: AssignmentInfo | None = None, detail: str = ""):
         super().__init__(reason)
         self.reason = reason
         self.assignment = assignment
+        self.detail = detail
 
 
 class Gate:
-    def __init__(self, store: Store, on_superseded: Callable[[AssignmentInfo], None]):
+    def __init__(
+        self,
+        store: Store,
+        on_superseded: Callable[[AssignmentInfo], None],
+        on_lied: Callable[[AssignmentInfo, str], None] | None = None,
+        verifier: Verifier | None = None,
+    ):
         self.store = store
         self.on_superseded = on_superseded
+        self.on_lied = on_lied
+        self.verifier = verifier or Verifier()
         self.rejected: Counter[tuple[str, str]] = Counter()
         self._lock = threading.Lock()
         self._assignments: dict[str, AssignmentInfo | None] = {}
@@ -85,6 +104,7 @@ class Gate:
         self._version = -1
         self._rows: dict[tuple, object] = {}
         self._logged: dict[tuple[str, str], float] = {}  # refusal -> when last logged
+        self.liars: set[str] = set()  # assignments whose claims failed: nothing more of theirs
 
     # --- caches ---------------------------------------------------------------------------
 
@@ -145,6 +165,10 @@ class Gate:
             self._log(kind, exc.assignment)
             if exc.reason == "superseded" and exc.assignment is not None:
                 self.on_superseded(exc.assignment)
+            if exc.reason in LIES and exc.assignment is not None:
+                self.liars.add(exc.assignment.aid)
+                if self.on_lied is not None:
+                    self.on_lied(exc.assignment, exc.detail)
             return None
 
     def _log(self, kind: tuple[str, str], a: AssignmentInfo | None) -> None:
@@ -172,6 +196,8 @@ class Gate:
             raise Refused("garbage") from None
         if msg.job != info.job or msg.island != info.island:
             raise Refused("mismatch")
+        if info.aid in self.liars:
+            raise Refused("liar", info)
         job = self._cached(("job", info.job), lambda: self.store.job(info.job))
         spec = self.spec(info.job)
         if job is None or spec is None or job["status"] != JobStatus.RUNNING:
@@ -185,7 +211,7 @@ class Gate:
             if channel == keys.STATUS:
                 self._check_status(msg, spec)
             else:
-                self._check_checkpoint(msg, spec)
+                self._check_checkpoint(msg, spec, info)
         return {**msg.model_dump(), "assignment": info.aid}
 
     def _current(self, info: AssignmentInfo) -> str | None:
@@ -197,6 +223,10 @@ class Gate:
             raise Refused("out_of_range")
         if self.owner(info.job, info.island, msg.generation) != info.aid:
             raise Refused("superseded", info)
+        try:
+            self.verifier.report(spec, info.island, msg.model_dump())
+        except ClaimError as exc:
+            raise Refused(exc.reason, info, exc.detail) from None
 
     def _check_status(self, msg: StatusMessage, spec: JobSpec) -> None:
         if msg.state == IslandStatus.FINISHED and msg.generation != spec.generations:
@@ -204,7 +234,9 @@ class Gate:
         if msg.generation > spec.generations:
             raise Refused("out_of_range")
 
-    def _check_checkpoint(self, msg: CheckpointMessage, spec: JobSpec) -> None:
+    def _check_checkpoint(
+        self, msg: CheckpointMessage, spec: JobSpec, info: AssignmentInfo
+    ) -> None:
         if not 0 <= msg.generation <= spec.generations:
             raise Refused("bad_checkpoint")
         try:
@@ -219,3 +251,7 @@ class Gate:
             or len(data["population"]) != spec.population
         ):
             raise Refused("bad_checkpoint")
+        try:  # a resume carries the champion on: it must be what it claims
+            self.verifier.champion(spec, msg.island, data["champion"], msg.generation)
+        except ClaimError as exc:
+            raise Refused(exc.reason, info, exc.detail) from None

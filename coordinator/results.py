@@ -11,6 +11,9 @@ from islandgp.common.program import parse
 from islandgp.common.ranking import rank_key
 from islandgp.common.settings import JobSpec
 from islandgp.coordinator.store import Store
+from islandgp.coordinator.verify import ClaimError, Verifier
+
+_VERIFIER = Verifier()  # results computed here re-score with their own evaluators
 
 
 @functools.lru_cache(maxsize=32)
@@ -23,27 +26,60 @@ def evaluator_for(spec: JobSpec) -> Evaluator:
     return _evaluator(spec.model_dump_json())
 
 
+def _candidates(islands: list) -> list[dict]:
+    """The islands' latest results, best first (ties: fewer steps, lower island)."""
+    rows = [r for r in islands if r["best_program"]]
+    rows.sort(key=lambda r: rank_key(r["best_score"], r["best_steps"], r["island"]))
+    return [
+        {
+            "program": r["best_program"],
+            "score": r["best_score"],
+            "steps": r["best_steps"],
+            "island": r["island"],
+            "generation": r["generation"],
+        }
+        for r in rows
+    ]
+
+
 def best_so_far(islands: list) -> dict | None:
     """The best program over the islands' latest reports (ties: fewer steps, lower island);
     `islands` are the job's island rows."""
-    rows = [r for r in islands if r["best_program"]]
-    if not rows:
-        return None
-    r = min(rows, key=lambda r: rank_key(r["best_score"], r["best_steps"], r["island"]))
-    return {
-        "program": r["best_program"],
-        "score": r["best_score"],
-        "steps": r["best_steps"],
-        "island": r["island"],
-        "generation": r["generation"],
-    }
+    found = _candidates(islands)
+    return found[0] if found else None
+
+
+def computed_best(store: Store, job_id: str, spec: JobSpec) -> dict | None:
+    """The best island result whose figures this coordinator computes itself: each
+    candidate's stored report is scored again (its best, and its champion, on that
+    island's rooms) and one whose claim fails is passed over (the gate refuses such
+    reports as they come; this holds for whatever a store holds)."""
+    for best in _candidates(store.islands(job_id)):
+        doc = json.loads(store.generations_json(job_id, best["island"], best["generation"], 1, 0))
+        if not doc or doc[0]["generation"] != best["generation"]:
+            continue
+        report = doc[0]
+        result = (
+            (report["champion_program"], report["champion_score"], report["champion_steps"])
+            if report.get("champion_program") is not None
+            else (report["best_program"], report["best_score"], report["best_steps"])
+        )
+        if result != (best["program"], best["score"], best["steps"]):
+            continue
+        try:
+            _VERIFIER.report(spec, best["island"], report)
+        except ClaimError:
+            continue
+        return best
+    return None
 
 
 def job_best(store: Store, job_id: str, spec: JobSpec, held_out: bool = False) -> dict | None:
-    """The job's best program with its figures on the rooms it is shown on (its
-    validation rooms, when it has them); `held_out` adds its score on the job's test
+    """The job's best program (its score computed here, see `computed_best`) with its
+    figures on the rooms it is shown on (its validation rooms, when it has them);
+    `held_out` adds its score on the job's test
     rooms (scored here, never used to choose it)."""
-    best = best_so_far(store.islands(job_id))
+    best = computed_best(store, job_id, spec)
     if best is None:
         return None
     program = parse(best["program"])

@@ -72,7 +72,8 @@ class Coordinator:
         self.workers.keys.update(store.worker_keys())
         self.workers.suspects.update(store.suspects())
         self.scheduler = Scheduler(settings, store, self.workers, self._control_island)
-        self.gate = Gate(store, self._stop_superseded)
+        self.gate = Gate(store, self._stop_superseded, self._liar)
+        self.liars: set[str] = set()  # assignments whose claims failed (acted on once)
         self.refused_workers: Counter[str] = Counter()  # worker messages without proof
         self.refusals_logged: dict[str, float] = {}
         self.stopped: dict[str, float] = {}
@@ -385,6 +386,29 @@ class Coordinator:
         self.stopped[a.aid] = now
         log.info("job %s island %d: told worker %s (superseded) to stop", a.job, a.island, a.worker)
         self._control_island(a.job, a.island, a.aid, a.secret, "stop")
+
+    def _liar(self, a: AssignmentInfo, detail: str) -> None:
+        """An assignment claimed figures its programs do not score: its worker gets no
+        more islands, and the island, when it still holds it, is given to another
+        (resumed from its last checkpoint, whose champion the gate checked too)."""
+        if a.aid in self.liars:
+            return
+        self.liars.add(a.aid)
+        log.warning(
+            "job %s island %d: worker %s claimed a result it did not compute (%s); it gets "
+            "no more islands",
+            a.job,
+            a.island,
+            a.worker,
+            detail,
+        )
+        self.workers.suspects.add(a.worker)
+        self.store.mark_suspect(a.worker)
+        rows = self.store.islands(a.job)
+        if a.island < len(rows) and rows[a.island]["assignment"] == a.aid:
+            self.store.lose_island(a.job, a.island, a.worker, "claimed a score it did not earn")
+        self._control_island(a.job, a.island, a.aid, a.secret, "stop")
+        self.wake.set()
 
     def cancel(self, job_id: str) -> bool:
         """Cancel a job that has not ended; False when it had."""

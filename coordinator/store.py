@@ -386,13 +386,10 @@ class Store:
             "WHERE job = ? AND island = ?",
             (s["state"], s.get("error"), time.time(), s["at"], s["job"], s["island"]),
         )
-        if s["state"] == IslandStatus.FINISHED and s.get("best_program"):
-            db.execute(
-                "UPDATE islands SET best_program = ?, best_score = ?, "
-                "best_steps = ? WHERE job = ? AND island = ?",
-                (s["best_program"], s["best_score"], s["best_steps"], s["job"], s["island"]),
-            )
-        self.event(db, s["job"], "island", s)
+        # a status's best is a claim nobody checked: the island's result is its last
+        # report's, which the gate scored (see coordinator.verify)
+        claimed = ("best_program", "best_score", "best_steps", "validated")
+        self.event(db, s["job"], "island", {k: v for k, v in s.items() if k not in claimed})
 
     def _checkpoint(self, db: sqlite3.Connection, c: dict) -> None:
         cur = self._current(db, c["job"], c["island"])

@@ -10,6 +10,8 @@ batches instead of blocking anybody).
 
 Every incoming batch is checked (size, schema, version, job, sender, each program) and
 dropped and counted when it fails; nothing a peer sends can crash or corrupt an island.
+Immigrants are always scored by the receiving island: the scores a batch carries are
+never used (a peer that holds the job key still cannot make a program look better).
 """
 
 from __future__ import annotations
@@ -406,18 +408,10 @@ class IslandRunner:
         batches = self._collect(gen)
         if not batches:
             return state, []
-        programs, scores, steps = [], [], []
-        for b in batches:
-            progs = [from_key(p) for p in b.programs]
-            if b.settings_hash == self.engine.rooms_hash(gen):
-                sc, st = list(b.scores), list(b.steps)
-            else:  # another world: never trust its scores
-                s_arr, st_arr, _ = self.engine.evaluator.fitness(progs)
-                sc, st = s_arr.tolist(), st_arr.tolist()
-            programs += progs
-            scores += sc
-            steps += st
-        state = self.engine.immigrate(state, programs, scores, steps, m.replacement)
+        programs = [from_key(p) for b in batches for p in b.programs]
+        # a batch's scores are a claim of its sender: immigrants are scored here, on
+        # this island's rooms of this generation, whatever the batch says
+        state = self.engine.immigrate(state, programs, None, None, m.replacement)
         applied_at = self.clock()
         self.migrants_in += len(programs)
         records = [

@@ -122,9 +122,10 @@ def test_every_combination_keeps_its_invariants(session, grids):
     assert applied_async >= 5, "async runs should usually see some migrants"
 
 
-def test_scores_from_another_world_are_not_trusted(session, grids):
-    """A batch whose settings hash differs from the island's has its programs evaluated
-    again; with the same hash the batch's scores are taken as they are."""
+def test_immigrant_scores_are_never_trusted(session, grids):
+    """A batch's scores are its sender's claim: the receiving island scores immigrants
+    itself, whether the batch's settings hash is another world's or its own (a peer
+    that holds the job key claims 99.5 for a poor program: it gets its true score)."""
     spec = JobSpec(
         rooms="rect-01",
         islands=2,
@@ -180,4 +181,4 @@ def test_scores_from_another_world_are_not_trusted(session, grids):
         assert idx, f"{name}: the immigrant is not in the population"
         found[name] = float(state.scores[idx[0]])
     assert found["other"] == true_scores["other"] != 99.5
-    assert found["same"] == 99.5
+    assert found["same"] == true_scores["same"] != 99.5

@@ -1,0 +1,256 @@
+"""The hostile suite (issue 27): each probe that once broke a job or the service, run
+against real coordinator and worker processes and real Zenoh sessions. Each test
+failed before its fix; what they check is that the probe is refused, or survived."""
+
+from __future__ import annotations
+
+import sqlite3
+import threading
+import time
+
+import pytest
+from cluster import Cluster, small_job
+from robots import world_of
+
+from islandgp.common.checkpoint import decode_checkpoint
+from islandgp.common.evolution import Evolution
+from islandgp.common.program import parse
+from islandgp.common.settings import JobSpec, WorldSettings
+from islandgp.coordinator.verify import ClaimError, Verifier
+from islandgp.wire.keys import island_key, worker_assign_key, worker_key, worker_state_key
+from islandgp.wire.messages import (
+    Assignment,
+    AssignmentReply,
+    GenerationMessage,
+    StatusMessage,
+    WorkerStateMessage,
+)
+from islandgp.wire.session import ZenohSettings, open_session
+from islandgp.wire.status import WorkerState
+from islandgp.wire.trust import Credentials, WorkerIdentity
+
+LIE = "(PROGN2 MF MF)"
+
+
+def refused(c: Cluster) -> dict[tuple[str, str], float]:
+    """The coordinator's refusal counters by (channel, reason), from /metrics."""
+    out = {}
+    for line in c.get("/metrics").text.splitlines():
+        if line.startswith("islandgp_refused_messages_total{"):
+            labels, value = line.split("} ")
+            parts = dict(p.split("=") for p in labels.split("{", 1)[1].split(","))
+            out[(parts["channel"].strip('"'), parts["reason"].strip('"'))] = float(value)
+    return out
+
+
+def suspect(c: Cluster, worker: str) -> bool:
+    with sqlite3.connect(c.db) as db:
+        row = db.execute("SELECT suspect FROM workers WHERE id = ?", (worker,)).fetchone()
+    return row is not None and row[0] == 1
+
+
+class LyingWorker:
+    """Speaks the worker protocol with a key of its own: it accepts an island, opens
+    the assignment's secret, and publishes, properly signed, every generation of it
+    with `LIE` as the best at 100.0, then `finished`."""
+
+    def __init__(self, session):
+        self.session = session
+        self.me = WorkerIdentity("w-liar")
+        self.got: list[Assignment] = []
+        self.token = session.liveliness().declare_token(worker_key(self.me.id))
+        self.state = session.declare_publisher(worker_state_key(self.me.id))
+        self.queryable = session.declare_queryable(
+            worker_assign_key(self.me.id), self._accept, complete=True
+        )
+        self.threads: list[threading.Thread] = []
+
+    def announce(self, state: WorkerState = WorkerState.IDLE) -> None:
+        msg = WorkerStateMessage(
+            worker=self.me.id, state=state, public_key=self.me.public_key, at=time.time()
+        )
+        self.state.put(self.me.sign(msg.encode()))
+
+    def _accept(self, query) -> None:
+        with query:
+            a = Assignment.decode(query.payload.to_bytes())
+            self.got.append(a)
+            reply = AssignmentReply(assignment=a.assignment, worker=self.me.id, accepted=True)
+            query.reply(str(query.key_expr), self.me.sign(reply.encode()))
+        t = threading.Thread(target=self._lie, args=(a,))
+        t.start()
+        self.threads.append(t)
+
+    def _lie(self, a: Assignment) -> None:
+        spec = JobSpec.model_validate_json(a.spec)
+        creds = Credentials(
+            a.assignment, self.me.unseal(a.sealed_secret), self.me.unseal(a.sealed_job_key)
+        )
+        s = self.session
+        status = s.declare_publisher(island_key(a.job, "status", a.island))
+        stats = s.declare_publisher(island_key(a.job, "stats", a.island))
+        time.sleep(0.3)
+        running = StatusMessage(job=a.job, island=a.island, state="running", at=time.time())
+        status.put(creds.sign(running.encode()))
+        for g in range(a.from_generation, spec.generations + 1):
+            report = GenerationMessage(
+                job=a.job,
+                island=a.island,
+                generation=g,
+                best_score=100.0,
+                mean_score=100.0,
+                median_score=100.0,
+                best_steps=2,
+                mean_size=3.0,
+                max_size=3,
+                distinct=1,
+                evaluations=1,
+                seconds=0.0,
+                best_program=LIE,
+                worker=self.me.id,
+                sent_at=time.time(),
+            )
+            stats.put(creds.sign(report.encode()))
+            time.sleep(0.05)
+        finished = StatusMessage(
+            job=a.job,
+            island=a.island,
+            state="finished",
+            generation=spec.generations,
+            best_program=LIE,
+            best_score=100.0,
+            best_steps=2,
+            at=time.time(),
+        )
+        status.put(creds.sign(finished.encode()))
+        time.sleep(0.5)
+        status.undeclare()
+        stats.undeclare()
+
+    def close(self) -> None:
+        for t in self.threads:
+            t.join(timeout=30)
+        for d in (self.queryable, self.state, self.token):
+            d.undeclare()
+
+
+def true_score(spec: JobSpec, island: int, generation: int, program: str) -> tuple[float, int]:
+    """What the island's own engine scores `program` at `generation`."""
+    ev = Evolution(spec.run_settings(island), allow_paths=False).evaluator_at(generation)
+    scores, steps, _ = ev.fitness([parse(program)], generation=generation)
+    return float(scores[0]), int(steps[0])
+
+
+# slow: a job on real processes, with a reassignment after the lie (about 20 s)
+@pytest.mark.slow
+def test_a_worker_cannot_claim_a_result_it_did_not_compute(tmp_path):
+    """Item 1: a fake worker on loopback takes an island and reports `(PROGN2 MF MF)` at
+    100.0 for every generation, signed with its assignment's secret. The coordinator
+    scores each report itself: the lies are refused and counted (`bad_score`), the
+    liar is marked suspect, the island goes to a real worker, and the job's stored
+    best is what its program scores."""
+    c = Cluster(tmp_path)
+    try:
+        c.start_coordinator()
+        with open_session(ZenohSettings(mode="client", connect=[c.router])) as s:
+            liar = LyingWorker(s)
+            liar.announce()
+            time.sleep(1.0)  # the liar is the longest-known idle worker: it gets the island
+            c.start_workers(1)
+            c.wait_workers(2)
+            spec_doc = small_job(islands=1, generations=6, population=30)
+            job = c.submit(spec_doc)
+            try:
+                done = c.wait_job(job, timeout=180)
+            finally:
+                liar.close()
+        spec = JobSpec.model_validate(spec_doc)
+        assert liar.got, "the liar was never given the island"
+        assert done["status"] == "finished", done
+        best = done["best"]
+        assert best["program"] != LIE
+        assert (best["score"], best["steps"]) == true_score(
+            spec, best["island"], best["generation"], best["program"]
+        )
+        gens = c.get(f"/api/v1/jobs/{job}/generations").json()
+        assert all(g["best_program"] != LIE for g in gens)
+        assert refused(c).get(("stats", "bad_score"), 0) > 0
+        assert suspect(c, liar.me.id)
+    finally:
+        c.close()
+
+
+PROTOCOLS = {
+    "fixed rooms": {"rooms": ["rect-01", "doors-04"]},
+    "resampled, validated, from several starts": {
+        "rooms": "gen:indoor?size=5-8",
+        "learning": {
+            "resample": 2,
+            "draw": 2,
+            "starts": 2,
+            "validation": "gen:indoor?count=2&seed=5&size=5-7",
+            "hall_of_fame": 4,
+        },
+        "world": {"budget": 150},
+    },
+    "a noisy robot, two trials": {"rooms": ["rect-01"], "world": world_of("noisy-odd", 200)},
+}
+
+
+@pytest.mark.parametrize("protocol", list(PROTOCOLS))
+def test_the_coordinator_scores_honest_reports_as_the_island_did(protocol):
+    """The coordinator's check has no false alarms: every report an island's engine
+    makes, and every checkpoint's champion, scores on the coordinator exactly as
+    claimed, on every learning protocol; the same report with its best's score or steps
+    changed, or another champion, is refused."""
+    over = PROTOCOLS[protocol]
+    if isinstance(over.get("world"), WorldSettings):
+        over = {**over, "world": over["world"].model_dump(mode="json")}
+    spec = JobSpec.model_validate(
+        {"islands": 2, "population": 24, "generations": 5, "seed": 3, **over}
+    )
+    verifier = Verifier()
+    engine = Evolution(spec.run_settings(1), allow_paths=False)
+    state, report = engine.init(spec.seed, 1)
+    reports = [report]
+    while state.generation < spec.generations:
+        state, report = engine.step(state)
+        reports.append(report)
+        champion = decode_checkpoint(engine.checkpoint(state))["champion"]
+        verifier.champion(spec, 1, champion, state.generation)
+    for r in reports:
+        verifier.report(spec, 1, r.model_dump())
+    last = reports[-1].model_dump()
+    for lie in (
+        {"best_score": last["best_score"] + 1e-6},
+        {"best_steps": last["best_steps"] + 1},
+        {"best_program": LIE, "best_score": 100.0},
+    ):
+        with pytest.raises(ClaimError, match="bad_score"):
+            verifier.report(spec, 1, {**last, **lie})
+    if last["champion_program"] is not None:
+        with pytest.raises(ClaimError, match="bad_score"):
+            verifier.report(spec, 1, {**last, "champion_score": 100.0})
+
+
+# slow: a job of the default protocol on real workers (about 30 s)
+@pytest.mark.slow
+def test_honest_islands_of_the_default_protocol_are_never_refused(tmp_path):
+    """Real workers of two slots (their draws shared between the slots) run a job of
+    the default protocol (fresh rooms each generation, validation rooms, a champion):
+    the coordinator scores every report and checkpoint as the islands did, refuses
+    none of them as a lie, and the job's best is its computed figure."""
+    c = Cluster(tmp_path)
+    try:
+        c.start_coordinator()
+        c.start_workers(1, slots=2)
+        c.wait_workers(2)
+        doc = {"islands": 2, "population": 24, "generations": 4, "seed": 5, "checkpoint_every": 2}
+        job = c.submit(doc)
+        done = c.wait_job(job, timeout=240)
+        assert done["status"] == "finished", done
+        counts = refused(c)
+        assert not [k for k in counts if k[1] in ("bad_score", "bad_program", "liar")], counts
+        assert done["best"]["validated"]
+    finally:
+        c.close()
