@@ -196,6 +196,34 @@ def parse_gen(item: str) -> GenSpec:
     return GenSpec(kind, count, seed, params)
 
 
+MAX_GENERATED_AREA = 40_000.0  # square metres of generated floor a spec may ask for
+BUNDLED_KIND_SIDE = 12.0  # metres: the bundled kinds' rooms are at most this wide
+
+
+def generated_area(spec: str | list[str] | None, draw: int = 1) -> tuple[int, float]:
+    """(rooms, square metres) of the generated rooms a room spec asks for, from its
+    items alone (no room is built): each item's count times its largest floor (side
+    squared); a pool's draw is `draw` rooms. Named and bundled rooms cost nothing here.
+    RoomSetError for an item that does not parse."""
+    if spec is None:
+        return 0, 0.0
+    rooms, area = 0, 0.0
+    for item in spec_items(spec):
+        if not is_generated(item):
+            continue
+        if "count=" not in item:  # a pool: one draw of `draw` rooms at a time
+            base, _, query = item.partition("?")
+            item = f"{base}?count={draw}&seed=0" + (f"&{query}" if query else "")
+        g = parse_gen(item)
+        side = BUNDLED_KIND_SIDE
+        if g.kind == "indoor":
+            lo_hi = dict(g.params).get("size", IndoorParams.size)
+            side = float(lo_hi[1])  # type: ignore[index]
+        rooms += g.count
+        area += g.count * side * side
+    return rooms, area
+
+
 @functools.lru_cache(maxsize=8)
 def _generated(spec: GenSpec) -> tuple[Room, ...]:
     """The rooms of a gen item, kept for the next caller: a process resolves the same

@@ -201,6 +201,13 @@ class WorldSettings(FrozenModel):
         return data
 
 
+MAX_INIT_DEPTH = 8  # the deepest initial trees (see GPSettings._depth_range)
+# defaults that a smaller population or a shorter job may keep (the bounds on these
+# fields are the population and the generations, or these)
+DEFAULT_TOURNAMENT = 7
+DEFAULT_CHECKPOINT_EVERY = 5
+
+
 class GPSettings(FrozenModel):
     """Genetic programming settings (spec: Evolution defaults)."""
 
@@ -209,7 +216,12 @@ class GPSettings(FrozenModel):
         (2, 4), description="ramped half-and-half depth range (inclusive)"
     )
     max_depth: int = Field(17, ge=0, le=64, description="maximum tree depth (edges)")
-    tournament: int = Field(7, ge=1, description="tournament size")
+    tournament: int = Field(
+        DEFAULT_TOURNAMENT,
+        ge=1,
+        le=1_000_000,
+        description="tournament size (at most the population)",
+    )
     crossover_rate: float = Field(0.9, ge=0, le=1, description="subtree crossover probability")
     internal_node_rate: float = Field(
         0.9, ge=0, le=1, description="crossover picks an internal node with this probability"
@@ -280,6 +292,13 @@ class GPSettings(FrozenModel):
         low, high = value
         if low < 0 or high < low:
             raise ValueError(f"init_depth must be [low, high] with 0 <= low <= high, got {value}")
+        if high > MAX_INIT_DEPTH:
+            # a full tree of IFLTE (4 arguments) at depth d has (4^(d+1) - 1) / 3 nodes:
+            # 87,381 at 8, 2.3e10 at 17 (an island that never finishes its first generation)
+            raise ValueError(
+                f"init_depth upper bound {high} is over {MAX_INIT_DEPTH}: its full trees "
+                f"would have up to {(4 ** (high + 1) - 1) // 3:,} nodes"
+            )
         return value
 
     @model_validator(mode="after")
@@ -470,6 +489,11 @@ class RunSettings(FrozenModel):
     def _elitism_fits(self) -> RunSettings:
         if self.gp.elitism >= self.population:
             raise ValueError("gp.elitism must be smaller than the population")
+        if self.gp.tournament > max(self.population, DEFAULT_TOURNAMENT):
+            raise ValueError(
+                f"gp.tournament {self.gp.tournament} is over the population {self.population}"
+            )
+        self._rooms_cost()
         if self.gp.initial:
             from islandgp.common.errors import ProgramError
             from islandgp.common.program import check_sensors, parse
@@ -489,6 +513,25 @@ class RunSettings(FrozenModel):
         if pools and len(pools) != len(items):
             raise ValueError("a pool is generators only (gen: without count) or named rooms only")
         return self
+
+    def _rooms_cost(self) -> None:
+        """The generated rooms the spec asks for (learning, validation, test) fit
+        MAX_GENERATED_AREA, checked from the items before any room is built."""
+        from islandgp.common.errors import RoomSetError
+        from islandgp.common.roomsets import MAX_GENERATED_AREA, generated_area
+
+        rooms, area = 0, 0.0
+        for what in (self.rooms, self.learning.validation, self.learning.test):
+            try:
+                n, a = generated_area(what, self.learning.draw)
+            except RoomSetError:
+                continue  # named by the room checks, with their own message
+            rooms, area = rooms + n, area + a
+        if area > MAX_GENERATED_AREA:
+            raise ValueError(
+                f"the rooms ask for {rooms} generated rooms of {area:,.0f} m2 of floor in all, "
+                f"over the limit of {MAX_GENERATED_AREA:,.0f} m2 (fewer or smaller rooms)"
+            )
 
 
 def evaluation_hash(
@@ -578,7 +621,10 @@ class MigrationSettings(FrozenModel):
     interval: int = Field(5, ge=1, description="generations between migration points")
     fraction: float = Field(0.1, gt=0, le=0.5, description="share of the island that emigrates")
     count: int | None = Field(
-        None, ge=1, description="number of emigrants (overrides fraction when set)"
+        None,
+        ge=1,
+        le=1_000_000,
+        description="number of emigrants (overrides fraction when set; at most the population)",
     )
     topology: str = Field(
         "fully_connected",
@@ -587,7 +633,9 @@ class MigrationSettings(FrozenModel):
         "plugin's (see islandgp.common.registry)",
         json_schema_extra={"examples": ["fully_connected", "ring", "random_k"]},
     )
-    k: int = Field(2, ge=1, description="random_k: senders each island accepts")
+    k: int = Field(
+        2, ge=1, le=256, description="random_k: senders each island accepts (at most the others)"
+    )
     selection: str = Field(
         "best",
         max_length=100,
@@ -646,13 +694,30 @@ class JobSpec(RunSettings):
     islands: int = Field(5, ge=1, le=256, description="number of islands")
     population: int = Field(400, ge=2, le=1_000_000, description="programs per island")
     migration: MigrationSettings = Field(default_factory=MigrationSettings)
-    checkpoint_every: int = Field(5, ge=1, description="generations between checkpoints")
+    checkpoint_every: int = Field(
+        DEFAULT_CHECKPOINT_EVERY,
+        ge=1,
+        le=1_000_000,
+        description="generations between checkpoints (at most the generations)",
+    )
     overrides: list[IslandOverride] = Field(
         default_factory=list, max_length=256, description="per-island settings"
     )
 
     @model_validator(mode="after")
     def _overrides_fit(self) -> JobSpec:
+        m = self.migration
+        if m.count is not None and m.count > self.population:
+            raise ValueError(f"migration.count {m.count} is over the population {self.population}")
+        if m.topology == "random_k" and m.k > max(1, self.islands - 1):
+            raise ValueError(
+                f"migration.k {m.k} is over the other islands ({self.islands - 1}) of the job"
+            )
+        if self.checkpoint_every > max(DEFAULT_CHECKPOINT_EVERY, self.generations):
+            raise ValueError(
+                f"checkpoint_every {self.checkpoint_every} is over the generations "
+                f"({self.generations})"
+            )
         seen: set[int] = set()
         for k, o in enumerate(self.overrides):
             for i in o.islands:

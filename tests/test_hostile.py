@@ -254,3 +254,79 @@ def test_honest_islands_of_the_default_protocol_are_never_refused(tmp_path):
         assert done["best"]["validated"]
     finally:
         c.close()
+
+
+# --- hostile specs: every field bounded, checked before any work -------------------------
+
+HOSTILE_SPECS = [
+    ({"gp": {"tournament": 10**15}}, "tournament"),
+    ({"population": 30, "gp": {"tournament": 31}}, "tournament 31 is over the population 30"),
+    ({"gp": {"init_depth": [17, 17]}}, "init_depth upper bound 17 is over 8"),
+    ({"migration": {"k": 10**18}}, "k"),
+    ({"islands": 3, "migration": {"topology": "random_k", "k": 5}}, "migration.k 5"),
+    ({"migration": {"count": 10**18}}, "count"),
+    ({"population": 30, "migration": {"count": 31}}, "migration.count 31"),
+    ({"checkpoint_every": 10**18}, "checkpoint_every"),
+    ({"generations": 20, "checkpoint_every": 21}, "checkpoint_every 21"),
+    ({"rooms": "gen:indoor?count=1000&seed=1&size=60"}, "3,600,000 m2"),
+    (
+        {"learning": {"validation": "gen:indoor?count=100&seed=1&size=60"}},
+        "over the limit of 40,000 m2",
+    ),
+]
+
+
+@pytest.fixture(scope="module")
+def api(tmp_path_factory):
+    """A coordinator with no workers (jobs stay queued)."""
+    c = Cluster(tmp_path_factory.mktemp("hostile-api"))
+    c.start_coordinator()
+    yield c
+    c.close()
+
+
+@pytest.mark.parametrize("over, words", HOSTILE_SPECS)
+def test_a_hostile_spec_is_a_422_naming_the_bound(api, over, words):
+    """Item 9: specs that once were accepted (201) and then broke a worker or the
+    coordinator (a 14 PiB tournament, full trees of depth 17, counts of 10^18, a
+    thousand 60 m rooms built before the room count was checked) are refused before
+    any work, with the bound in one message."""
+    r = api.post("/api/v1/jobs", small_job(**over))
+    assert r.status_code == 422, r.text
+    assert words in r.text, r.text
+
+
+def test_specs_at_the_bounds_are_accepted(api):
+    """The bounds are the population, the islands and the generations themselves."""
+    for over in (
+        {"population": 30, "gp": {"tournament": 30}, "migration": {"count": 30}},
+        {"islands": 3, "migration": {"topology": "random_k", "k": 2}},
+        {"generations": 20, "checkpoint_every": 20},
+        {"gp": {"init_depth": [2, 8]}},
+        {"generations": 2},  # a short job keeps the default checkpoint_every of 5
+    ):
+        r = api.post("/api/v1/jobs", small_job(**over))
+        assert r.status_code == 201, (over, r.text)
+        api.post(f"/api/v1/jobs/{r.json()['id']}/cancel")
+
+
+def test_a_hostile_spec_is_one_line_from_the_cli(tmp_path):
+    """`islandgp evolve --config` refuses the same specs in one line, exit 2."""
+    import json
+    import subprocess
+
+    from cluster import ISLANDGP
+
+    for over, words in HOSTILE_SPECS[2:4] + HOSTILE_SPECS[9:10]:
+        path = tmp_path / "job.json"
+        path.write_text(json.dumps(small_job(**over)))
+        proc = subprocess.run(
+            [ISLANDGP, "evolve", "--config", str(path), "--out", str(tmp_path / "out")],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        err = proc.stderr.strip()
+        assert proc.returncode == 2, (proc.returncode, proc.stdout, err)
+        assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+        assert words.split()[0] in err, err

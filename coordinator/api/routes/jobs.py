@@ -12,6 +12,7 @@ from fastapi.sse import EventSourceResponse, ServerSentEvent
 
 from islandgp.common.errors import IslandGPError
 from islandgp.common.learning import grids_for
+from islandgp.common.roomsets import generated_area
 from islandgp.common.settings import JobSpec
 from islandgp.coordinator.api.deps import CoordinatorDep, require_reader, require_writer
 from islandgp.coordinator.export import export_zip
@@ -128,6 +129,21 @@ def submit_job(spec: JobCreate, coordinator: CoordinatorDep) -> JobPublic:
     data = JobSpec(**spec.model_dump()).model_dump(mode="json")
     if len(json.dumps(data)) > limits.max_spec_bytes:
         raise _over_limit("spec", f"the job spec is over {limits.max_spec_bytes} bytes")
+    # rooms are built below; their count is checked from the items first (a thousand
+    # large generated rooms would cost minutes of CPU before the count check after)
+    for what, rooms in (
+        ("rooms", spec.rooms),
+        ("learning.validation", spec.learning.validation),
+        ("learning.test", spec.learning.test),
+    ):
+        try:
+            planned, _ = generated_area(rooms, spec.learning.draw)
+        except IslandGPError:
+            continue  # named below, where the rooms are resolved
+        if planned > limits.max_rooms:
+            raise _over_limit(
+                "rooms", f"{what}: {planned} rooms, over the limit of {limits.max_rooms}"
+            )
     try:
         grids = grids_for(JobSpec(**spec.model_dump()), allow_paths=False)
     except IslandGPError as exc:
