@@ -18,7 +18,7 @@ import queue
 import threading
 import time
 import uuid
-from collections import Counter
+from collections import Counter, OrderedDict
 from collections.abc import Callable
 from typing import cast
 
@@ -52,6 +52,9 @@ INGEST_WAIT = 0.02  # seconds to gather a batch
 RECANCEL_EVERY = 1.0  # seconds between repeats of a cancel to a job's late islands
 BACKFILL_TIMEOUT = 5.0  # seconds to wait for workers' history answers
 STOP_EVERY = 2.0  # seconds between stop orders to one superseded assignment
+MAX_STATE_AGE = 300.0  # seconds a worker state's `at` may be from this clock (a replay
+# of an old capture after a restart is refused; clocks may differ by less than this)
+KEEP_WORKER_SEQS = 100_000  # workers whose last state seq is kept (an LRU)
 
 
 def new_job_id() -> str:
@@ -75,6 +78,7 @@ class Coordinator:
         self.gate = Gate(store, self._stop_superseded, self._liar)
         self.liars: set[str] = set()  # assignments whose claims failed (acted on once)
         self.refused_workers: Counter[str] = Counter()  # worker messages without proof
+        self.worker_seq: OrderedDict[str, int] = OrderedDict()  # last seq accepted, by worker
         self.refusals_logged: dict[str, float] = {}
         self.stopped: dict[str, float] = {}
         # heavy reads (evaluations, pictures) take a place here (see api.routes.jobs)
@@ -184,7 +188,9 @@ class Coordinator:
 
     def _worker_state(self, blob: bytes) -> None:
         """A worker's signed state; its public key is learnt here, once, and must be the
-        one its id names."""
+        one its id names. Its seq must be above the last one accepted from that worker
+        and its `at` within MAX_STATE_AGE of this clock: a captured state, replayed, is
+        refused (`replayed`, `stale`)."""
         try:
             ws = WorkerStateMessage.decode(Envelope.decode(blob).body)
             env = open_signed_by_worker(blob, ws.public_key)
@@ -195,6 +201,17 @@ class Coordinator:
         if env.signer != ws.worker or (known is not None and known != ws.public_key):
             self._refuse_worker("signer", ws.worker)
             return
+        last = self.worker_seq.get(ws.worker)
+        if last is not None and ws.seq <= last:
+            self._refuse_worker("replayed", ws.worker)  # a captured state, sent again
+            return
+        if not abs(time.time() - ws.at) <= MAX_STATE_AGE:
+            self._refuse_worker("stale", ws.worker)  # made long ago (or far ahead)
+            return
+        self.worker_seq[ws.worker] = ws.seq
+        self.worker_seq.move_to_end(ws.worker)
+        while len(self.worker_seq) > KEEP_WORKER_SEQS:
+            self.worker_seq.popitem(last=False)
         if known is None:
             self.workers.keys[ws.worker] = ws.public_key
             self.store.worker_seen(ws.worker, True)

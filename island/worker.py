@@ -114,6 +114,8 @@ class Worker:
         self.max_islands = max_islands
         self.done = 0
         self.current: tuple[WorkerState, Assignment | None] = (WorkerState.IDLE, None)
+        self.seq = 0  # states signed so far (see WorkerStateMessage.seq)
+        self.state_lock = threading.Lock()
 
     def stop_on_signals(self) -> None:
         """SIGTERM and SIGINT stop the island in progress after its generation, then the
@@ -185,26 +187,33 @@ class Worker:
 
     # --- the loop --------------------------------------------------------------------------
 
-    def _state(self, pub, state: WorkerState, a: Assignment | None = None) -> None:
-        self.current = (state, a)
-        msg = WorkerStateMessage(
-            worker=self.id,
-            state=state,
-            public_key=self.identity.public_key,
-            job=a.job if a else None,
-            island=a.island if a else None,
-            at=time.time(),
-            host=self.slot.host,
-            slot=self.slot.index,
-            slots=self.slot.count,
-            threads=self.threads,
-        )
-        pub.put(self.identity.sign(msg.encode()))
+    def _state(self, pub, state: WorkerState | None, a: Assignment | None = None) -> None:
+        """Publish this state (None: the current one again), signed, with the next seq;
+        one at a time, so seq order is publish order."""
+        with self.state_lock:
+            if state is not None:
+                self.current = (state, a)
+            state, a = self.current
+            self.seq += 1
+            msg = WorkerStateMessage(
+                worker=self.id,
+                state=state,
+                public_key=self.identity.public_key,
+                job=a.job if a else None,
+                island=a.island if a else None,
+                at=time.time(),
+                host=self.slot.host,
+                slot=self.slot.index,
+                slots=self.slot.count,
+                threads=self.threads,
+                seq=self.seq,
+            )
+            pub.put(self.identity.sign(msg.encode()))
 
     def _heartbeat(self, pub) -> None:
         while not self.stop.wait(HEARTBEAT):
             try:
-                self._state(pub, *self.current)
+                self._state(pub, None)
             except Exception:  # the session is closing
                 return
 

@@ -27,7 +27,7 @@ from islandgp.wire.messages import (
 )
 from islandgp.wire.session import ZenohSettings, open_session
 from islandgp.wire.status import WorkerState
-from islandgp.wire.trust import Credentials, WorkerIdentity
+from islandgp.wire.trust import Credentials, Envelope, WorkerIdentity
 
 LIE = "(PROGN2 MF MF)"
 
@@ -64,10 +64,16 @@ class LyingWorker:
             worker_assign_key(self.me.id), self._accept, complete=True
         )
         self.threads: list[threading.Thread] = []
+        self.seq = 0
 
     def announce(self, state: WorkerState = WorkerState.IDLE) -> None:
+        self.seq += 1
         msg = WorkerStateMessage(
-            worker=self.me.id, state=state, public_key=self.me.public_key, at=time.time()
+            worker=self.me.id,
+            state=state,
+            public_key=self.me.public_key,
+            at=time.time(),
+            seq=self.seq,
         )
         self.state.put(self.me.sign(msg.encode()))
 
@@ -330,3 +336,70 @@ def test_a_hostile_spec_is_one_line_from_the_cli(tmp_path):
         assert proc.returncode == 2, (proc.returncode, proc.stdout, err)
         assert len(err.splitlines()) == 1 and "Traceback" not in err, err
         assert words.split()[0] in err, err
+
+
+# --- replay: a captured worker state is worthless ---------------------------------------
+
+
+def assignments(c: Cluster, job: str) -> list[tuple[int, str]]:
+    with sqlite3.connect(c.db) as db:
+        return db.execute(
+            "SELECT island, worker FROM assignments WHERE job = ? ORDER BY id", (job,)
+        ).fetchall()
+
+
+# slow: watches a running island for 15 s while its worker's old state is replayed
+@pytest.mark.slow
+def test_a_replayed_idle_state_does_not_drop_a_busy_island(tmp_path):
+    """Item 4: a listener captures a worker's signed `idle` state when it starts; once
+    the worker runs an island, each of its `busy` heartbeats is answered by the old
+    `idle`, replayed. The coordinator refuses the replays (`replayed`) and the island
+    stays with its worker (before, the worker looked idle for longer than
+    idle_holder_timeout and the island was taken from it and given to another)."""
+    c = Cluster(tmp_path)
+    replays: list[threading.Timer] = []
+    try:
+        c.start_coordinator()
+        with open_session(ZenohSettings(mode="client", connect=[c.router])) as s:
+            idle: dict[str, bytes] = {}
+            victim: dict[str, str] = {}
+            pub = s.declare_publisher(worker_state_key("x"))  # replaced per victim below
+
+            def spy(sample) -> None:
+                blob = sample.payload.to_bytes()
+                msg = WorkerStateMessage.decode(Envelope.decode(blob).body)
+                if msg.state == WorkerState.IDLE:
+                    idle.setdefault(msg.worker, blob)
+                elif msg.worker == victim.get("id") and msg.state == WorkerState.BUSY:
+                    t = threading.Timer(0.1, lambda: victim["pub"].put(idle[msg.worker]))
+                    replays.append(t)
+                    t.start()
+
+            sub = s.declare_subscriber(worker_state_key(), spy)
+            c.start_workers(2)
+            c.wait_workers(2)
+            job = c.submit(small_job(islands=1, generations=100_000, population=20))
+            deadline = time.monotonic() + 120
+            while not victim and time.monotonic() < deadline:
+                (isl,) = c.get(f"/api/v1/jobs/{job}").json()["islands"]
+                if isl["status"] == "running" and isl["worker"] in idle:
+                    pub.undeclare()
+                    victim["id"] = isl["worker"]
+                    victim["pub"] = s.declare_publisher(worker_state_key(isl["worker"]))
+                time.sleep(0.1)
+            assert victim, "the island never ran"
+            victim["pub"].put(idle[victim["id"]])
+            time.sleep(15)  # idle_holder_timeout (3 s) + assignment_grace (5 s), twice over
+            sub.undeclare()
+            for t in replays:
+                t.cancel()
+            (isl,) = c.get(f"/api/v1/jobs/{job}").json()["islands"]
+            victim["pub"].undeclare()
+        assert assignments(c, job) == [(0, victim["id"])]
+        assert isl["worker"] == victim["id"] and isl["status"] == "running", isl
+        assert refused(c).get(("worker-state", "replayed"), 0) >= 1
+        c.post(f"/api/v1/jobs/{job}/cancel")
+    finally:
+        for t in replays:
+            t.cancel()
+        c.close()

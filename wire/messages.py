@@ -185,7 +185,8 @@ class WorkerStateMessage(Message):
     A worker of several slots is one process per slot, each with its own id and key;
     `host` names the worker they belong to (its supervisor), `slot` is this one's index
     among `slots`, and `threads` the evaluator threads its islands use. Messages of
-    workers that predate slots decode with the defaults (a host of one slot)."""
+    workers that predate slots decode with the defaults (a host of one slot). `seq` and
+    `at` make a captured state worthless: see `seq`."""
 
     TYPE: ClassVar[str] = "worker-state"
     worker: str
@@ -198,6 +199,9 @@ class WorkerStateMessage(Message):
     slot: int = Field(0, ge=0, le=4096)
     slots: int = Field(1, ge=1, le=4096)
     threads: int | None = Field(None, ge=1, le=4096)
+    # counts the states this worker process signed: a state whose seq is not above the
+    # last one accepted is a replay (the coordinator refuses it)
+    seq: int = Field(0, ge=0, le=2**62)
 
 
 class HistoryMessage(Message):
