@@ -33,7 +33,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections import Counter
+from collections import Counter, OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -55,6 +55,8 @@ from islandgp.wire.trust import TrustError, open_hmac, peek_signer
 log = logging.getLogger(__name__)
 
 REFUSAL_LOG_EVERY = 60.0  # seconds between log lines of one kind of refusal
+KEEP_ASSIGNMENTS = 10_000  # assignments (and unknown signer ids) the gate keeps at most
+KEEP_SPECS = 256  # job specs the gate keeps parsed
 
 CHANNEL_MESSAGES: dict[str, Any] = {
     keys.STATS: GenerationMessage,
@@ -98,20 +100,27 @@ class Gate:
         self.verifier = verifier or Verifier()
         self.rejected: Counter[tuple[str, str]] = Counter()
         self._lock = threading.Lock()
-        self._assignments: dict[str, AssignmentInfo | None] = {}
-        self._specs: dict[str, JobSpec] = {}
+        # both keyed by what a message names: LRUs, so fresh signer ids cannot grow them
+        self._assignments: OrderedDict[str, AssignmentInfo | None] = OrderedDict()
+        self._specs: OrderedDict[str, JobSpec] = OrderedDict()
         # reads that hold until the store's next write (a batch shares them)
         self._version = -1
         self._rows: dict[tuple, object] = {}
         self._logged: dict[tuple[str, str], float] = {}  # refusal -> when last logged
+        self._assignments_version = -1  # the store's writes when unknown ids were last kept
         self.liars: set[str] = set()  # assignments whose claims failed: nothing more of theirs
 
     # --- caches ---------------------------------------------------------------------------
 
     def assignment(self, aid: str) -> AssignmentInfo | None:
+        """The assignment `aid` names (None: no such assignment). Unknown ids are kept
+        too (a flood of one forged id costs one read), in a bounded LRU."""
         with self._lock:
-            if aid in self._assignments and self._assignments[aid] is not None:
-                return self._assignments[aid]
+            if aid in self._assignments:
+                found = self._assignments[aid]
+                if found is not None or self._assignments_version == self.store.writes:
+                    self._assignments.move_to_end(aid)
+                    return found
         row = self.store.assignment_by_id(aid)
         info = None
         if row is not None:
@@ -124,7 +133,16 @@ class Gate:
                 bytes(row["secret"]),
             )
         with self._lock:
+            if info is None and self._assignments_version != self.store.writes:
+                # an unknown id is known to be unknown only until the next write (which
+                # may make it): the negative entries go when the store changes
+                for k in [k for k, v in self._assignments.items() if v is None]:
+                    del self._assignments[k]
+                self._assignments_version = self.store.writes
             self._assignments[aid] = info
+            self._assignments.move_to_end(aid)
+            while len(self._assignments) > KEEP_ASSIGNMENTS:
+                self._assignments.popitem(last=False)
         return info
 
     def spec(self, job_id: str) -> JobSpec | None:
@@ -133,6 +151,9 @@ class Gate:
             if row is None:
                 return None
             self._specs[job_id] = JobSpec.model_validate_json(row["spec"])
+            while len(self._specs) > KEEP_SPECS:
+                self._specs.popitem(last=False)
+        self._specs.move_to_end(job_id)
         return self._specs[job_id]
 
     def _cached(self, key: tuple, read: Callable[[], Any]) -> Any:

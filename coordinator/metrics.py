@@ -103,6 +103,8 @@ class _Figures(Collector):
             refused.add_metric([channel, reason], n)
         for reason, n in list(c.refused_workers.items()):
             refused.add_metric(["worker-state", reason], n)
+        for (channel, reason), n in list(c.refused_early.items()):
+            refused.add_metric([channel, reason], n)
         yield refused
         cache = CounterMetricFamily(
             "islandgp_read_cache",

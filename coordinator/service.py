@@ -24,6 +24,7 @@ from typing import cast
 
 import zenoh
 
+from islandgp.common.codec import MAX_MESSAGE_BYTES
 from islandgp.common.settings import JobSpec
 from islandgp.coordinator.gate import REFUSAL_LOG_EVERY, AssignmentInfo, Gate
 from islandgp.coordinator.metrics import Metrics
@@ -57,6 +58,55 @@ MAX_STATE_AGE = 300.0  # seconds a worker state's `at` may be from this clock (a
 KEEP_WORKER_SEQS = 100_000  # workers whose last state seq is kept (an LRU)
 
 
+# the largest message each channel takes, checked before it is read or queued
+MAX_BYTES = {
+    keys.STATS: 4 * 1024 * 1024,  # a report names at most two programs
+    keys.STATUS: 4 * 1024 * 1024,
+    keys.CHECKPOINTS: MAX_MESSAGE_BYTES // 2,  # a whole population
+    WORKER_STATE: 64 * 1024,
+}
+INBOX_BYTES = 256 * 1024 * 1024  # what may wait for the ingest thread, at most
+INBOX_ITEMS = 500_000
+
+
+class Inbox:
+    """The ingest queue, bounded in items and bytes: a flood of forgeries cannot grow
+    the coordinator's memory without limit (an offer beyond the bounds is refused)."""
+
+    def __init__(self, max_bytes: int = INBOX_BYTES, max_items: int = INBOX_ITEMS):
+        self.max_bytes, self.max_items = max_bytes, max_items
+        self._q: queue.Queue = queue.Queue()
+        self._lock = threading.Lock()
+        self.bytes = 0
+
+    def offer(self, item: tuple[str, object], size: int) -> bool:
+        with self._lock:
+            if self.bytes + size > self.max_bytes or self._q.qsize() >= self.max_items:
+                return False
+            self.bytes += size
+        self._q.put((item, size))
+        return True
+
+    def put(self, item: tuple[str, object]) -> None:
+        """Queue an item that did not come from the network (never refused)."""
+        self._q.put((item, 0))
+
+    def _taken(self, entry: tuple[tuple[str, object], int]) -> tuple[str, object]:
+        item, size = entry
+        with self._lock:
+            self.bytes -= size
+        return item
+
+    def get(self, timeout: float) -> tuple[str, object]:
+        return self._taken(self._q.get(timeout=timeout))
+
+    def get_nowait(self) -> tuple[str, object]:
+        return self._taken(self._q.get_nowait())
+
+    def qsize(self) -> int:
+        return self._q.qsize()
+
+
 def new_job_id() -> str:
     return "j" + uuid.uuid4().hex[:12]
 
@@ -67,7 +117,9 @@ class Coordinator:
         self.store = store
         self.metrics = metrics or Metrics()
         self.reads = ReadCache(store)
-        self.inbox: queue.Queue = queue.Queue()
+        self.inbox = Inbox()
+        self.refused_early: Counter[tuple[str, str]] = Counter()  # before the gate
+        self._early_lock = threading.Lock()
         self.stop = threading.Event()
         self.session: zenoh.Session | None = None
         self.decls: list = []
@@ -93,7 +145,32 @@ class Coordinator:
     # --- life -----------------------------------------------------------------------------
 
     def _queue(self, kind: str) -> Callable[[zenoh.Sample], None]:
-        return lambda smp: self.inbox.put((kind, smp.payload.to_bytes()))
+        """A subscriber callback that puts a sample on the inbox, unless it is larger than
+        its channel allows (refused unread: `oversized`) or the inbox is full (`overflow`:
+        a flood; what an island published is backfilled from its worker later)."""
+        limit = MAX_BYTES[kind]
+
+        def put(smp: zenoh.Sample) -> None:
+            size = len(smp.payload)
+            if size > limit:
+                self._refuse_early(kind, "oversized")
+            elif not self.inbox.offer((kind, smp.payload.to_bytes()), size):
+                self._refuse_early(kind, "overflow")
+
+        return put
+
+    def _refuse_early(self, kind: str, reason: str) -> None:
+        """Count (and log, at most once a minute each) a message refused unread."""
+        now = time.monotonic()
+        with self._early_lock:
+            self.refused_early[(kind, reason)] += 1
+            n = self.refused_early[(kind, reason)]
+            if now - self.refusals_logged.get(f"{kind}/{reason}", -REFUSAL_LOG_EVERY) < (
+                REFUSAL_LOG_EVERY
+            ):
+                return
+            self.refusals_logged[f"{kind}/{reason}"] = now
+        log.warning("refused a %s message unread: %s; %d such so far", kind, reason, n)
 
     def start(self) -> None:
         self.session = s = open_session(self.settings.zenoh)

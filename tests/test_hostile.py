@@ -9,6 +9,7 @@ import threading
 import time
 
 import pytest
+import zenoh
 from cluster import Cluster, small_job
 from robots import world_of
 
@@ -402,4 +403,62 @@ def test_a_replayed_idle_state_does_not_drop_a_busy_island(tmp_path):
     finally:
         for t in replays:
             t.cancel()
+        c.close()
+
+
+# --- floods of forgeries: bounded memory -------------------------------------------------
+
+
+def test_fresh_signer_ids_do_not_grow_the_gate(tmp_path):
+    """Item 8: the gate kept an entry for every signer id it was shown (None for the
+    unknown ones): 50,000 forged envelopes with fresh ids left 50,000 entries. They are
+    an LRU now, refused and counted as before."""
+    import os
+
+    from islandgp.coordinator.gate import Gate
+    from islandgp.coordinator.store import Store
+    from islandgp.wire.trust import seal_hmac
+
+    store = Store(tmp_path / "gate.db")
+    gate = Gate(store, lambda a: None)
+    body = StatusMessage(job="j", island=0, state="running").encode()
+    key = os.urandom(32)
+    n = 50_000
+    for k in range(n):
+        assert gate.admit("status", seal_hmac(key, f"forged-{k}", body)) is None
+    assert gate.rejected[("status", "signer")] == n
+    assert len(gate._assignments) <= 10_000  # (gate.KEEP_ASSIGNMENTS)
+    store.close()
+
+
+# slow: 20 envelopes of 30 MB through a real router (about 10 s)
+@pytest.mark.slow
+def test_huge_envelopes_are_refused_unread(tmp_path):
+    """Item 8: twenty 30 MB 'reports' (and as many worker states) are refused before
+    they are copied or decoded (`oversized`), and the service still answers."""
+    import os
+
+    c = Cluster(tmp_path)
+    try:
+        c.start_coordinator()
+        with open_session(ZenohSettings(mode="client", connect=[c.router])) as s:
+            block = zenoh.CongestionControl.BLOCK  # every one of them arrives
+            stats = s.declare_publisher(island_key("jx", "stats", 0), congestion_control=block)
+            state = s.declare_publisher(worker_state_key("w-x"), congestion_control=block)
+            blob = os.urandom(30 * 1024 * 1024)
+            for _ in range(20):
+                stats.put(blob)
+                state.put(blob[: 1024 * 1024])
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline:
+                counts = refused(c)
+                if counts.get(("stats", "oversized"), 0) >= 20:
+                    break
+                time.sleep(0.2)
+            stats.undeclare()
+            state.undeclare()
+        assert counts.get(("stats", "oversized"), 0) == 20, counts
+        assert counts.get(("worker-state", "oversized"), 0) == 20, counts
+        assert c.get("/health").status_code == 200
+    finally:
         c.close()
