@@ -112,6 +112,10 @@ class Scheduler:
         self.placements: dict[str, str] = {}  # queued job -> why it waits, as stored
         self._islands: dict[str, int] = {}  # queued job -> its islands
         self._holding: set[str] = set()  # workers holding an island, this pass
+        # running islands' progress: (job, island) -> (assignment, first generation seen,
+        # when, last generation seen, when): the deadlines of _stalled
+        self._progress: dict[tuple[str, int], tuple[str, int, float, int, float]] = {}
+        self._specs: dict[str, JobSpec] = {}  # running jobs' specs, parsed once
 
     def idle_workers(self) -> list[str]:
         """Connected idle workers that hold no island, longest-connected first."""
@@ -158,13 +162,70 @@ class Scheduler:
             return True
         if wid not in self.workers.alive:
             return time.time() - self.started_at >= self.settings.lost_grace
+        if self._stalled(job_id, isl):
+            self.workers.resting[wid] = time.monotonic() + self.settings.refused_rest
+            return True
         if self.workers.idle_for(wid) <= self.settings.idle_holder_timeout:
             return False
         last = self.store.last_assigned_at(job_id, isl["island"])
         return last is None or time.time() - last >= self.settings.assignment_grace
 
+    def _stalled(self, job_id: str, isl) -> bool:
+        """The island has made no new generation for longer than its progress deadline:
+        progress_factor times the generation time observed in this assignment, within
+        progress_floor..progress_cap, plus the job's start timeout before its first
+        generation and its sync timeout with sync migration. A worker that says it runs
+        an island and computes nothing (or is stuck) does not hold it for ever."""
+        if isl["status"] not in (IslandStatus.STARTING, IslandStatus.RUNNING):
+            return False  # an assigned island that never starts: see _never_started
+        key = (job_id, isl["island"])
+        now = time.monotonic()
+        aid, gen = isl["assignment"], isl["generation"]
+        seen = self._progress.get(key)
+        if seen is None or seen[0] != aid:
+            self._progress[key] = (aid, gen, now, gen, now)  # first seen: the clock starts
+            return False
+        _, first_gen, first_at, last_gen, last_at = seen
+        if gen > last_gen:
+            self._progress[key] = (aid, first_gen, first_at, gen, now)
+            return False
+        spec = self._spec(job_id)
+        s = self.settings
+        extra = spec.migration.sync_timeout if spec.migration.mode == "sync" else 0.0
+        done = last_gen - first_gen
+        if done <= 0:  # no generation seen from this assignment yet
+            deadline = s.progress_floor + spec.migration.start_timeout + extra
+        else:
+            per = (last_at - first_at) / done
+            deadline = min(s.progress_cap, max(s.progress_floor, s.progress_factor * per)) + extra
+        if now - last_at <= deadline:
+            return False
+        log.warning(
+            "job %s island %d: no new generation from worker %s for %.0f s (its deadline, "
+            "at generation %d); it is given to another",
+            job_id,
+            isl["island"],
+            isl["worker"],
+            now - last_at,
+            gen,
+        )
+        del self._progress[key]
+        return True
+
+    def _spec(self, job_id: str) -> JobSpec:
+        if job_id not in self._specs:
+            row = self.store.job(job_id)
+            self._specs[job_id] = JobSpec.model_validate_json(row["spec"])  # type: ignore[index]
+        return self._specs[job_id]
+
     def _replace_lost(self, idle: list[str]) -> None:
-        for job in self.store.jobs_with_status(JobStatus.RUNNING):
+        running = self.store.jobs_with_status(JobStatus.RUNNING)
+        ids = {job["id"] for job in running}
+        for key in [k for k in self._progress if k[0] not in ids]:
+            del self._progress[key]
+        for job_id in [j for j in self._specs if j not in ids]:
+            del self._specs[job_id]
+        for job in running:
             for isl in self.store.islands(job["id"]):
                 status = isl["status"]
                 if status in ISLAND_HELD and self._dropped(job["id"], isl):

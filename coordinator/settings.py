@@ -70,6 +70,20 @@ class CoordinatorSettings(FrozenModel):
         description="seconds a worker has, after accepting an island, to publish the "
         "island's first signed status; a worker that does not is given no more islands",
     )
+    progress_floor: float = Field(
+        120.0,
+        gt=0,
+        description="seconds an island that holds a worker may go without a new generation, "
+        "at least (its deadline is progress_factor times its observed generation time, "
+        "within progress_floor..progress_cap, plus the job's start and sync timeouts "
+        "where they apply); a silent island is given to another worker",
+    )
+    progress_cap: float = Field(
+        3600.0, gt=0, description="the longest progress deadline (see progress_floor)"
+    )
+    progress_factor: float = Field(
+        10.0, ge=1, description="progress deadline, in observed generation times"
+    )
     start_grace: float = Field(
         0.25,
         ge=0,

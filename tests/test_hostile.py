@@ -462,3 +462,52 @@ def test_huge_envelopes_are_refused_unread(tmp_path):
         assert c.get("/health").status_code == 200
     finally:
         c.close()
+
+
+# --- stall: a silent island is given to another worker -----------------------------------
+
+
+class SilentWorker(LyingWorker):
+    """Accepts an island, says (signed) that it runs it, then says nothing more."""
+
+    def _lie(self, a: Assignment) -> None:
+        creds = Credentials(
+            a.assignment, self.me.unseal(a.sealed_secret), self.me.unseal(a.sealed_job_key)
+        )
+        status = self.session.declare_publisher(island_key(a.job, "status", a.island))
+        time.sleep(0.3)
+        running = StatusMessage(job=a.job, island=a.island, state="running", at=time.time())
+        status.put(creds.sign(running.encode()))
+        time.sleep(0.5)
+        status.undeclare()
+
+
+# slow: a job on real processes that waits out a 3 s progress deadline (about 20 s)
+@pytest.mark.slow
+def test_a_silent_island_is_given_to_another_worker(tmp_path):
+    """Item 3: a worker that publishes a signed `running` and then goes quiet held its
+    island for ever (the job stayed `running`, the island at generation -1). With a
+    progress deadline (here its floor is 3 s) the island goes to a real worker and the
+    job finishes."""
+    c = Cluster(tmp_path, extra=["--progress-floor", "3"])
+    try:
+        c.start_coordinator()
+        with open_session(ZenohSettings(mode="client", connect=[c.router])) as s:
+            silent = SilentWorker(s)
+            silent.announce()
+            time.sleep(1.0)  # the silent worker is the longest-known idle worker
+            c.start_workers(1)
+            c.wait_workers(2)
+            doc = small_job(islands=1, generations=6, population=30)
+            doc["migration"] = {**doc["migration"], "start_timeout": 0}
+            job = c.submit(doc)
+            try:
+                done = c.wait_job(job, timeout=120)
+            finally:
+                silent.close()
+        assert silent.got, "the silent worker was never given the island"
+        assert done["status"] == "finished", done
+        holders = [w for _, w in assignments(c, job)]
+        assert holders[0] == silent.me.id and holders[-1] != silent.me.id, holders
+    finally:
+        c.close()

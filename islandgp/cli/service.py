@@ -86,6 +86,14 @@ def add_parsers(sub) -> None:
     )
     add(
         p,
+        "--progress-floor",
+        type=number(1, 86400),
+        default=120.0,
+        help="seconds an island may go without a new generation before it is given to "
+        "another worker, at least (default 120; longer for slow generations)",
+    )
+    add(
+        p,
         "--log-level",
         type=choice("debug", "info", "warning", "error"),
         default="info",
@@ -225,6 +233,7 @@ def cmd_coordinator(args: argparse.Namespace) -> int:
             "open_reads": not args.closed_reads,
             "zenoh": z.model_dump(),
             "assignment_start_timeout": args.assignment_start_timeout,
+            "progress_floor": args.progress_floor,
             "limits": {
                 "max_islands": args.max_islands,
                 "max_population": args.max_population,
