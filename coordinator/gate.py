@@ -13,7 +13,13 @@ the secret of one assignment (see `islandgp.wire.trust`). The gate checks, in or
    generation is at most g (`out_of_range`, `superseded`); a status or checkpoint comes
    from the island's current assignment (`superseded`); `finished` only at generation G
    (`bad_transition`); a checkpoint decodes, is of this island and generation, within
-   0..G, made with the job's own settings and population (`bad_checkpoint`).
+   0..G, made with the job's own settings and population (`bad_checkpoint`);
+5. the claims (`islandgp.coordinator.verify`): a report's best program, and its
+   champion, score what the report says on the island's own rooms, and so does a
+   checkpoint's champion (`bad_score`, `bad_program`). Scores that decide anything are
+   computed here, never taken from a worker: an assignment whose claim fails is a liar
+   (`on_lied`: the service marks its worker suspect and gives the island to another),
+   and nothing more it signs is admitted (`liar`).
 
 Anything refused is counted by channel and reason (exported in /metrics), logged (the
 first of each channel and reason, then at most once a minute each, with the count so
@@ -27,7 +33,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections import Counter
+from collections import Counter, OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -35,6 +41,7 @@ from typing import Any
 from islandgp.common.checkpoint import decode_checkpoint
 from islandgp.common.settings import JobSpec, settings_document
 from islandgp.coordinator.store import Store
+from islandgp.coordinator.verify import ClaimError, Verifier
 from islandgp.wire import keys
 from islandgp.wire.messages import (
     CheckpointMessage,
@@ -48,6 +55,8 @@ from islandgp.wire.trust import TrustError, open_hmac, peek_signer
 log = logging.getLogger(__name__)
 
 REFUSAL_LOG_EVERY = 60.0  # seconds between log lines of one kind of refusal
+KEEP_ASSIGNMENTS = 10_000  # assignments (and unknown signer ids) the gate keeps at most
+KEEP_SPECS = 256  # job specs the gate keeps parsed
 
 CHANNEL_MESSAGES: dict[str, Any] = {
     keys.STATS: GenerationMessage,
@@ -66,39 +75,63 @@ class AssignmentInfo:
     secret: bytes
 
 
+LIES = ("bad_score", "bad_program")  # refusals that prove the signer lied
+
+
 class Refused(Exception):
     """A message the gate does not store; `expected` when it is the normal tail of a job's
     life (its own islands finishing the generation in progress after a cancel), which is
-    counted and logged at INFO, not as a warning."""
+    counted and logged at INFO, not as a warning; `detail` says what a lie claimed."""
 
     def __init__(
-        self, reason: str, assignment: AssignmentInfo | None = None, expected: bool = False
+        self,
+        reason: str,
+        assignment: AssignmentInfo | None = None,
+        expected: bool = False,
+        detail: str = "",
     ):
         super().__init__(reason)
         self.reason = reason
         self.assignment = assignment
         self.expected = expected
+        self.detail = detail
 
 
 class Gate:
-    def __init__(self, store: Store, on_superseded: Callable[[AssignmentInfo], None]):
+    def __init__(
+        self,
+        store: Store,
+        on_superseded: Callable[[AssignmentInfo], None],
+        on_lied: Callable[[AssignmentInfo, str], None] | None = None,
+        verifier: Verifier | None = None,
+    ):
         self.store = store
         self.on_superseded = on_superseded
+        self.on_lied = on_lied
+        self.verifier = verifier or Verifier()
         self.rejected: Counter[tuple[str, str]] = Counter()
         self._lock = threading.Lock()
-        self._assignments: dict[str, AssignmentInfo | None] = {}
-        self._specs: dict[str, JobSpec] = {}
+        # both keyed by what a message names: LRUs, so fresh signer ids cannot grow them
+        self._assignments: OrderedDict[str, AssignmentInfo | None] = OrderedDict()
+        self._specs: OrderedDict[str, JobSpec] = OrderedDict()
         # reads that hold until the store's next write (a batch shares them)
         self._version = -1
         self._rows: dict[tuple, object] = {}
         self._logged: dict[tuple[str, str], float] = {}  # refusal -> when last logged
+        self._assignments_version = -1  # the store's writes when unknown ids were last kept
+        self.liars: set[str] = set()  # assignments whose claims failed: nothing more of theirs
 
     # --- caches ---------------------------------------------------------------------------
 
     def assignment(self, aid: str) -> AssignmentInfo | None:
+        """The assignment `aid` names (None: no such assignment). Unknown ids are kept
+        too (a flood of one forged id costs one read), in a bounded LRU."""
         with self._lock:
-            if aid in self._assignments and self._assignments[aid] is not None:
-                return self._assignments[aid]
+            if aid in self._assignments:
+                found = self._assignments[aid]
+                if found is not None or self._assignments_version == self.store.writes:
+                    self._assignments.move_to_end(aid)
+                    return found
         row = self.store.assignment_by_id(aid)
         info = None
         if row is not None:
@@ -111,7 +144,16 @@ class Gate:
                 bytes(row["secret"]),
             )
         with self._lock:
+            if info is None and self._assignments_version != self.store.writes:
+                # an unknown id is known to be unknown only until the next write (which
+                # may make it): the negative entries go when the store changes
+                for k in [k for k, v in self._assignments.items() if v is None]:
+                    del self._assignments[k]
+                self._assignments_version = self.store.writes
             self._assignments[aid] = info
+            self._assignments.move_to_end(aid)
+            while len(self._assignments) > KEEP_ASSIGNMENTS:
+                self._assignments.popitem(last=False)
         return info
 
     def spec(self, job_id: str) -> JobSpec | None:
@@ -120,6 +162,9 @@ class Gate:
             if row is None:
                 return None
             self._specs[job_id] = JobSpec.model_validate_json(row["spec"])
+            while len(self._specs) > KEEP_SPECS:
+                self._specs.popitem(last=False)
+        self._specs.move_to_end(job_id)
         return self._specs[job_id]
 
     def _cached(self, key: tuple, read: Callable[[], Any]) -> Any:
@@ -152,6 +197,10 @@ class Gate:
             self._log(kind, exc.assignment, exc.expected)
             if exc.reason == "superseded" and exc.assignment is not None:
                 self.on_superseded(exc.assignment)
+            if exc.reason in LIES and exc.assignment is not None:
+                self.liars.add(exc.assignment.aid)
+                if self.on_lied is not None:
+                    self.on_lied(exc.assignment, exc.detail)
             return None
 
     def _log(self, kind: tuple[str, str], a: AssignmentInfo | None, expected: bool) -> None:
@@ -182,6 +231,8 @@ class Gate:
             raise Refused("garbage") from None
         if msg.job != info.job or msg.island != info.island:
             raise Refused("mismatch")
+        if info.aid in self.liars:
+            raise Refused("liar", info)
         job = self._cached(("job", info.job), lambda: self.store.job(info.job))
         spec = self.spec(info.job)
         if job is None or spec is None or job["status"] != JobStatus.RUNNING:
@@ -198,7 +249,7 @@ class Gate:
             if channel == keys.STATUS:
                 self._check_status(msg, spec)
             else:
-                self._check_checkpoint(msg, spec)
+                self._check_checkpoint(msg, spec, info)
         return {**msg.model_dump(), "assignment": info.aid}
 
     def _current(self, info: AssignmentInfo) -> str | None:
@@ -210,6 +261,10 @@ class Gate:
             raise Refused("out_of_range")
         if self.owner(info.job, info.island, msg.generation) != info.aid:
             raise Refused("superseded", info)
+        try:
+            self.verifier.report(spec, info.island, msg.model_dump())
+        except ClaimError as exc:
+            raise Refused(exc.reason, info, detail=exc.detail) from None
 
     def _check_status(self, msg: StatusMessage, spec: JobSpec) -> None:
         if msg.state == IslandStatus.FINISHED and msg.generation != spec.generations:
@@ -217,7 +272,9 @@ class Gate:
         if msg.generation > spec.generations:
             raise Refused("out_of_range")
 
-    def _check_checkpoint(self, msg: CheckpointMessage, spec: JobSpec) -> None:
+    def _check_checkpoint(
+        self, msg: CheckpointMessage, spec: JobSpec, info: AssignmentInfo
+    ) -> None:
         if not 0 <= msg.generation <= spec.generations:
             raise Refused("bad_checkpoint")
         try:
@@ -232,3 +289,7 @@ class Gate:
             or len(data["population"]) != spec.population
         ):
             raise Refused("bad_checkpoint")
+        try:  # a resume carries the champion on: it must be what it claims
+            self.verifier.champion(spec, msg.island, data["champion"], msg.generation)
+        except ClaimError as exc:
+            raise Refused(exc.reason, info, detail=exc.detail) from None

@@ -18,12 +18,13 @@ import queue
 import threading
 import time
 import uuid
-from collections import Counter
+from collections import Counter, OrderedDict
 from collections.abc import Callable
 from typing import cast
 
 import zenoh
 
+from islandgp.common.codec import MAX_MESSAGE_BYTES
 from islandgp.common.settings import JobSpec
 from islandgp.coordinator.gate import REFUSAL_LOG_EVERY, AssignmentInfo, Gate
 from islandgp.coordinator.metrics import Metrics
@@ -52,6 +53,58 @@ INGEST_WAIT = 0.02  # seconds to gather a batch
 RECANCEL_EVERY = 1.0  # seconds between repeats of a cancel to a job's late islands
 BACKFILL_TIMEOUT = 5.0  # seconds to wait for workers' history answers
 STOP_EVERY = 2.0  # seconds between stop orders to one superseded assignment
+MAX_STATE_AGE = 300.0  # seconds a worker state's `at` may be from this clock (a replay
+# of an old capture after a restart is refused; clocks may differ by less than this)
+KEEP_WORKER_SEQS = 100_000  # workers whose last state seq is kept (an LRU)
+
+
+# the largest message each channel takes, checked before it is read or queued
+MAX_BYTES = {
+    keys.STATS: 4 * 1024 * 1024,  # a report names at most two programs
+    keys.STATUS: 4 * 1024 * 1024,
+    keys.CHECKPOINTS: MAX_MESSAGE_BYTES // 2,  # a whole population
+    WORKER_STATE: 64 * 1024,
+}
+INBOX_BYTES = 256 * 1024 * 1024  # what may wait for the ingest thread, at most
+INBOX_ITEMS = 500_000
+
+
+class Inbox:
+    """The ingest queue, bounded in items and bytes: a flood of forgeries cannot grow
+    the coordinator's memory without limit (an offer beyond the bounds is refused)."""
+
+    def __init__(self, max_bytes: int = INBOX_BYTES, max_items: int = INBOX_ITEMS):
+        self.max_bytes, self.max_items = max_bytes, max_items
+        self._q: queue.Queue = queue.Queue()
+        self._lock = threading.Lock()
+        self.bytes = 0
+
+    def offer(self, item: tuple[str, object], size: int) -> bool:
+        with self._lock:
+            if self.bytes + size > self.max_bytes or self._q.qsize() >= self.max_items:
+                return False
+            self.bytes += size
+        self._q.put((item, size))
+        return True
+
+    def put(self, item: tuple[str, object]) -> None:
+        """Queue an item that did not come from the network (never refused)."""
+        self._q.put((item, 0))
+
+    def _taken(self, entry: tuple[tuple[str, object], int]) -> tuple[str, object]:
+        item, size = entry
+        with self._lock:
+            self.bytes -= size
+        return item
+
+    def get(self, timeout: float) -> tuple[str, object]:
+        return self._taken(self._q.get(timeout=timeout))
+
+    def get_nowait(self) -> tuple[str, object]:
+        return self._taken(self._q.get_nowait())
+
+    def qsize(self) -> int:
+        return self._q.qsize()
 
 
 def new_job_id() -> str:
@@ -64,7 +117,9 @@ class Coordinator:
         self.store = store
         self.metrics = metrics or Metrics()
         self.reads = ReadCache(store)
-        self.inbox: queue.Queue = queue.Queue()
+        self.inbox = Inbox()
+        self.refused_early: Counter[tuple[str, str]] = Counter()  # before the gate
+        self._early_lock = threading.Lock()
         self.stop = threading.Event()
         self.session: zenoh.Session | None = None
         self.decls: list = []
@@ -72,8 +127,10 @@ class Coordinator:
         self.workers.keys.update(store.worker_keys())
         self.workers.suspects.update(store.suspects())
         self.scheduler = Scheduler(settings, store, self.workers, self._control_island)
-        self.gate = Gate(store, self._stop_superseded)
+        self.gate = Gate(store, self._stop_superseded, self._liar)
+        self.liars: set[str] = set()  # assignments whose claims failed (acted on once)
         self.refused_workers: Counter[str] = Counter()  # worker messages without proof
+        self.worker_seq: OrderedDict[str, int] = OrderedDict()  # last seq accepted, by worker
         self.refusals_logged: dict[str, float] = {}
         self.stopped: dict[str, float] = {}
         # heavy reads (evaluations, pictures) take a place here (see api.routes.jobs)
@@ -88,7 +145,32 @@ class Coordinator:
     # --- life -----------------------------------------------------------------------------
 
     def _queue(self, kind: str) -> Callable[[zenoh.Sample], None]:
-        return lambda smp: self.inbox.put((kind, smp.payload.to_bytes()))
+        """A subscriber callback that puts a sample on the inbox, unless it is larger than
+        its channel allows (refused unread: `oversized`) or the inbox is full (`overflow`:
+        a flood; what an island published is backfilled from its worker later)."""
+        limit = MAX_BYTES[kind]
+
+        def put(smp: zenoh.Sample) -> None:
+            size = len(smp.payload)
+            if size > limit:
+                self._refuse_early(kind, "oversized")
+            elif not self.inbox.offer((kind, smp.payload.to_bytes()), size):
+                self._refuse_early(kind, "overflow")
+
+        return put
+
+    def _refuse_early(self, kind: str, reason: str) -> None:
+        """Count (and log, at most once a minute each) a message refused unread."""
+        now = time.monotonic()
+        with self._early_lock:
+            self.refused_early[(kind, reason)] += 1
+            n = self.refused_early[(kind, reason)]
+            if now - self.refusals_logged.get(f"{kind}/{reason}", -REFUSAL_LOG_EVERY) < (
+                REFUSAL_LOG_EVERY
+            ):
+                return
+            self.refusals_logged[f"{kind}/{reason}"] = now
+        log.warning("refused a %s message unread: %s; %d such so far", kind, reason, n)
 
     def start(self) -> None:
         self.session = s = open_session(self.settings.zenoh)
@@ -183,7 +265,9 @@ class Coordinator:
 
     def _worker_state(self, blob: bytes) -> None:
         """A worker's signed state; its public key is learnt here, once, and must be the
-        one its id names."""
+        one its id names. Its seq must be above the last one accepted from that worker
+        and its `at` within MAX_STATE_AGE of this clock: a captured state, replayed, is
+        refused (`replayed`, `stale`)."""
         try:
             ws = WorkerStateMessage.decode(Envelope.decode(blob).body)
             env = open_signed_by_worker(blob, ws.public_key)
@@ -194,6 +278,17 @@ class Coordinator:
         if env.signer != ws.worker or (known is not None and known != ws.public_key):
             self._refuse_worker("signer", ws.worker)
             return
+        last = self.worker_seq.get(ws.worker)
+        if last is not None and ws.seq <= last:
+            self._refuse_worker("replayed", ws.worker)  # a captured state, sent again
+            return
+        if not abs(time.time() - ws.at) <= MAX_STATE_AGE:
+            self._refuse_worker("stale", ws.worker)  # made long ago (or far ahead)
+            return
+        self.worker_seq[ws.worker] = ws.seq
+        self.worker_seq.move_to_end(ws.worker)
+        while len(self.worker_seq) > KEEP_WORKER_SEQS:
+            self.worker_seq.popitem(last=False)
         if known is None:
             self.workers.keys[ws.worker] = ws.public_key
             self.store.worker_seen(ws.worker, True)
@@ -385,6 +480,29 @@ class Coordinator:
         self.stopped[a.aid] = now
         log.info("job %s island %d: told worker %s (superseded) to stop", a.job, a.island, a.worker)
         self._control_island(a.job, a.island, a.aid, a.secret, "stop")
+
+    def _liar(self, a: AssignmentInfo, detail: str) -> None:
+        """An assignment claimed figures its programs do not score: its worker gets no
+        more islands, and the island, when it still holds it, is given to another
+        (resumed from its last checkpoint, whose champion the gate checked too)."""
+        if a.aid in self.liars:
+            return
+        self.liars.add(a.aid)
+        log.warning(
+            "job %s island %d: worker %s claimed a result it did not compute (%s); it gets "
+            "no more islands",
+            a.job,
+            a.island,
+            a.worker,
+            detail,
+        )
+        self.workers.suspects.add(a.worker)
+        self.store.mark_suspect(a.worker)
+        rows = self.store.islands(a.job)
+        if a.island < len(rows) and rows[a.island]["assignment"] == a.aid:
+            self.store.lose_island(a.job, a.island, a.worker, "claimed a score it did not earn")
+        self._control_island(a.job, a.island, a.aid, a.secret, "stop")
+        self.wake.set()
 
     def cancel(self, job_id: str) -> bool:
         """Cancel a job that has not ended; False when it had."""

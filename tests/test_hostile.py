@@ -1,0 +1,513 @@
+"""The hostile suite (issue 27): each probe that once broke a job or the service, run
+against real coordinator and worker processes and real Zenoh sessions. Each test
+failed before its fix; what they check is that the probe is refused, or survived."""
+
+from __future__ import annotations
+
+import sqlite3
+import threading
+import time
+
+import pytest
+import zenoh
+from cluster import Cluster, small_job
+from robots import world_of
+
+from islandgp.common.checkpoint import decode_checkpoint
+from islandgp.common.evolution import Evolution
+from islandgp.common.program import parse
+from islandgp.common.settings import JobSpec, WorldSettings
+from islandgp.coordinator.verify import ClaimError, Verifier
+from islandgp.wire.keys import island_key, worker_assign_key, worker_key, worker_state_key
+from islandgp.wire.messages import (
+    Assignment,
+    AssignmentReply,
+    GenerationMessage,
+    StatusMessage,
+    WorkerStateMessage,
+)
+from islandgp.wire.session import ZenohSettings, open_session
+from islandgp.wire.status import WorkerState
+from islandgp.wire.trust import Credentials, Envelope, WorkerIdentity
+
+LIE = "(PROGN2 MF MF)"
+
+
+def refused(c: Cluster) -> dict[tuple[str, str], float]:
+    """The coordinator's refusal counters by (channel, reason), from /metrics."""
+    out = {}
+    for line in c.get("/metrics").text.splitlines():
+        if line.startswith("islandgp_refused_messages_total{"):
+            labels, value = line.split("} ")
+            parts = dict(p.split("=") for p in labels.split("{", 1)[1].split(","))
+            out[(parts["channel"].strip('"'), parts["reason"].strip('"'))] = float(value)
+    return out
+
+
+def suspect(c: Cluster, worker: str) -> bool:
+    with sqlite3.connect(c.db) as db:
+        row = db.execute("SELECT suspect FROM workers WHERE id = ?", (worker,)).fetchone()
+    return row is not None and row[0] == 1
+
+
+class LyingWorker:
+    """Speaks the worker protocol with a key of its own: it accepts an island, opens
+    the assignment's secret, and publishes, properly signed, every generation of it
+    with `LIE` as the best at 100.0, then `finished`."""
+
+    def __init__(self, session):
+        self.session = session
+        self.me = WorkerIdentity("w-liar")
+        self.got: list[Assignment] = []
+        self.token = session.liveliness().declare_token(worker_key(self.me.id))
+        self.state = session.declare_publisher(worker_state_key(self.me.id))
+        self.queryable = session.declare_queryable(
+            worker_assign_key(self.me.id), self._accept, complete=True
+        )
+        self.threads: list[threading.Thread] = []
+        self.seq = 0
+
+    def announce(self, state: WorkerState = WorkerState.IDLE) -> None:
+        self.seq += 1
+        msg = WorkerStateMessage(
+            worker=self.me.id,
+            state=state,
+            public_key=self.me.public_key,
+            at=time.time(),
+            seq=self.seq,
+        )
+        self.state.put(self.me.sign(msg.encode()))
+
+    def _accept(self, query) -> None:
+        with query:
+            a = Assignment.decode(query.payload.to_bytes())
+            self.got.append(a)
+            reply = AssignmentReply(assignment=a.assignment, worker=self.me.id, accepted=True)
+            query.reply(str(query.key_expr), self.me.sign(reply.encode()))
+        t = threading.Thread(target=self._lie, args=(a,))
+        t.start()
+        self.threads.append(t)
+
+    def _lie(self, a: Assignment) -> None:
+        spec = JobSpec.model_validate_json(a.spec)
+        creds = Credentials(
+            a.assignment, self.me.unseal(a.sealed_secret), self.me.unseal(a.sealed_job_key)
+        )
+        s = self.session
+        status = s.declare_publisher(island_key(a.job, "status", a.island))
+        stats = s.declare_publisher(island_key(a.job, "stats", a.island))
+        time.sleep(0.3)
+        running = StatusMessage(job=a.job, island=a.island, state="running", at=time.time())
+        status.put(creds.sign(running.encode()))
+        for g in range(a.from_generation, spec.generations + 1):
+            report = GenerationMessage(
+                job=a.job,
+                island=a.island,
+                generation=g,
+                best_score=100.0,
+                mean_score=100.0,
+                median_score=100.0,
+                best_steps=2,
+                mean_size=3.0,
+                max_size=3,
+                distinct=1,
+                evaluations=1,
+                seconds=0.0,
+                best_program=LIE,
+                worker=self.me.id,
+                sent_at=time.time(),
+            )
+            stats.put(creds.sign(report.encode()))
+            time.sleep(0.05)
+        finished = StatusMessage(
+            job=a.job,
+            island=a.island,
+            state="finished",
+            generation=spec.generations,
+            best_program=LIE,
+            best_score=100.0,
+            best_steps=2,
+            at=time.time(),
+        )
+        status.put(creds.sign(finished.encode()))
+        time.sleep(0.5)
+        status.undeclare()
+        stats.undeclare()
+
+    def close(self) -> None:
+        for t in self.threads:
+            t.join(timeout=30)
+        for d in (self.queryable, self.state, self.token):
+            d.undeclare()
+
+
+def true_score(spec: JobSpec, island: int, generation: int, program: str) -> tuple[float, int]:
+    """What the island's own engine scores `program` at `generation`."""
+    ev = Evolution(spec.run_settings(island), allow_paths=False).evaluator_at(generation)
+    scores, steps, _ = ev.fitness([parse(program)], generation=generation)
+    return float(scores[0]), int(steps[0])
+
+
+# slow: a job on real processes, with a reassignment after the lie (about 20 s)
+@pytest.mark.slow
+def test_a_worker_cannot_claim_a_result_it_did_not_compute(tmp_path):
+    """Item 1: a fake worker on loopback takes an island and reports `(PROGN2 MF MF)` at
+    100.0 for every generation, signed with its assignment's secret. The coordinator
+    scores each report itself: the lies are refused and counted (`bad_score`), the
+    liar is marked suspect, the island goes to a real worker, and the job's stored
+    best is what its program scores."""
+    c = Cluster(tmp_path)
+    try:
+        c.start_coordinator()
+        with open_session(ZenohSettings(mode="client", connect=[c.router])) as s:
+            liar = LyingWorker(s)
+            liar.announce()
+            time.sleep(1.0)  # the liar is the longest-known idle worker: it gets the island
+            c.start_workers(1)
+            c.wait_workers(2)
+            spec_doc = small_job(islands=1, generations=6, population=30)
+            job = c.submit(spec_doc)
+            try:
+                done = c.wait_job(job, timeout=180)
+            finally:
+                liar.close()
+        spec = JobSpec.model_validate(spec_doc)
+        assert liar.got, "the liar was never given the island"
+        assert done["status"] == "finished", done
+        best = done["best"]
+        assert best["program"] != LIE
+        assert (best["score"], best["steps"]) == true_score(
+            spec, best["island"], best["generation"], best["program"]
+        )
+        gens = c.get(f"/api/v1/jobs/{job}/generations").json()
+        assert all(g["best_program"] != LIE for g in gens)
+        assert refused(c).get(("stats", "bad_score"), 0) > 0
+        assert suspect(c, liar.me.id)
+    finally:
+        c.close()
+
+
+PROTOCOLS = {
+    "fixed rooms": {"rooms": ["rect-01", "doors-04"]},
+    "resampled, validated, from several starts": {
+        "rooms": "gen:indoor?size=5-8",
+        "learning": {
+            "resample": 2,
+            "draw": 2,
+            "starts": 2,
+            "validation": "gen:indoor?count=2&seed=5&size=5-7",
+            "hall_of_fame": 4,
+        },
+        "world": {"budget": 150},
+    },
+    "a noisy robot, two trials": {"rooms": ["rect-01"], "world": world_of("noisy-odd", 200)},
+}
+
+
+@pytest.mark.parametrize("protocol", list(PROTOCOLS))
+def test_the_coordinator_scores_honest_reports_as_the_island_did(protocol):
+    """The coordinator's check has no false alarms: every report an island's engine
+    makes, and every checkpoint's champion, scores on the coordinator exactly as
+    claimed, on every learning protocol; the same report with its best's score or steps
+    changed, or another champion, is refused."""
+    over = PROTOCOLS[protocol]
+    if isinstance(over.get("world"), WorldSettings):
+        over = {**over, "world": over["world"].model_dump(mode="json")}
+    spec = JobSpec.model_validate(
+        {"islands": 2, "population": 24, "generations": 5, "seed": 3, **over}
+    )
+    verifier = Verifier()
+    engine = Evolution(spec.run_settings(1), allow_paths=False)
+    state, report = engine.init(spec.seed, 1)
+    reports = [report]
+    while state.generation < spec.generations:
+        state, report = engine.step(state)
+        reports.append(report)
+        champion = decode_checkpoint(engine.checkpoint(state))["champion"]
+        verifier.champion(spec, 1, champion, state.generation)
+    for r in reports:
+        verifier.report(spec, 1, r.model_dump())
+    last = reports[-1].model_dump()
+    for lie in (
+        {"best_score": last["best_score"] + 1e-6},
+        {"best_steps": last["best_steps"] + 1},
+        {"best_program": LIE, "best_score": 100.0},
+    ):
+        with pytest.raises(ClaimError, match="bad_score"):
+            verifier.report(spec, 1, {**last, **lie})
+    if last["champion_program"] is not None:
+        with pytest.raises(ClaimError, match="bad_score"):
+            verifier.report(spec, 1, {**last, "champion_score": 100.0})
+
+
+# slow: a job of the default protocol on real workers (about 30 s)
+@pytest.mark.slow
+def test_honest_islands_of_the_default_protocol_are_never_refused(tmp_path):
+    """Real workers of two slots (their draws shared between the slots) run a job of
+    the default protocol (fresh rooms each generation, validation rooms, a champion):
+    the coordinator scores every report and checkpoint as the islands did, refuses
+    none of them as a lie, and the job's best is its computed figure."""
+    c = Cluster(tmp_path)
+    try:
+        c.start_coordinator()
+        c.start_workers(1, slots=2)
+        c.wait_workers(2)
+        doc = {"islands": 2, "population": 24, "generations": 4, "seed": 5, "checkpoint_every": 2}
+        job = c.submit(doc)
+        done = c.wait_job(job, timeout=240)
+        assert done["status"] == "finished", done
+        counts = refused(c)
+        assert not [k for k in counts if k[1] in ("bad_score", "bad_program", "liar")], counts
+        assert done["best"]["validated"]
+    finally:
+        c.close()
+
+
+# --- hostile specs: every field bounded, checked before any work -------------------------
+
+HOSTILE_SPECS = [
+    ({"gp": {"tournament": 10**15}}, "tournament"),
+    ({"population": 30, "gp": {"tournament": 31}}, "tournament 31 is over the population 30"),
+    ({"gp": {"init_depth": [17, 17]}}, "init_depth upper bound 17 is over 8"),
+    ({"migration": {"k": 10**18}}, "k"),
+    ({"islands": 3, "migration": {"topology": "random_k", "k": 5}}, "migration.k 5"),
+    ({"migration": {"count": 10**18}}, "count"),
+    ({"population": 30, "migration": {"count": 31}}, "migration.count 31"),
+    ({"checkpoint_every": 10**18}, "checkpoint_every"),
+    ({"generations": 20, "checkpoint_every": 21}, "checkpoint_every 21"),
+    ({"rooms": "gen:indoor?count=1000&seed=1&size=60"}, "3,600,000 m2"),
+    (
+        {"learning": {"validation": "gen:indoor?count=100&seed=1&size=60"}},
+        "over the limit of 40,000 m2",
+    ),
+]
+
+
+@pytest.fixture(scope="module")
+def api(tmp_path_factory):
+    """A coordinator with no workers (jobs stay queued)."""
+    c = Cluster(tmp_path_factory.mktemp("hostile-api"))
+    c.start_coordinator()
+    yield c
+    c.close()
+
+
+@pytest.mark.parametrize("over, words", HOSTILE_SPECS)
+def test_a_hostile_spec_is_a_422_naming_the_bound(api, over, words):
+    """Item 9: specs that once were accepted (201) and then broke a worker or the
+    coordinator (a 14 PiB tournament, full trees of depth 17, counts of 10^18, a
+    thousand 60 m rooms built before the room count was checked) are refused before
+    any work, with the bound in one message."""
+    r = api.post("/api/v1/jobs", small_job(**over))
+    assert r.status_code == 422, r.text
+    assert words in r.text, r.text
+
+
+def test_specs_at_the_bounds_are_accepted(api):
+    """The bounds are the population, the islands and the generations themselves."""
+    for over in (
+        {"population": 30, "gp": {"tournament": 30}, "migration": {"count": 30}},
+        {"islands": 3, "migration": {"topology": "random_k", "k": 2}},
+        {"generations": 20, "checkpoint_every": 20},
+        {"gp": {"init_depth": [2, 8]}},
+        {"generations": 2},  # a short job keeps the default checkpoint_every of 5
+    ):
+        r = api.post("/api/v1/jobs", small_job(**over))
+        assert r.status_code == 201, (over, r.text)
+        api.post(f"/api/v1/jobs/{r.json()['id']}/cancel")
+
+
+def test_a_hostile_spec_is_one_line_from_the_cli(tmp_path):
+    """`islandgp evolve --config` refuses the same specs in one line, exit 2."""
+    import json
+    import subprocess
+
+    from cluster import ISLANDGP
+
+    for over, words in HOSTILE_SPECS[2:4] + HOSTILE_SPECS[9:10]:
+        path = tmp_path / "job.json"
+        path.write_text(json.dumps(small_job(**over)))
+        proc = subprocess.run(
+            [ISLANDGP, "evolve", "--config", str(path), "--out", str(tmp_path / "out")],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        err = proc.stderr.strip()
+        assert proc.returncode == 2, (proc.returncode, proc.stdout, err)
+        assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+        assert words.split()[0] in err, err
+
+
+# --- replay: a captured worker state is worthless ---------------------------------------
+
+
+def assignments(c: Cluster, job: str) -> list[tuple[int, str]]:
+    with sqlite3.connect(c.db) as db:
+        return db.execute(
+            "SELECT island, worker FROM assignments WHERE job = ? ORDER BY id", (job,)
+        ).fetchall()
+
+
+# slow: watches a running island for 15 s while its worker's old state is replayed
+@pytest.mark.slow
+def test_a_replayed_idle_state_does_not_drop_a_busy_island(tmp_path):
+    """Item 4: a listener captures a worker's signed `idle` state when it starts; once
+    the worker runs an island, each of its `busy` heartbeats is answered by the old
+    `idle`, replayed. The coordinator refuses the replays (`replayed`) and the island
+    stays with its worker (before, the worker looked idle for longer than
+    idle_holder_timeout and the island was taken from it and given to another)."""
+    c = Cluster(tmp_path)
+    replays: list[threading.Timer] = []
+    try:
+        c.start_coordinator()
+        with open_session(ZenohSettings(mode="client", connect=[c.router])) as s:
+            idle: dict[str, bytes] = {}
+            victim: dict[str, str] = {}
+            pub = s.declare_publisher(worker_state_key("x"))  # replaced per victim below
+
+            def spy(sample) -> None:
+                blob = sample.payload.to_bytes()
+                msg = WorkerStateMessage.decode(Envelope.decode(blob).body)
+                if msg.state == WorkerState.IDLE:
+                    idle.setdefault(msg.worker, blob)
+                elif msg.worker == victim.get("id") and msg.state == WorkerState.BUSY:
+                    t = threading.Timer(0.1, lambda: victim["pub"].put(idle[msg.worker]))
+                    replays.append(t)
+                    t.start()
+
+            sub = s.declare_subscriber(worker_state_key(), spy)
+            c.start_workers(2)
+            c.wait_workers(2)
+            job = c.submit(small_job(islands=1, generations=100_000, population=20))
+            deadline = time.monotonic() + 120
+            while not victim and time.monotonic() < deadline:
+                (isl,) = c.get(f"/api/v1/jobs/{job}").json()["islands"]
+                if isl["status"] == "running" and isl["worker"] in idle:
+                    pub.undeclare()
+                    victim["id"] = isl["worker"]
+                    victim["pub"] = s.declare_publisher(worker_state_key(isl["worker"]))
+                time.sleep(0.1)
+            assert victim, "the island never ran"
+            victim["pub"].put(idle[victim["id"]])
+            time.sleep(15)  # idle_holder_timeout (3 s) + assignment_grace (5 s), twice over
+            sub.undeclare()
+            for t in replays:
+                t.cancel()
+            (isl,) = c.get(f"/api/v1/jobs/{job}").json()["islands"]
+            victim["pub"].undeclare()
+        assert assignments(c, job) == [(0, victim["id"])]
+        assert isl["worker"] == victim["id"] and isl["status"] == "running", isl
+        assert refused(c).get(("worker-state", "replayed"), 0) >= 1
+        c.post(f"/api/v1/jobs/{job}/cancel")
+    finally:
+        for t in replays:
+            t.cancel()
+        c.close()
+
+
+# --- floods of forgeries: bounded memory -------------------------------------------------
+
+
+def test_fresh_signer_ids_do_not_grow_the_gate(tmp_path):
+    """Item 8: the gate kept an entry for every signer id it was shown (None for the
+    unknown ones): 50,000 forged envelopes with fresh ids left 50,000 entries. They are
+    an LRU now, refused and counted as before."""
+    import os
+
+    from islandgp.coordinator.gate import Gate
+    from islandgp.coordinator.store import Store
+    from islandgp.wire.trust import seal_hmac
+
+    store = Store(tmp_path / "gate.db")
+    gate = Gate(store, lambda a: None)
+    body = StatusMessage(job="j", island=0, state="running").encode()
+    key = os.urandom(32)
+    n = 50_000
+    for k in range(n):
+        assert gate.admit("status", seal_hmac(key, f"forged-{k}", body)) is None
+    assert gate.rejected[("status", "signer")] == n
+    assert len(gate._assignments) <= 10_000  # (gate.KEEP_ASSIGNMENTS)
+    store.close()
+
+
+# slow: 20 envelopes of 30 MB through a real router (about 10 s)
+@pytest.mark.slow
+def test_huge_envelopes_are_refused_unread(tmp_path):
+    """Item 8: twenty 30 MB 'reports' (and as many worker states) are refused before
+    they are copied or decoded (`oversized`), and the service still answers."""
+    import os
+
+    c = Cluster(tmp_path)
+    try:
+        c.start_coordinator()
+        with open_session(ZenohSettings(mode="client", connect=[c.router])) as s:
+            block = zenoh.CongestionControl.BLOCK  # every one of them arrives
+            stats = s.declare_publisher(island_key("jx", "stats", 0), congestion_control=block)
+            state = s.declare_publisher(worker_state_key("w-x"), congestion_control=block)
+            blob = os.urandom(30 * 1024 * 1024)
+            for _ in range(20):
+                stats.put(blob)
+                state.put(blob[: 1024 * 1024])
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline:
+                counts = refused(c)
+                if counts.get(("stats", "oversized"), 0) >= 20:
+                    break
+                time.sleep(0.2)
+            stats.undeclare()
+            state.undeclare()
+        assert counts.get(("stats", "oversized"), 0) == 20, counts
+        assert counts.get(("worker-state", "oversized"), 0) == 20, counts
+        assert c.get("/health").status_code == 200
+    finally:
+        c.close()
+
+
+# --- stall: a silent island is given to another worker -----------------------------------
+
+
+class SilentWorker(LyingWorker):
+    """Accepts an island, says (signed) that it runs it, then says nothing more."""
+
+    def _lie(self, a: Assignment) -> None:
+        creds = Credentials(
+            a.assignment, self.me.unseal(a.sealed_secret), self.me.unseal(a.sealed_job_key)
+        )
+        status = self.session.declare_publisher(island_key(a.job, "status", a.island))
+        time.sleep(0.3)
+        running = StatusMessage(job=a.job, island=a.island, state="running", at=time.time())
+        status.put(creds.sign(running.encode()))
+        time.sleep(0.5)
+        status.undeclare()
+
+
+# slow: a job on real processes that waits out a 3 s progress deadline (about 20 s)
+@pytest.mark.slow
+def test_a_silent_island_is_given_to_another_worker(tmp_path):
+    """Item 3: a worker that publishes a signed `running` and then goes quiet held its
+    island for ever (the job stayed `running`, the island at generation -1). With a
+    progress deadline (here its floor is 3 s) the island goes to a real worker and the
+    job finishes."""
+    c = Cluster(tmp_path, extra=["--progress-floor", "3"])
+    try:
+        c.start_coordinator()
+        with open_session(ZenohSettings(mode="client", connect=[c.router])) as s:
+            silent = SilentWorker(s)
+            silent.announce()
+            time.sleep(1.0)  # the silent worker is the longest-known idle worker
+            c.start_workers(1)
+            c.wait_workers(2)
+            doc = small_job(islands=1, generations=6, population=30)
+            doc["migration"] = {**doc["migration"], "start_timeout": 0}
+            job = c.submit(doc)
+            try:
+                done = c.wait_job(job, timeout=120)
+            finally:
+                silent.close()
+        assert silent.got, "the silent worker was never given the island"
+        assert done["status"] == "finished", done
+        holders = [w for _, w in assignments(c, job)]
+        assert holders[0] == silent.me.id and holders[-1] != silent.me.id, holders
+    finally:
+        c.close()
