@@ -27,11 +27,14 @@ FROM ${BASE_IMAGE}
 RUN (getent passwd islandgp >/dev/null || useradd --create-home --uid 10001 islandgp) \
  && mkdir -p /data /opt/numba-cache && chown islandgp /data /opt/numba-cache
 COPY --from=build /opt/islandgp /opt/islandgp
+# the real buildings' rooms (`make buildings`): containers reach no network to make them
+COPY docker/buildings/ /opt/islandgp-cache/
 # numba's cache lives in the image: the kernels are compiled once, here, and every
 # container loads them (a host whose CPU differs compiles once into the same folder)
 ENV PATH=/opt/islandgp/bin:$PATH \
     PYTHONUNBUFFERED=1 \
-    NUMBA_CACHE_DIR=/opt/numba-cache
+    NUMBA_CACHE_DIR=/opt/numba-cache \
+    ISLANDGP_CACHE=/opt/islandgp-cache
 USER islandgp
 RUN islandgp compile
 WORKDIR /home/islandgp

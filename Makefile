@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 PY     := $(BIN)/python
 export PYTHONUNBUFFERED := 1
 
-.PHONY: install run test verify bench lint format rooms clean browser wrk wheels base-image image up down logs e2e
+.PHONY: install run test verify bench lint format rooms clean browser wrk wheels buildings base-image image up down logs e2e
 
 $(STAMP): pyproject.toml tests/plugin/pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -84,8 +84,13 @@ docker/wheels/.stamp: pyproject.toml | $(STAMP)
 base-image:
 	docker/build-base-image.sh islandgp-base:bookworm
 
-## image: the islandgp image from the local base image and the host's wheels
-image: wheels base-image
+## buildings: the real buildings' rooms (prepared by make install) copied for the image
+buildings: $(STAMP)
+	rm -rf docker/buildings/buildings-v*
+	cp -r "$$($(PY) -c 'from islandgp.rooms.buildings import prepared_dir; print(prepared_dir())')" docker/buildings/
+
+## image: the islandgp image from the local base image, the host's wheels and the rooms
+image: wheels base-image buildings
 	docker build --quiet --network none --build-arg BASE_IMAGE=islandgp-base:bookworm -t islandgp:latest .
 
 ISLANDS ?= 5
