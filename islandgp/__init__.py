@@ -48,6 +48,7 @@ _EXPORTS = {
     "RoomResult": "islandgp.common.evaluator",
     "Evolution": "islandgp.common.evolution",
     "search_followers": "islandgp.experiments.followers",
+    "own_building": "islandgp.experiments.own_building",
     "GenerationReport": "islandgp.common.report",
     "BestProgram": "islandgp.common.report",
     "evolve": "islandgp.island.evolve",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import threading
 from pathlib import Path
 
@@ -19,6 +20,7 @@ from islandgp.cli.options import (
 from islandgp.cli.show import best_lines
 from islandgp.common.errors import SettingsError
 from islandgp.common.settings import JobSpec, RunSettings, parse_settings
+from islandgp.experiments.own_building import own_building
 
 # flag -> (section of the job spec, field); a flag left unset keeps the spec's value
 GP_FLAGS = {
@@ -231,6 +233,14 @@ def add_parser(sub) -> None:
     )
     add(
         lg,
+        "--protocol",
+        type=choice("recommended", "study"),
+        help="with --rooms: recommended (the default: validation on held-out rooms or start "
+        "poses of yours, followers searched on yours, the real buildings' test split held "
+        "out) or study (those rooms every generation, random trees, as the source study)",
+    )
+    add(
+        lg,
         "--resample",
         type=count(0),
         help="draw fresh learning rooms every K generations (0: never)",
@@ -293,6 +303,21 @@ def job_from_args(args: argparse.Namespace) -> JobSpec:
                 data.setdefault(section, {})[field] = (
                     list(value) if isinstance(value, tuple) else value
                 )
+    learning_given = "learning" in data
+    if "rooms" in data and not learning_given and (args.protocol or "recommended") == "recommended":
+        data = own_building(data, Path(args.out) / "protocol")
+        v = data["learning"]["validation"]
+        print(
+            f"recommended protocol for your rooms: {len(data['rooms'])} learning, "
+            f"{len(v)} validation (held out), "
+            + (
+                f"{len(data['gp']['initial'])} followers searched on yours, "
+                if data["gp"].get("initial")
+                else ""
+            )
+            + "the real buildings' test split held out (--protocol study: the study's)",
+            file=sys.stderr,
+        )
     try:
         return parse_settings(JobSpec, data)
     except SettingsError as exc:
