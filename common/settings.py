@@ -343,20 +343,20 @@ class LearningSettings(FrozenModel):
     )
 
 
-# The default protocol (a spec that names neither rooms nor learning gets it): fresh
-# building floors every generation, a validation set that picks the result, and a
-# test set of other floors that only reports (see docs/results.md, generalisation).
-# The draws mix clean floors and the same kind of floors drawn as rough scans (ragged
-# walls, specks, small clutter): half of each draw is rough, so that controllers also
-# hold up in scanned maps (docs/results.md, "Real floor plans").
-DEFAULT_POOL = "gen:indoor?size=6-16,gen:indoor?size=6-16&rough=0.15"
+# The default protocol (a spec that names neither rooms nor learning gets it): every
+# generation learns on 8 rooms, half floors of real scanned buildings (the learning
+# split of `islandgp.rooms.buildings`) and half generated floors drawn as rough scans;
+# the result is picked on the real buildings' validation split and scored at the end on
+# their test split (docs/results.md, "Real buildings in the protocol"). Picked on
+# generated floors, champions ranked the way real buildings do not.
+DEFAULT_POOL = "real:learning,gen:indoor?size=6-16&rough=0.15"
 DEFAULT_LEARNING = {
     "resample": 1,
     "draw": 8,
     "starts": 1,
-    "validation": "gen:indoor?count=8&seed=101&size=7-15",
+    "validation": "real:validation",
     "hall_of_fame": 10,
-    "test": "gen:indoor?count=24&seed=2026&size=7-15",
+    "test": "real:test",
 }
 
 # The default protocol's initial programs for the wall behaviour: eight wall followers

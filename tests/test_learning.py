@@ -49,7 +49,8 @@ def test_named_rooms_learn_as_the_study_did_and_no_rooms_gets_the_default():
     assert RunSettings(rooms="learning").learning.resample == 0
     default = RunSettings()
     assert default.learning.resample == 1 and default.learning.validation is not None
-    assert default.rooms.startswith("gen:indoor")
+    assert default.rooms.startswith("real:learning,gen:indoor")
+    assert default.learning.validation == "real:validation"
     # a spec that sets some learning fields keeps the default protocol's others
     assert RunSettings(learning={"starts": 2}).learning.resample == 1
     with pytest.raises(ValueError, match="is a pool"):
