@@ -81,6 +81,7 @@ def best_path(spec: JobSpec, program: str, room: str | None) -> dict:
     ev = evaluator_for(spec)
     q = room_index(spec, room)
     tr = ev.trace(parse(program), q)
+    angle = tr.angle if tr.angle is not None else 30.0 * tr.heading
     grid = ev.grids[q]
     cells = [[int(c % grid.ncols), int(c // grid.ncols)] for c in range(grid.cells)]
     return {
@@ -89,9 +90,8 @@ def best_path(spec: JobSpec, program: str, room: str | None) -> dict:
         "steps": tr.steps,
         "visited": tr.visited,
         "targets": tr.targets,
-        "path": [
-            [float(x), float(y), int(h)] for x, y, h in zip(tr.x, tr.y, tr.heading, strict=True)
-        ],
+        # [x, y, heading in degrees counter-clockwise from +x], one per time step
+        "path": [[float(x), float(y), float(a)] for x, y, a in zip(tr.x, tr.y, angle, strict=True)],
         "walls": grid.room.walls.tolist(),
         "grid": {
             "xmin": grid.xmin,

@@ -265,6 +265,8 @@ def test_whole_job_through_real_processes(tmp_path):
         assert best["score"] == max(i["best_score"] for i in done["islands"])
         path = c.get(f"/api/v1/jobs/{job}/best/path", params={"room": "doors-04"}).json()
         assert path["room"] == "doors-04" and len(path["path"]) == path["steps"] + 1
+        assert path["path"][0][2] == 270.0  # degrees: doors-04 starts at heading index 9
+        assert all(p[2] % 30 == 0 for p in path["path"])  # the spec's robot turns by 30
         assert c.get(f"/api/v1/jobs/{job}/best/path", params={"room": "x"}).status_code == 404
         png = c.get(f"/api/v1/jobs/{job}/best/render")
         assert png.headers["content-type"] == "image/png" and png.content[:4] == b"\x89PNG"
