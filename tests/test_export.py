@@ -226,3 +226,32 @@ def test_export_refuses_what_the_robot_lacks():
     with pytest.raises(ValueError, match="S12"):
         export_controller(parse("(PROGN2 S12 MF)"), WorldSettings(), "python")
     assert np.array_equal(parse("MF"), parse(" MF "))
+
+
+def test_what_a_controller_needs_depends_on_its_memory_functions():
+    """As docs/robot.md says: a program without IMEM1 or IMEM2 needs the readings only
+    (any pose, no grid: the same actions); with IMEM2 it needs the position, not the
+    heading; with IMEM1 the whole pose."""
+    world = WorldSettings(budget=300)
+    rng = np.random.default_rng(4)
+    for text, needs in (
+        ("(IFLTE S00 (PROGN2 MF S00) (PROGN2 TL MF) (PROGN2 MF TR))", ()),
+        ("(IFLTE S00 (PROGN2 MF S00) (IMEM2 MF TL MF) (PROGN2 MF TR))", ("x", "y")),
+        ("(IFLTE S00 (PROGN2 MF S00) (IMEM1 TL MF) (PROGN2 MF TR))", ("x", "y", "heading")),
+    ):
+        module = load_python(python_controller(parse(text), world))
+        for _, grid, tr in traces(world, [text]):
+            want = [NAMES[int(a)] for a in tr.actions]
+            assert python_actions(module, grid, tr) == want
+            c = module.Controller(0.0, 0.0, None, None) if not needs else None
+            pose = {
+                "x": tr.x if "x" in needs else rng.uniform(-50, 50, tr.steps),
+                "y": tr.y if "y" in needs else rng.uniform(-50, 50, tr.steps),
+                "heading": tr.angle if "heading" in needs else rng.uniform(0, 360, tr.steps),
+            }
+            c = module.Controller(grid.xmin, grid.ymin, grid.ncols, grid.nrows) if needs else c
+            got = [
+                c.act(tr.readings[s].tolist(), pose["x"][s], pose["y"][s], pose["heading"][s])
+                for s in range(tr.steps)
+            ]
+            assert got == want, (text, grid.room.name)

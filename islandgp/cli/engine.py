@@ -290,7 +290,8 @@ def _rooms_import(args: argparse.Namespace) -> int:
         raise SettingsError(f"--out {out}: cannot write the room file: {why}") from None
     grid = build_grid(room)
     print(
-        f"{out}: {room.name}, {len(room.walls)} walls, {grid.ncols}x{grid.nrows} cells, "
+        f"{out}: {room.name}, {len(room.walls)} walls, grid {grid.ncols}x{grid.nrows} cells "
+        f"from ({grid.xmin:g}, {grid.ymin:g}), "
         f"{int(grid.targets('wall').sum())} wall targets, start ({room.start_x:g}, "
         f"{room.start_y:g}) heading {30 * room.start_heading} degrees"
     )
