@@ -21,7 +21,10 @@ PROGRAMS = (
     "(IFLTE S00 (PROGN2 MF S00) (PROGN2 TL MF) (IMEM2 MF SS TR))",
     "(IFLTE (IMEM1 S00 S03) SS (PROGN2 MB TR) (IMEM2 TL MF S06))",
 )
-SLOW_MESSAGE = "compiling the evaluator (first run on this machine only, about a minute)"
+SLOW_MESSAGE = (
+    "preparing the evaluator: compiling it on a first run on this machine (about a "
+    "minute), else loading it from numba's cache"
+)
 
 
 def compile_kernels(

@@ -44,7 +44,6 @@ def test_compile_fills_the_cache_and_a_run_then_compiles_nothing(tmp_path):
             timeout=600,
         )
         assert run.returncode == 0, run.stderr[-3000:]
-        assert "compiling the evaluator" not in run.stderr
     assert cache_files(cache) == before
 
 

@@ -198,7 +198,7 @@ def cmd_worker(args: argparse.Namespace) -> int:
             f"--listen {fixed[0]}: each of the {args.slots} slots is a session of its own and "
             "cannot share a port; listen on port 0, connect to a router, or use --slots 1"
         )
-    compile_first()  # before any slot starts: the slots load the cache
+    compile_first(logged=True)  # before any slot starts: the slots load the cache
     if args.slots == 1:  # the worker itself runs the island: no supervisor
         return run_worker(z, args.id, args.max_islands, threads)
     return run_supervisor(z, args.slots, threads, args.id, args.max_islands)
@@ -285,15 +285,19 @@ def say(message: str) -> None:
     print(f"{message} ...", file=sys.stderr, flush=True)
 
 
-def compile_first(spec=None) -> None:
+def compile_first(spec=None, logged: bool = False) -> None:
     """Compile the kernels a job needs before islands start (they then load the cache),
-    saying so when it takes more than a moment."""
+    saying so when it takes more than a moment: a line on stderr, or a log line for a
+    process whose stderr is its log (a worker)."""
+    import logging
+
     from islandgp.common.warm import compile_kernels
 
+    tell = logging.getLogger("islandgp.cli").info if logged else say
     if spec is None:
-        compile_kernels(on_slow=say)
+        compile_kernels(on_slow=tell)
     else:
-        compile_kernels(spec.world, spec.behaviour, on_slow=say)
+        compile_kernels(spec.world, spec.behaviour, on_slow=tell)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
