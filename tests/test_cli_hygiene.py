@@ -232,6 +232,9 @@ def test_a_start_heading_is_in_degrees(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "heading 90 degrees" in proc.stdout
     assert json.loads(out.read_text())["start"]["heading"] == 3
+    doc = json.loads(run(*args, "--start", "2.7,2.1,90", "--json").stdout)
+    assert doc["start"] == {"x": 2.7, "y": 2.1, "heading": 90}
+    assert doc["grid"]["ncols"] > 0 and doc["out"] == str(out)
     one_line_error(run(*args, "--start", "2.7,2.1,45"), "degrees", "multiple of 30")
 
 
@@ -245,13 +248,16 @@ def test_one_name_per_concept_across_commands(tmp_path):
     for command in (["eval"], ["render"], ["trace"], ["export"]):
         assert "--run DIR" in run(*command, "--help").stdout, command
     reporting = [["eval"], ["trace"], ["jobs"], ["submit"], ["watch"], ["fetch"], ["cancel"]]
-    for command in [*reporting, ["rooms", "list"], ["rooms", "check"]]:
+    reporting += [["evolve"], ["rooms", "list"], ["rooms", "check"], ["rooms", "show"]]
+    for command in [*reporting, ["rooms", "import"]]:
         assert "--json" in run(*command, "--help").stdout, command
     out = tmp_path / "run"
     evolve = ["evolve", "--rooms", "rect-01", "--population", "10", "--generations", "1"]
-    proc = run(*evolve, "--seed", "1", "--out", str(out), "--quiet")
+    proc = run(*evolve, "--seed", "1", "--out", str(out), "--json")
     assert proc.returncode == 0, proc.stderr
     best = (out / "best.txt").read_text().strip()
+    doc = json.loads(proc.stdout)  # one document, no progress display
+    assert doc["program"] == best and doc["run_folder"] == str(out) and doc["state"] == "finished"
     traced = run("trace", "--run", str(out), "--rooms", "rect-01", "--json")
     assert traced.returncode == 0, traced.stderr
     same = run("trace", "--program", best, "--room", "rect-01", "--json")  # old spelling

@@ -110,6 +110,7 @@ def add_rooms_parser(sub) -> None:
     names(q, "room names, set names, room files or gen: sets")
     add(q, "--behaviour", "--behavior", dest="behaviour", default="wall", help="wall or coverage")
     add(q, "--out", env=False, help="output PNG, or a folder for several rooms")
+    add(q, "--json", action="store_true", help="one JSON line per picture written")
     q.set_defaults(func=_rooms_show)
 
     q = actions.add_parser(
@@ -117,6 +118,7 @@ def add_rooms_parser(sub) -> None:
         help="import an occupancy-grid map (ROS map_server YAML, or PGM/PNG) as a room file",
     )
     q.add_argument("map", help="MAP.yaml, or MAP.pgm / MAP.png with --resolution")
+    add(q, "--json", action="store_true", help="what was written, as JSON")
     add(q, "--out", env=False, help="the room file (default: NAME.json)")
     add(
         q,
@@ -289,6 +291,14 @@ def _rooms_import(args: argparse.Namespace) -> int:
         why = exc.strerror or str(exc)
         raise SettingsError(f"--out {out}: cannot write the room file: {why}") from None
     grid = build_grid(room)
+    if args.json:
+        extent = {"xmin": grid.xmin, "ymin": grid.ymin, "ncols": grid.ncols}
+        extent |= {"nrows": grid.nrows, "cell": grid.world.cell_size}
+        start = {"x": room.start_x, "y": room.start_y, "heading": 30 * room.start_heading}
+        doc = {"out": str(out), "name": room.name, "walls": len(room.walls), "grid": extent}
+        doc |= {"wall_targets": int(grid.targets("wall").sum()), "start": start}  # degrees
+        print(json.dumps(doc))
+        return 0
     print(
         f"{out}: {room.name}, {len(room.walls)} walls, grid {grid.ncols}x{grid.nrows} cells "
         f"from ({grid.xmin:g}, {grid.ymin:g}), "
@@ -409,5 +419,9 @@ def _rooms_show(args: argparse.Namespace) -> int:
         else:
             out = Path(args.out or ".") / f"{room.name}.png"
         render_room(grid, behaviour, out)
-        print(f"{out}: {room.name}, {int(grid.targets(behaviour).sum())} {behaviour} targets")
+        targets = int(grid.targets(behaviour).sum())
+        if args.json:
+            print(json.dumps({"out": str(out), "name": room.name, behaviour: targets}))
+        else:
+            print(f"{out}: {room.name}, {targets} {behaviour} targets")
     return 0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import threading
 from pathlib import Path
 
@@ -156,6 +157,12 @@ def add_parser(sub) -> None:
         help="generations between checkpoints in the run folder (default 10)",
     )
     add(p, "--quiet", action="store_true", help="no progress display")
+    add(
+        p,
+        "--json",
+        action="store_true",
+        help="no progress display: the result as one JSON document (best.json, the run folder)",
+    )
     g = p.add_argument_group("genetic programming")
     add(
         g,
@@ -318,7 +325,7 @@ def cmd_evolve(args: argparse.Namespace) -> int:
         return _evolve_islands(args, spec, out)
     from islandgp.island.evolve import evolve
 
-    with _progress(args.quiet, spec.generations) as on_generation:
+    with _progress(args.quiet or args.json, spec.generations) as on_generation:
         result = evolve(
             spec.run_settings(),
             out=out,
@@ -326,7 +333,7 @@ def cmd_evolve(args: argparse.Namespace) -> int:
             stop=stop,
             on_generation=on_generation,
         )
-    return _print_result(result)
+    return _print_result(result, args.json)
 
 
 def _resume(args: argparse.Namespace, stop: threading.Event) -> int:
@@ -338,14 +345,14 @@ def _resume(args: argparse.Namespace, stop: threading.Event) -> int:
         generations = int(folder.settings["settings"]["generations"])
     except (OSError, KeyError, ValueError) as exc:
         raise SettingsError(f"--resume {args.resume}: not a run folder ({exc})") from None
-    with _progress(args.quiet, generations) as on_generation:
+    with _progress(args.quiet or args.json, generations) as on_generation:
         result = resume(
             args.resume,
             checkpoint_every=args.checkpoint_every,
             stop=stop,
             on_generation=on_generation,
         )
-    return _print_result(result)
+    return _print_result(result, args.json)
 
 
 class _progress:
@@ -380,9 +387,13 @@ class _progress:
         self.progress.stop()
 
 
-def _print_result(result) -> int:
+def _print_result(result, as_json: bool = False) -> int:
     best = result.best
     state = "interrupted" if result.interrupted else "finished"
+    if as_json:
+        doc = {**result.folder.best_results, "generation": best.generation}
+        print(json.dumps({**doc, "state": state, "run_folder": str(result.folder.path)}))
+        return 3 if result.interrupted else 0
     print(f"{state} at generation {result.history[-1].generation}")
     print(best_lines({**result.folder.best_results, "generation": best.generation}))
     folder = result.folder.path
@@ -400,9 +411,19 @@ def _print_result(result) -> int:
 def _evolve_islands(args: argparse.Namespace, spec: JobSpec, out: Path) -> int:
     from islandgp.island.archipelago import run_local
 
-    result = run_local(spec, out, quiet=args.quiet)  # IslandsFailed names each cause
+    result = run_local(spec, out, quiet=args.quiet or args.json)  # IslandsFailed: causes
     best = result.best
     assert best is not None
+    lost = [i for i, st in result.statuses.items() if st != "finished"]
+    if args.json:
+        doc = {**result.folder.best_results, "island": best.island}
+        doc |= {"generation": best.generation, "run_folder": str(out), "job": result.job}
+        doc["islands"] = [
+            {"island": i, "state": str(st), "error": result.errors.get(i)}
+            for i, st in sorted(result.statuses.items())
+        ]
+        print(json.dumps(doc))
+        return 3 if lost else 0
     print(f"{spec.islands} islands ended")
     doc = result.folder.best_results
     print(best_lines({**doc, "island": best.island, "generation": best.generation}))
@@ -413,7 +434,6 @@ def _evolve_islands(args: argparse.Namespace, spec: JobSpec, out: Path) -> int:
             f" e.g. {result.pictures[0]})"
         )
     print(f"migration log: {out / 'migrations.jsonl'}")
-    lost = [i for i, st in result.statuses.items() if st != "finished"]
     if lost:
         print(f"islands that did not finish: {lost} (see {out / 'logs'})")
         for i in lost:
