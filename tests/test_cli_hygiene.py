@@ -297,3 +297,21 @@ def test_program_and_world_faults_name_what_the_user_wrote(tmp_path, args):
     wide = tmp_path / "wide.json"
     wide.write_text(json.dumps({"robot": {"turn": 400}}))
     one_line_error(run(*out, "--program", "MF", "--world", str(wide)), "world.robot.turn")
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["rooms", "show", "rect-01", "--out", "{bad}/room.png"],
+        ["render", "--program", "MF", "--rooms", "rect-01", "--out", "{bad}/path.png"],
+        ["evolve", "--rooms", "rect-01", "--population", "4", "--generations", "0"]
+        + ["--quiet", "--out", "{bad}/run"],
+    ],
+)
+def test_an_output_that_cannot_be_written_is_one_line(tmp_path, args):
+    """An output under a path that cannot be made (here below a file) is one line naming
+    the path, never a traceback."""
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    proc = run(*[a.replace("{bad}", str(blocker)) for a in args])
+    one_line_error(proc, str(blocker))

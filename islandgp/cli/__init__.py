@@ -2,12 +2,12 @@
 
 Commands by group: `evolve` (islandgp.cli.evolve); `eval`, `render`, `rooms`, `followers`
 (islandgp.cli.engine); `trace`, `export` (islandgp.cli.robot); `island`, `worker`, `router`,
-`coordinator`, `run` (islandgp.cli.service); `submit`, `jobs`, `watch`, `fetch`, `cancel`
+`coordinator`, `run`, `compile` (islandgp.cli.service); `submit`, `jobs`, `watch`, `fetch`, `cancel`
 (islandgp.cli.client); `experiment` (islandgp.cli.experiment).
 
 User mistakes (unknown room, bad program text, a bad setting or ISLANDGP_* variable, an
-unreachable coordinator or Zenoh endpoint) print one line starting with
-`islandgp: error:` and exit with status 2; no traceback. A closed output pipe
+unreachable coordinator or Zenoh endpoint, a path that cannot be read or written) print
+one line starting with `islandgp: error:` and exit with status 2; no traceback. A closed output pipe
 (`islandgp rooms list | head`) ends quietly.
 """
 
@@ -85,6 +85,14 @@ def main(argv: list[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 0
+    except OSError as exc:
+        if exc.filename is None:
+            raise
+        # a path the user gave that cannot be read or written (a missing folder, no
+        # permission): one line naming it, like every other user error
+        path = f"{exc.filename} -> {exc.filename2}" if exc.filename2 else exc.filename
+        print(f"islandgp: error: {path}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":
