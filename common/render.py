@@ -92,14 +92,14 @@ def convergence_figure(history: Sequence[dict], title: str = ""):
     a1.plot(gens, [h["mean_score"] for h in history], label="mean score (learning rooms)")
     a1.plot(gens, [h["median_score"] for h in history], label="median score", alpha=0.6)
     for field, label, style in (
-        ("validation_score", "its validation score", ":"),
+        ("validation_score", "validation score of the generation's best", ":"),
         ("champion_score", "champion's validation score (the result)", "-"),
     ):
         points = [(g, h.get(field)) for g, h in zip(gens, history, strict=True)]
         points = [(g, v) for g, v in points if v is not None and v == v]
         if points:
             xs, ys = zip(*points, strict=True)
-            a1.plot(xs, ys, style, color="tab:green", label=label, linewidth=1.6)
+            a1.plot(xs, ys, style, color="tab:purple", label=label, linewidth=1.6)
     a1.set_ylabel("score (% targets)")
     a1.set_ylim(0, 102)
     a1.legend(fontsize=8)

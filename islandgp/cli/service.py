@@ -302,11 +302,11 @@ def compile_first(spec=None, logged: bool = False) -> None:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from islandgp.cli.client import watch_job
-    from islandgp.common.settings import JobSpec
+    from islandgp.common.settings import JobSpec, parse_settings
     from islandgp.coordinator.local import DEFAULT_JOB, run_service
 
     job = dict(DEFAULT_JOB)
     if args.config:
         job = load_job_file(args.config).model_dump(mode="json")
-    compile_first(JobSpec.model_validate(job))
+    compile_first(parse_settings(JobSpec, job))
     return run_service(Path(args.out), args.workers, job, watch_job)
