@@ -248,7 +248,8 @@ def test_one_name_per_concept_across_commands(tmp_path):
     for command in (["eval"], ["render"], ["trace"], ["export"]):
         assert "--run DIR" in run(*command, "--help").stdout, command
     reporting = [["eval"], ["trace"], ["jobs"], ["submit"], ["watch"], ["fetch"], ["cancel"]]
-    reporting += [["evolve"], ["rooms", "list"], ["rooms", "check"], ["rooms", "show"]]
+    reporting += [["evolve"], ["followers"], ["rooms", "list"], ["rooms", "check"]]
+    reporting += [["rooms", "show"]]
     for command in [*reporting, ["rooms", "import"]]:
         assert "--json" in run(*command, "--help").stdout, command
     out = tmp_path / "run"
@@ -315,3 +316,12 @@ def test_an_output_that_cannot_be_written_is_one_line(tmp_path, args):
     blocker.write_text("not a folder")
     proc = run(*[a.replace("{bad}", str(blocker)) for a in args])
     one_line_error(proc, str(blocker))
+
+
+def test_followers_lists_as_json():
+    """`followers --json`: one line per program kept, with its score on each room set."""
+    proc = run("followers", "--rooms", "rect-01", "--rooms", "doors-04", "--top", "2", "--json")
+    assert proc.returncode == 0, proc.stderr
+    docs = [json.loads(line) for line in proc.stdout.splitlines()]
+    assert len(docs) == 2 and docs[0]["rooms"] == ["rect-01", "doors-04"]
+    assert len(docs[0]["scores"]) == 2 and docs[0]["mean"] >= docs[1]["mean"]

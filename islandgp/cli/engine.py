@@ -66,6 +66,7 @@ def add_parsers(sub) -> None:
     )
     add(p, "--behaviour", "--behavior", dest="behaviour", default="wall", help="wall or coverage")
     add(p, "--top", type=count(1), default=8, help="programs kept (default 8)")
+    add(p, "--json", action="store_true", help="one JSON line per program kept")
     add(p, "--out", env=False, help="write the kept programs here, one per line")
     p.set_defaults(func=cmd_followers)
 
@@ -229,9 +230,14 @@ def cmd_followers(args: argparse.Namespace) -> int:
     with console.status("loading the rooms") as status:
         best = search(rooms, args.behaviour, lambda spec: status.update(f"scoring on {spec}"))
     best = best[: args.top]
-    print("  ".join(f"set {k + 1:<2}" for k in range(len(rooms))) + "   mean  program")
-    for s in best:
-        print("  ".join(f"{v:6.1f}" for v in s.scores) + f"  {s.mean:5.1f}  {s.program}")
+    if args.json:
+        for s in best:
+            doc = {"program": s.program, "mean": s.mean, "scores": list(s.scores)}
+            print(json.dumps({**doc, "rooms": list(rooms)}))
+    else:
+        print("  ".join(f"set {k + 1:<2}" for k in range(len(rooms))) + "   mean  program")
+        for s in best:
+            print("  ".join(f"{v:6.1f}" for v in s.scores) + f"  {s.mean:5.1f}  {s.program}")
     if args.out:
         Path(args.out).write_text("".join(s.program + "\n" for s in best), encoding="utf-8")
     return 0
