@@ -5,12 +5,12 @@ then loaded by every later process in well under a second. A first run that star
 island processes at once used to compile in all five together, for minutes on a small
 machine; `make install`, the image build (`islandgp compile`) and the launchers
 (`islandgp run`, `evolve`, `worker`) call `compile_kernels` first, so the islands load
-the cache instead.
+the cache instead, and say "compiling the evaluator" when the cache does not hold the
+kernels yet.
 """
 
 from __future__ import annotations
 
-import threading
 import time
 from collections.abc import Callable
 
@@ -21,21 +21,31 @@ PROGRAMS = (
     "(IFLTE S00 (PROGN2 MF S00) (PROGN2 TL MF) (IMEM2 MF SS TR))",
     "(IFLTE (IMEM1 S00 S03) SS (PROGN2 MB TR) (IMEM2 TL MF S06))",
 )
-SLOW_MESSAGE = (
-    "preparing the evaluator: compiling it on a first run on this machine (about a "
-    "minute), else loading it from numba's cache"
-)
+COMPILING = "compiling the evaluator (first run on this machine only, about a minute)"
+
+
+def cache_ready(world=None) -> bool:
+    """Whether numba's cache holds the world's batch kernel for this machine's CPU (then
+    the kernels load in about a second; else they are compiled). It reads numba's cache
+    index; False when that cannot be read."""
+    try:
+        from islandgp.common import evaluator
+
+        general = world is not None and not world.default_robot
+        kernel = evaluator._evaluate_batch_robot if general else evaluator._evaluate_batch
+        index = kernel._cache._cache_file._load_index()  # {} when the source changed
+        magic = kernel.targetctx.codegen().magic_tuple()
+        return any(key[1] == magic for key in index)
+    except Exception:  # numba's internals moved: say it may compile
+        return False
 
 
 def compile_kernels(
-    world=None,
-    behaviour: str = "wall",
-    on_slow: Callable[[str], None] | None = None,
-    after: float = 2.0,
+    world=None, behaviour: str = "wall", on_compile: Callable[[str], None] | None = None
 ) -> float:
     """Compile, or load from numba's cache, the kernels a run of this world uses (the
-    spec's robot by default); returns the seconds it took. When it takes longer than
-    `after` seconds (compiling, not loading), `on_slow` is told once, with SLOW_MESSAGE."""
+    spec's robot by default); returns the seconds it took. When the cache does not hold
+    them yet (a first run), `on_compile` is told first, with COMPILING."""
     import numba
 
     if numba.config.DISABLE_JIT:  # type: ignore[attr-defined]
@@ -46,27 +56,18 @@ def compile_kernels(
     from islandgp.common.roomsets import resolve_rooms
     from islandgp.common.settings import WorldSettings
 
-    done = threading.Event()
-    if on_slow is not None:
-
-        def tell() -> None:
-            if not done.wait(after):
-                on_slow(SLOW_MESSAGE)
-
-        threading.Thread(target=tell, daemon=True).start()
+    world = world if world is not None else WorldSettings()
+    if on_compile is not None and not cache_ready(world):
+        on_compile(COMPILING)
     started = time.monotonic()
-    try:
-        world = world if world is not None else WorldSettings()
-        grids = [build_grid(room, world) for room in resolve_rooms(list(ROOMS))]
-        programs = [parse(text) for text in PROGRAMS]
-        for code in programs:  # what the operators use
-            check_program(code, functions="MEM3", max_depth=17, sensors=world.sensor_count)
-            node_depths(code), subtree_ends(code), tree_depth(code)
-        ev = Evaluator(grids, behaviour, world, seed=1)
-        ev.results(programs)
-        for q in range(len(grids)):
-            ev.trace(programs[0], q, readings=True)
-            ev.trace(programs[1], q)
-    finally:
-        done.set()
+    grids = [build_grid(room, world) for room in resolve_rooms(list(ROOMS))]
+    programs = [parse(text) for text in PROGRAMS]
+    for code in programs:  # what the operators use
+        check_program(code, functions="MEM3", max_depth=17, sensors=world.sensor_count)
+        node_depths(code), subtree_ends(code), tree_depth(code)
+    ev = Evaluator(grids, behaviour, world, seed=1)
+    ev.results(programs)
+    for q in range(len(grids)):
+        ev.trace(programs[0], q, readings=True)
+        ev.trace(programs[1], q)
     return time.monotonic() - started

@@ -392,7 +392,7 @@ def run_local(
     grids = grids_for(spec)
     # compile the kernels here, once, so that the islands load numba's cache instead of
     # all compiling at the same time (minutes on a small machine, on a first run)
-    compile_kernels(spec.world, spec.behaviour, on_slow=lambda msg: log.info("%s", msg))
+    compile_kernels(spec.world, spec.behaviour, on_compile=lambda msg: log.info("%s", msg))
 
     def table(arch: Archipelago) -> Table:
         t = Table(

@@ -23,7 +23,8 @@ def cache_files(folder: Path) -> dict[str, int]:
 @pytest.mark.slow
 def test_compile_fills_the_cache_and_a_run_then_compiles_nothing(tmp_path):
     """`islandgp compile` says what it does and fills an empty cache; an evolve and a
-    2-island evolve after it load every kernel from that cache, writing nothing to it."""
+    2-island evolve after it load every kernel from that cache, writing nothing to it,
+    and do not say they compile; cache_ready tells a filled cache from an empty one."""
     cache = tmp_path / "numba-cache"
     env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
     proc = subprocess.run(
@@ -44,7 +45,26 @@ def test_compile_fills_the_cache_and_a_run_then_compiles_nothing(tmp_path):
             timeout=600,
         )
         assert run.returncode == 0, run.stderr[-3000:]
+        assert "compiling the evaluator" not in run.stderr  # the cache holds them
     assert cache_files(cache) == before
+    assert ready(cache) and not ready(tmp_path / "empty-cache")
+
+
+def ready(cache: Path) -> bool:
+    """common.warm.cache_ready in a process whose numba cache is `cache`."""
+    code = "from islandgp.common.warm import cache_ready; print(cache_ready())"
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True
+    )
+    return out.stdout.strip() == "True"
+
+
+def test_a_first_run_says_it_compiles(tmp_path):
+    """Whether a run says "compiling the evaluator" is read from numba's cache index, not
+    from how long it waits: an empty cache is not ready (the slow test above checks that
+    a filled one is, and that a run on it says nothing)."""
+    assert not ready(tmp_path / "empty-cache")
 
 
 def test_a_long_program_is_printed_folded_as_a_tree():

@@ -287,17 +287,17 @@ def say(message: str) -> None:
 
 def compile_first(spec=None, logged: bool = False) -> None:
     """Compile the kernels a job needs before islands start (they then load the cache),
-    saying so when it takes more than a moment: a line on stderr, or a log line for a
-    process whose stderr is its log (a worker)."""
+    saying so when the cache does not hold them yet: a line on stderr, or a log line for
+    a process whose stderr is its log (a worker)."""
     import logging
 
     from islandgp.common.warm import compile_kernels
 
     tell = logging.getLogger("islandgp.cli").info if logged else say
     if spec is None:
-        compile_kernels(on_slow=tell)
+        compile_kernels(on_compile=tell)
     else:
-        compile_kernels(spec.world, spec.behaviour, on_slow=tell)
+        compile_kernels(spec.world, spec.behaviour, on_compile=tell)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
