@@ -232,6 +232,9 @@ def test_a_start_heading_is_in_degrees(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "heading 90 degrees" in proc.stdout
     assert json.loads(out.read_text())["start"]["heading"] == 3
+    doc = json.loads(run(*args, "--start", "2.7,2.1,90", "--json").stdout)
+    assert doc["start"] == {"x": 2.7, "y": 2.1, "heading": 90}
+    assert doc["grid"]["ncols"] > 0 and doc["out"] == str(out)
     one_line_error(run(*args, "--start", "2.7,2.1,45"), "degrees", "multiple of 30")
 
 
@@ -245,13 +248,17 @@ def test_one_name_per_concept_across_commands(tmp_path):
     for command in (["eval"], ["render"], ["trace"], ["export"]):
         assert "--run DIR" in run(*command, "--help").stdout, command
     reporting = [["eval"], ["trace"], ["jobs"], ["submit"], ["watch"], ["fetch"], ["cancel"]]
-    for command in [*reporting, ["rooms", "list"], ["rooms", "check"]]:
+    reporting += [["evolve"], ["followers"], ["rooms", "list"], ["rooms", "check"]]
+    reporting += [["rooms", "show"]]
+    for command in [*reporting, ["rooms", "import"]]:
         assert "--json" in run(*command, "--help").stdout, command
     out = tmp_path / "run"
     evolve = ["evolve", "--rooms", "rect-01", "--population", "10", "--generations", "1"]
-    proc = run(*evolve, "--seed", "1", "--out", str(out), "--quiet")
+    proc = run(*evolve, "--seed", "1", "--out", str(out), "--json")
     assert proc.returncode == 0, proc.stderr
     best = (out / "best.txt").read_text().strip()
+    doc = json.loads(proc.stdout)  # one document, no progress display
+    assert doc["program"] == best and doc["run_folder"] == str(out) and doc["state"] == "finished"
     traced = run("trace", "--run", str(out), "--rooms", "rect-01", "--json")
     assert traced.returncode == 0, traced.stderr
     same = run("trace", "--program", best, "--room", "rect-01", "--json")  # old spelling
@@ -291,3 +298,30 @@ def test_program_and_world_faults_name_what_the_user_wrote(tmp_path, args):
     wide = tmp_path / "wide.json"
     wide.write_text(json.dumps({"robot": {"turn": 400}}))
     one_line_error(run(*out, "--program", "MF", "--world", str(wide)), "world.robot.turn")
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["rooms", "show", "rect-01", "--out", "{bad}/room.png"],
+        ["render", "--program", "MF", "--rooms", "rect-01", "--out", "{bad}/path.png"],
+        ["evolve", "--rooms", "rect-01", "--population", "4", "--generations", "0"]
+        + ["--quiet", "--out", "{bad}/run"],
+    ],
+)
+def test_an_output_that_cannot_be_written_is_one_line(tmp_path, args):
+    """An output under a path that cannot be made (here below a file) is one line naming
+    the path, never a traceback."""
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    proc = run(*[a.replace("{bad}", str(blocker)) for a in args])
+    one_line_error(proc, str(blocker))
+
+
+def test_followers_lists_as_json():
+    """`followers --json`: one line per program kept, with its score on each room set."""
+    proc = run("followers", "--rooms", "rect-01", "--rooms", "doors-04", "--top", "2", "--json")
+    assert proc.returncode == 0, proc.stderr
+    docs = [json.loads(line) for line in proc.stdout.splitlines()]
+    assert len(docs) == 2 and docs[0]["rooms"] == ["rect-01", "doors-04"]
+    assert len(docs[0]["scores"]) == 2 and docs[0]["mean"] >= docs[1]["mean"]

@@ -66,6 +66,7 @@ def add_parsers(sub) -> None:
     )
     add(p, "--behaviour", "--behavior", dest="behaviour", default="wall", help="wall or coverage")
     add(p, "--top", type=count(1), default=8, help="programs kept (default 8)")
+    add(p, "--json", action="store_true", help="one JSON line per program kept")
     add(p, "--out", env=False, help="write the kept programs here, one per line")
     p.set_defaults(func=cmd_followers)
 
@@ -110,6 +111,7 @@ def add_rooms_parser(sub) -> None:
     names(q, "room names, set names, room files or gen: sets")
     add(q, "--behaviour", "--behavior", dest="behaviour", default="wall", help="wall or coverage")
     add(q, "--out", env=False, help="output PNG, or a folder for several rooms")
+    add(q, "--json", action="store_true", help="one JSON line per picture written")
     q.set_defaults(func=_rooms_show)
 
     q = actions.add_parser(
@@ -117,6 +119,7 @@ def add_rooms_parser(sub) -> None:
         help="import an occupancy-grid map (ROS map_server YAML, or PGM/PNG) as a room file",
     )
     q.add_argument("map", help="MAP.yaml, or MAP.pgm / MAP.png with --resolution")
+    add(q, "--json", action="store_true", help="what was written, as JSON")
     add(q, "--out", env=False, help="the room file (default: NAME.json)")
     add(
         q,
@@ -227,9 +230,14 @@ def cmd_followers(args: argparse.Namespace) -> int:
     with console.status("loading the rooms") as status:
         best = search(rooms, args.behaviour, lambda spec: status.update(f"scoring on {spec}"))
     best = best[: args.top]
-    print("  ".join(f"set {k + 1:<2}" for k in range(len(rooms))) + "   mean  program")
-    for s in best:
-        print("  ".join(f"{v:6.1f}" for v in s.scores) + f"  {s.mean:5.1f}  {s.program}")
+    if args.json:
+        for s in best:
+            doc = {"program": s.program, "mean": s.mean, "scores": list(s.scores)}
+            print(json.dumps({**doc, "rooms": list(rooms)}))
+    else:
+        print("  ".join(f"set {k + 1:<2}" for k in range(len(rooms))) + "   mean  program")
+        for s in best:
+            print("  ".join(f"{v:6.1f}" for v in s.scores) + f"  {s.mean:5.1f}  {s.program}")
     if args.out:
         Path(args.out).write_text("".join(s.program + "\n" for s in best), encoding="utf-8")
     return 0
@@ -289,8 +297,17 @@ def _rooms_import(args: argparse.Namespace) -> int:
         why = exc.strerror or str(exc)
         raise SettingsError(f"--out {out}: cannot write the room file: {why}") from None
     grid = build_grid(room)
+    if args.json:
+        extent = {"xmin": grid.xmin, "ymin": grid.ymin, "ncols": grid.ncols}
+        extent |= {"nrows": grid.nrows, "cell": grid.world.cell_size}
+        start = {"x": room.start_x, "y": room.start_y, "heading": 30 * room.start_heading}
+        doc = {"out": str(out), "name": room.name, "walls": len(room.walls), "grid": extent}
+        doc |= {"wall_targets": int(grid.targets("wall").sum()), "start": start}  # degrees
+        print(json.dumps(doc))
+        return 0
     print(
-        f"{out}: {room.name}, {len(room.walls)} walls, {grid.ncols}x{grid.nrows} cells, "
+        f"{out}: {room.name}, {len(room.walls)} walls, grid {grid.ncols}x{grid.nrows} cells "
+        f"from ({grid.xmin:g}, {grid.ymin:g}), "
         f"{int(grid.targets('wall').sum())} wall targets, start ({room.start_x:g}, "
         f"{room.start_y:g}) heading {30 * room.start_heading} degrees"
     )
@@ -408,5 +425,9 @@ def _rooms_show(args: argparse.Namespace) -> int:
         else:
             out = Path(args.out or ".") / f"{room.name}.png"
         render_room(grid, behaviour, out)
-        print(f"{out}: {room.name}, {int(grid.targets(behaviour).sum())} {behaviour} targets")
+        targets = int(grid.targets(behaviour).sum())
+        if args.json:
+            print(json.dumps({"out": str(out), "name": room.name, behaviour: targets}))
+        else:
+            print(f"{out}: {room.name}, {targets} {behaviour} targets")
     return 0
