@@ -39,6 +39,20 @@ from islandgp.common.room import RoomGrid
 from islandgp.common.settings import RunSettings, evaluation_hash, settings_document
 
 
+def distinct_best(state: IslandState, count: int) -> list[int]:
+    """Indexes of the population's `count` best distinct programs (by learning rank)."""
+    chosen: list[int] = []
+    seen: set[bytes] = set()
+    for i in rank_order(state.scores, state.steps):
+        key = state.population[i].tobytes()
+        if key not in seen:
+            seen.add(key)
+            chosen.append(int(i))
+            if len(chosen) == count:
+                break
+    return chosen
+
+
 def make_rng(seed: int, island: int = 0) -> np.random.Generator:
     """The generator for (job seed, island index): independent streams per island."""
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence([seed, island])))
@@ -272,16 +286,9 @@ class Evolution:
         from."""
         if self.validator is None:
             return None
-        chosen: list[int] = []
-        seen: set[bytes] = set()
-        for i in rank_order(state.scores, state.steps):
-            key = state.population[i].tobytes()
-            if key not in seen:
-                seen.add(key)
-                chosen.append(int(i))
-                if len(chosen) == self.settings.learning.hall_of_fame:
-                    break
+        chosen = distinct_best(state, self.settings.learning.hall_of_fame)
         if state.generation == 0:
+            seen = {state.population[i].tobytes() for i in chosen}
             for i in range(min(len(self.settings.gp.initial), len(state.population))):
                 key = state.population[i].tobytes()
                 if key not in seen:

@@ -22,6 +22,7 @@ Scores here are computed, never taken from a report; nothing here chooses anythi
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -68,7 +69,7 @@ def held_out_report(
     program: np.ndarray,
     best: BestProgram,
     rooms: LearningRooms | None = None,
-    candidates: list[np.ndarray] = (),  # type: ignore[assignment]
+    candidates: Sequence[np.ndarray] = (),
 ) -> dict:
     """The result's scores beside each other (learning, validation, held-out test), with
     the initial programs' best, the gain over it and the rank correlation (see the

@@ -198,7 +198,7 @@ class LearningRooms:
         for j, (gen, seed) in enumerate(zip(gens, seeds, strict=True), start=1):
             count = len(range(j, self.learning.draw, sources))
             if count:
-                rooms += [r for r in resolve_item(pool_item(gen, count, seed))]
+                rooms += resolve_item(pool_item(gen, count, seed))
         return [r for r in rooms if r.digest not in self._held_out]
 
     def _poses(self, grid: RoomGrid, k: int, q: int) -> list[RoomGrid]:

@@ -22,11 +22,10 @@ from pathlib import Path
 
 from islandgp.common.errors import SettingsError
 from islandgp.common.evaluator import Evaluator
-from islandgp.common.evolution import Evolution, IslandState
+from islandgp.common.evolution import Evolution, IslandState, distinct_best
 from islandgp.common.held_out import held_out_report
 from islandgp.common.learning import LearningRooms
 from islandgp.common.program import parse
-from islandgp.common.ranking import rank_order
 from islandgp.common.report import BestProgram, GenerationReport
 from islandgp.common.room import RoomGrid
 from islandgp.common.settings import RunSettings
@@ -176,15 +175,9 @@ def held_out_scores(
 
 def final_hall(engine: Evolution, state: IslandState) -> list:
     """The final generation's `hall_of_fame` best distinct programs (by learning score)."""
-    out, seen = [], set()
-    for i in rank_order(state.scores, state.steps):
-        key = state.population[i].tobytes()
-        if key not in seen:
-            seen.add(key)
-            out.append(state.population[i])
-            if len(out) == engine.settings.learning.hall_of_fame:
-                break
-    return out
+    return [
+        state.population[i] for i in distinct_best(state, engine.settings.learning.hall_of_fame)
+    ]
 
 
 def _title(engine: Evolution) -> str:
