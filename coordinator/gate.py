@@ -7,7 +7,8 @@ the secret of one assignment (see `islandgp.wire.trust`). The gate checks, in or
    with its secret (`unsigned`, `signer`, `bad_proof` otherwise);
 2. the body: a message of the channel's type, of that assignment's job and island
    (`garbage`, `mismatch`);
-3. the job: it is running (`job_not_running`);
+3. the job: it is running (`job_not_running`; a proven message of a job that ended
+   calls `on_late`: an island of a cancelled job that still runs is told again);
 4. the content: a report's generation lies in 0..G and belongs to the assignment that
    signed it: generation g belongs to the island's latest assignment whose first
    generation is at most g (`out_of_range`, `superseded`); a status or checkpoint comes
@@ -93,10 +94,12 @@ class Gate:
         on_superseded: Callable[[AssignmentInfo], None],
         on_lied: Callable[[AssignmentInfo, str], None] | None = None,
         verifier: Verifier | None = None,
+        on_late: Callable[[AssignmentInfo], None] | None = None,
     ):
         self.store = store
         self.on_superseded = on_superseded
         self.on_lied = on_lied
+        self.on_late = on_late  # a proven message of a job that is no longer running
         self.verifier = verifier or Verifier()
         self.rejected: Counter[tuple[str, str]] = Counter()
         self._lock = threading.Lock()
@@ -186,6 +189,8 @@ class Gate:
             self._log(kind, exc.assignment)
             if exc.reason == "superseded" and exc.assignment is not None:
                 self.on_superseded(exc.assignment)
+            if exc.reason == "job_not_running" and exc.assignment is not None and self.on_late:
+                self.on_late(exc.assignment)
             if exc.reason in LIES and exc.assignment is not None:
                 self.liars.add(exc.assignment.aid)
                 if self.on_lied is not None:
@@ -222,7 +227,7 @@ class Gate:
         job = self._cached(("job", info.job), lambda: self.store.job(info.job))
         spec = self.spec(info.job)
         if job is None or spec is None or job["status"] != JobStatus.RUNNING:
-            raise Refused("job_not_running")
+            raise Refused("job_not_running", info)
         if channel == keys.STATS:
             self._check_report(msg, info, spec)
         else:

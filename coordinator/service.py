@@ -127,7 +127,7 @@ class Coordinator:
         self.workers.keys.update(store.worker_keys())
         self.workers.suspects.update(store.suspects())
         self.scheduler = Scheduler(settings, store, self.workers, self._control_island)
-        self.gate = Gate(store, self._stop_superseded, self._liar)
+        self.gate = Gate(store, self._stop_superseded, self._liar, on_late=self._late)
         self.liars: set[str] = set()  # assignments whose claims failed (acted on once)
         self.refused_workers: Counter[str] = Counter()  # worker messages without proof
         self.worker_seq: OrderedDict[str, int] = OrderedDict()  # last seq accepted, by worker
@@ -459,8 +459,14 @@ class Coordinator:
         if self.session is None:
             return
         msg = ControlMessage(job=job_id, island=island, action=action, at=time.time())  # type: ignore[arg-type]
+        # ahead of data on every link (and never dropped): a flood of reports or forgeries
+        # on the same links does not delay a cancel
         self.session.put(
-            island_key(job_id, keys.CONTROL, island), seal_hmac(secret, aid, msg.encode())
+            island_key(job_id, keys.CONTROL, island),
+            seal_hmac(secret, aid, msg.encode()),
+            priority=zenoh.Priority.REAL_TIME,
+            congestion_control=zenoh.CongestionControl.BLOCK,
+            express=True,
         )
 
     def _cancel_islands(self, job_id: str) -> None:
@@ -480,6 +486,19 @@ class Coordinator:
         self.stopped[a.aid] = now
         log.info("job %s island %d: told worker %s (superseded) to stop", a.job, a.island, a.worker)
         self._control_island(a.job, a.island, a.aid, a.secret, "stop")
+
+    def _late(self, a: AssignmentInfo) -> None:
+        """A proven message of an assignment whose job is no longer running: an island of
+        a cancelled job still runs (it missed every cancel so far): say it again, to
+        that very assignment, at most once a second each, until it stops (its silence
+        is the answer)."""
+        now = time.monotonic()
+        if now - self.recancelled.get(a.aid, 0.0) <= RECANCEL_EVERY:
+            return
+        row = self.store.job(a.job)
+        if row is not None and row["status"] == JobStatus.CANCELLED:
+            self.recancelled[a.aid] = now
+            self._control_island(a.job, a.island, a.aid, a.secret)
 
     def _liar(self, a: AssignmentInfo, detail: str) -> None:
         """An assignment claimed figures its programs do not score: its worker gets no

@@ -45,6 +45,7 @@ from islandgp.wire.status import IslandStatus
 from islandgp.wire.trust import Credentials, TrustError
 
 MAX_BATCH_BYTES = 8 * 1024 * 1024
+MAX_CONTROL_BYTES = 4096
 MAX_PROGRAM_NODES = 100_000
 
 
@@ -145,6 +146,7 @@ class IslandRunner:
         self.history: list[GenerationMessage] = []
         self.on_publish = on_publish  # called with (kind, encoded message) for each publish
         self.credentials = credentials
+        self._control_refused = 0  # control messages without a valid proof (Zenoh thread)
 
     # --- zenoh plumbing --------------------------------------------------------------------
 
@@ -176,9 +178,10 @@ class IslandRunner:
         self.subs = [
             s.declare_subscriber(key, zenoh.handlers.RingChannel(self.ring_size)) for key in wanted
         ]
-        self.control = s.declare_subscriber(
-            island_key(job, keys.CONTROL, me), zenoh.handlers.RingChannel(8)
-        )
+        # control is checked as it arrives (on Zenoh's thread: an HMAC, microseconds), not
+        # queued: a flood of forged control messages cannot push a real cancel out of a
+        # buffer before the island reads it
+        self.control = s.declare_subscriber(island_key(job, keys.CONTROL, me), self._on_control)
 
     def _undeclare(self) -> None:
         for sub in getattr(self, "subs", []):
@@ -208,20 +211,28 @@ class IslandRunner:
         if self.on_publish is not None:
             self.on_publish(kind, blob)
 
+    def _on_control(self, sample) -> None:
+        """A cancel or stop on islandgp/J/control/<i>, proven with the assignment's
+        secret, stops the island after its generation; anything else is counted."""
+        if len(sample.payload) > MAX_CONTROL_BYTES:
+            self._control_refused += 1
+            return
+        blob = sample.payload.to_bytes()
+        try:
+            if self.credentials is not None:
+                blob = self.credentials.open_control(blob)
+            msg = ControlMessage.decode(blob)
+        except MessageError:
+            self._control_refused += 1
+            return
+        if msg.job == self.job and msg.island == self.island:
+            self.stopped_by = msg.action
+            self.stop.set()
+
     def _cancel_requested(self) -> bool:
-        """A cancel on islandgp/J/control/<i> stops the island (user cancel)."""
-        while (sample := self.control.try_recv()) is not None:
-            blob = sample.payload.to_bytes()
-            try:
-                if self.credentials is not None:
-                    blob = self.credentials.open_control(blob)
-                msg = ControlMessage.decode(blob)
-            except MessageError:
-                self.inbox.rejected["control"] += 1
-                continue
-            if msg.job == self.job and msg.island == self.island:
-                self.stopped_by = msg.action
-                self.stop.set()
+        """Whether a control message stopped the island (user cancel, or superseded)."""
+        if self._control_refused:
+            self.inbox.rejected["control"] = self._control_refused
         return self.stop.is_set()
 
     def _status(

@@ -511,3 +511,67 @@ def test_a_silent_island_is_given_to_another_worker(tmp_path):
         assert holders[0] == silent.me.id and holders[-1] != silent.me.id, holders
     finally:
         c.close()
+
+
+# --- cancel jamming ----------------------------------------------------------------------
+
+
+# slow: a real worker's island cancelled under a flood of forged control (about 20 s)
+@pytest.mark.slow
+def test_a_cancel_gets_through_a_flood_of_forged_control(tmp_path):
+    """Item 7: forged control messages, as fast as one client can send them, on the
+    island's control key. The island used to read control through an 8-slot buffer that
+    the flood filled, and a lost cancel was never said again (reports of a cancelled
+    job were refused before the repeat). Now control is checked as it arrives, and a
+    proven report of a cancelled job makes the coordinator say it again: the island
+    stops, and its worker is idle again, while the flood goes on."""
+    import os
+
+    from islandgp.wire.messages import ControlMessage
+    from islandgp.wire.trust import seal_hmac
+
+    c = Cluster(tmp_path)
+    stop = threading.Event()
+    try:
+        c.start_coordinator()
+        c.start_workers(1)
+        c.wait_workers(1)
+        job = c.submit(small_job(islands=1, generations=100_000, population=20))
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            (isl,) = c.get(f"/api/v1/jobs/{job}").json()["islands"]
+            if isl["status"] == "running" and isl["generation"] >= 2:
+                break
+            time.sleep(0.1)
+        assert isl["status"] == "running", isl
+        sent = [0]
+
+        def flood() -> None:
+            with open_session(ZenohSettings(mode="client", connect=[c.router])) as s:
+                pub = s.declare_publisher(island_key(job, "control", 0))
+                forged = [
+                    seal_hmac(
+                        os.urandom(32),
+                        os.urandom(8).hex(),
+                        ControlMessage(job=job, island=0, action=action).encode(),
+                    )
+                    for action in ("cancel", "stop")
+                ] + [ControlMessage(job=job, island=0).encode()]
+                while not stop.is_set():
+                    for blob in forged:
+                        pub.put(blob)
+                        sent[0] += 1
+                pub.undeclare()
+
+        t = threading.Thread(target=flood)
+        t.start()
+        time.sleep(2.0)  # the flood is on
+        assert c.post(f"/api/v1/jobs/{job}/cancel").status_code == 200
+        c.wait_workers(1, timeout=90)  # the island stopped: its worker is idle again
+        stop.set()
+        t.join()
+        assert sent[0] > 1000
+        assert c.get(f"/api/v1/jobs/{job}").json()["status"] == "cancelled"
+    finally:
+        stop.set()
+        c.close()
