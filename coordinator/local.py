@@ -24,6 +24,7 @@ from pathlib import Path
 from islandgp.common.errors import IslandGPError
 from islandgp.coordinator.client import Client, ClientError
 from islandgp.island.processes import free_ports, stop_processes
+from islandgp.wire.trust import ENROL_ENV, enrol_key_from_token
 
 Watch = Callable[[str, str, str | None], int]
 
@@ -58,6 +59,7 @@ class LocalService:
         self.n_workers = workers
         self.start_timeout = start_timeout
         self.token = token or secrets.token_urlsafe(18)
+        self.enrol_key = enrol_key_from_token(self.token).hex()
         http_port, zenoh_port = free_ports(2)
         self.url = f"http://127.0.0.1:{http_port}"
         self.router = f"tcp/127.0.0.1:{zenoh_port}"
@@ -96,7 +98,9 @@ class LocalService:
             # the token by the environment, not the command line: other users' `ps` does
             # not show it, and a token that starts with '-' (token_urlsafe draws one in
             # 64) is not taken for a flag
-            env={"ISLANDGP_TOKEN": self.token},
+            # its workers' enrolment key: the one the token gives, said outright (a key in
+            # the caller's environment would not be the workers')
+            env={"ISLANDGP_TOKEN": self.token, ENROL_ENV: self.enrol_key},
         )
         deadline = time.monotonic() + self.start_timeout
         while True:
@@ -113,7 +117,12 @@ class LocalService:
         # one worker, a slot per island; each island gets its share of the cores
         # (--threads' default, max(1, cores // slots): 1 here whenever there are at least
         # as many islands as cores) instead of all of them each
-        self._spawn(["worker", "--connect", self.router, "--slots", str(self.n_workers)], "worker")
+        # the workers enrol with the key the token gives (the coordinator requires it)
+        self._spawn(
+            ["worker", "--connect", self.router, "--slots", str(self.n_workers)],
+            "worker",
+            {ENROL_ENV: self.enrol_key},
+        )
         return self
 
     def close(self) -> None:

@@ -14,12 +14,14 @@
 from __future__ import annotations
 
 import logging
+import os
 import queue
 import threading
 import time
 import uuid
 from collections import Counter, OrderedDict
 from collections.abc import Callable
+from pathlib import Path
 from typing import cast
 
 import zenoh
@@ -42,7 +44,15 @@ from islandgp.wire.messages import (
 )
 from islandgp.wire.session import open_session
 from islandgp.wire.status import IslandStatus, JobStatus
-from islandgp.wire.trust import Envelope, open_signed_by_worker, seal_hmac
+from islandgp.wire.trust import (
+    ENROL_ENV,
+    Envelope,
+    enrol_key_from_token,
+    enrolled,
+    new_secret,
+    open_signed_by_worker,
+    seal_hmac,
+)
 
 log = logging.getLogger(__name__)
 
@@ -107,6 +117,36 @@ class Inbox:
         return self._q.qsize()
 
 
+ENROL_HINT = (
+    f" (an anonymous worker: it gets no island; start workers with {ENROL_ENV}, the key "
+    "the token gives (`islandgp run` and `make run` do), or the coordinator's own key)"
+)
+
+
+def enrolment_key(settings: CoordinatorSettings) -> bytes | None:
+    """The key a worker must prove it holds before it gets an island: the operator's
+    ISLANDGP_ENROL_KEY; else None when Zenoh authenticates every session (the worker
+    password is the enrolment); else the key the API token gives, or without a token a
+    fresh one; either is written to `<db>.enrol-key` (mode 0600) for the workers of this
+    machine (ISLANDGP_ENROL_KEY=$(cat islandgp.db.enrol-key) islandgp worker ...)."""
+    if settings.enrol_key is not None:
+        return bytes.fromhex(settings.enrol_key)
+    z = settings.zenoh
+    if z.authenticates_clients or (z.mode != "router" and z.authenticated):
+        return None
+    key = enrol_key_from_token(settings.token) if settings.token is not None else new_secret()
+    if settings.db != ":memory:":
+        path = Path(settings.db + ".enrol-key")
+        try:
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+            with os.fdopen(fd, "w") as fh:
+                fh.write(key.hex() + "\n")
+            log.info("workers on this machine enrol with %s=$(cat %s)", ENROL_ENV, path)
+        except OSError as exc:
+            log.warning("cannot write the workers' enrolment key to %s: %s", path, exc)
+    return key
+
+
 def new_job_id() -> str:
     return "j" + uuid.uuid4().hex[:12]
 
@@ -130,6 +170,7 @@ class Coordinator:
         self.gate = Gate(store, self._stop_superseded, self._liar, on_late=self._late)
         self.liars: set[str] = set()  # assignments whose claims failed (acted on once)
         self.refused_workers: Counter[str] = Counter()  # worker messages without proof
+        self.enrol_key = enrolment_key(settings)  # None: Zenoh authentication enrols
         self.worker_seq: OrderedDict[str, int] = OrderedDict()  # last seq accepted, by worker
         self.refusals_logged: dict[str, float] = {}
         self.stopped: dict[str, float] = {}
@@ -278,6 +319,13 @@ class Coordinator:
         if env.signer != ws.worker or (known is not None and known != ws.public_key):
             self._refuse_worker("signer", ws.worker)
             return
+        if (
+            known is None
+            and self.enrol_key is not None
+            and not enrolled(self.enrol_key, ws.worker, ws.public_key, ws.enrolment)
+        ):
+            self._refuse_worker("not_enrolled", ws.worker)
+            return
         last = self.worker_seq.get(ws.worker)
         if last is not None and ws.seq <= last:
             self._refuse_worker("replayed", ws.worker)  # a captured state, sent again
@@ -309,10 +357,11 @@ class Coordinator:
         if now - self.refusals_logged.get(reason, -REFUSAL_LOG_EVERY) >= REFUSAL_LOG_EVERY:
             self.refusals_logged[reason] = now
             log.warning(
-                "refused a worker state: %s%s; %d such so far",
+                "refused a worker state: %s%s; %d such so far%s",
                 reason,
                 f" (claims to be {worker})" if worker else "",
                 self.refused_workers[reason],
+                ENROL_HINT if reason == "not_enrolled" else "",
             )
 
     def _recancel(self, jobs: set[str]) -> None:

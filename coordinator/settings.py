@@ -33,6 +33,13 @@ class CoordinatorSettings(FrozenModel):
     db: str = "islandgp.db"
     token: str | None = Field(None, description="bearer token for writing endpoints")
     open_reads: bool = Field(True, description="reading endpoints need no token")
+    enrol_key: str | None = Field(
+        None,
+        description="workers' enrolment key in hex (ISLANDGP_ENROL_KEY): a worker is given "
+        "islands only when its state proves it holds this key. Unset: with Zenoh "
+        "authentication the worker password is the enrolment; without, the key derived "
+        "from the token (or, without a token, a key written next to the store)",
+    )
     zenoh: ZenohSettings = Field(
         default_factory=lambda: ZenohSettings(mode="router", listen=["tcp/127.0.0.1:7447"])
     )
@@ -102,6 +109,14 @@ class CoordinatorSettings(FrozenModel):
 
     @model_validator(mode="after")
     def _safe(self) -> CoordinatorSettings:
+        if self.enrol_key is not None:
+            try:
+                if len(bytes.fromhex(self.enrol_key)) < 16:
+                    raise ValueError
+            except ValueError:
+                raise ValueError(
+                    "enrol_key (ISLANDGP_ENROL_KEY) must be at least 32 hex digits"
+                ) from None
         if self.token is not None and (len(self.token) < 8 or self.token.lower() in WEAK_TOKENS):
             raise ValueError("token is too weak: use at least 8 characters, not a common word")
         if self.token is None and not _is_loopback(self.host):

@@ -17,6 +17,7 @@ current generation and exits.
 from __future__ import annotations
 
 import logging
+import os
 import queue
 import signal
 import threading
@@ -46,7 +47,13 @@ from islandgp.wire.messages import (
 )
 from islandgp.wire.session import ZenohSettings, open_session
 from islandgp.wire.status import WorkerState
-from islandgp.wire.trust import Credentials, Envelope, WorkerIdentity
+from islandgp.wire.trust import (
+    Credentials,
+    Envelope,
+    WorkerIdentity,
+    enrol_key_from_env,
+    enrolment_proof,
+)
 
 log = logging.getLogger(__name__)
 
@@ -102,6 +109,11 @@ class Worker:
         # the id ends with the fingerprint of the worker's public key (see wire.trust)
         self.identity = WorkerIdentity(ident or worker_prefix())
         self.id = self.identity.id
+        # the proof that its operator enrolled it (ISLANDGP_ENROL_KEY), or none
+        key = enrol_key_from_env(dict(os.environ))
+        self.enrolment = (
+            enrolment_proof(key, self.id, self.identity.public_key) if key is not None else b""
+        )
         self.slot = slot or Slot()
         self.threads = self.slot.threads
         self.on_ready = on_ready
@@ -207,6 +219,7 @@ class Worker:
                 slots=self.slot.count,
                 threads=self.threads,
                 seq=self.seq,
+                enrolment=self.enrolment,
             )
             pub.put(self.identity.sign(msg.encode()))
 

@@ -14,6 +14,7 @@ from pathlib import Path
 import httpx
 
 from islandgp.island.processes import free_ports, stop_processes
+from islandgp.wire.trust import ENROL_ENV, enrol_key_from_token
 
 ISLANDGP = shutil.which("islandgp", path=str(Path(sys.executable).parent))
 TOKEN = "test-token-0123456789"
@@ -85,11 +86,19 @@ class Cluster:
                 [*prefix, ISLANDGP, *args, *self.worker_extra],
                 stdout=log,
                 stderr=subprocess.STDOUT,
-                env=env,
+                env={**(os.environ if env is None else env), ENROL_ENV: self.enrol_key()},
             )
             self.workers.append(p)
             new.append(p)
         return new
+
+    def enrol_key(self) -> str:
+        """The key the coordinator's workers enrol with (hex): the one its token gives, or
+        the one it wrote next to its store."""
+        if self.token:
+            return enrol_key_from_token(self.token).hex()
+        path = Path(f"{self.db}.enrol-key")
+        return path.read_text().strip() if path.exists() else ""  # none: Zenoh users enrol
 
     def wait_workers(self, n: int, timeout: float = 60) -> None:
         deadline = time.monotonic() + timeout

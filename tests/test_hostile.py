@@ -10,7 +10,7 @@ import time
 
 import pytest
 import zenoh
-from cluster import Cluster, small_job
+from cluster import TOKEN, Cluster, small_job
 from robots import world_of
 
 from islandgp.common.checkpoint import decode_checkpoint
@@ -28,7 +28,7 @@ from islandgp.wire.messages import (
 )
 from islandgp.wire.session import ZenohSettings, open_session
 from islandgp.wire.status import WorkerState
-from islandgp.wire.trust import Credentials, Envelope, WorkerIdentity
+from islandgp.wire.trust import Credentials, Envelope, WorkerIdentity, enrolment_proof
 
 LIE = "(PROGN2 MF MF)"
 
@@ -55,9 +55,16 @@ class LyingWorker:
     the assignment's secret, and publishes, properly signed, every generation of it
     with `LIE` as the best at 100.0, then `finished`."""
 
-    def __init__(self, session):
+    def __init__(self, session, enrol_key: str = ""):
+        """`enrol_key` (hex): the coordinator's enrolment key, as a worker its operator
+        started holds it (empty: an anonymous worker)."""
         self.session = session
         self.me = WorkerIdentity("w-liar")
+        self.enrolment = (
+            enrolment_proof(bytes.fromhex(enrol_key), self.me.id, self.me.public_key)
+            if enrol_key
+            else b""
+        )
         self.got: list[Assignment] = []
         self.token = session.liveliness().declare_token(worker_key(self.me.id))
         self.state = session.declare_publisher(worker_state_key(self.me.id))
@@ -75,6 +82,7 @@ class LyingWorker:
             public_key=self.me.public_key,
             at=time.time(),
             seq=self.seq,
+            enrolment=self.enrolment,
         )
         self.state.put(self.me.sign(msg.encode()))
 
@@ -151,16 +159,18 @@ def true_score(spec: JobSpec, island: int, generation: int, program: str) -> tup
 # slow: a job on real processes, with a reassignment after the lie (about 20 s)
 @pytest.mark.slow
 def test_a_worker_cannot_claim_a_result_it_did_not_compute(tmp_path):
-    """Item 1: a fake worker on loopback takes an island and reports `(PROGN2 MF MF)` at
-    100.0 for every generation, signed with its assignment's secret. The coordinator
-    scores each report itself: the lies are refused and counted (`bad_score`), the
-    liar is marked suspect, the island goes to a real worker, and the job's stored
+    """Item 1: an enrolled worker (an anonymous one gets no island at all: see
+    test_an_anonymous_worker_gets_no_island) takes an island and reports
+    `(PROGN2 MF MF)` at 100.0 for every generation, signed with its assignment's
+    secret. The coordinator scores each report itself: the lies are refused and
+    counted (`bad_score`), the liar is marked suspect, the island goes to a real
+    worker, and the job's stored
     best is what its program scores."""
     c = Cluster(tmp_path)
     try:
         c.start_coordinator()
         with open_session(ZenohSettings(mode="client", connect=[c.router])) as s:
-            liar = LyingWorker(s)
+            liar = LyingWorker(s, c.enrol_key())  # an enrolled worker, turned
             liar.announce()
             time.sleep(1.0)  # the liar is the longest-known idle worker: it gets the island
             c.start_workers(1)
@@ -493,7 +503,7 @@ def test_a_silent_island_is_given_to_another_worker(tmp_path):
     try:
         c.start_coordinator()
         with open_session(ZenohSettings(mode="client", connect=[c.router])) as s:
-            silent = SilentWorker(s)
+            silent = SilentWorker(s, c.enrol_key())
             silent.announce()
             time.sleep(1.0)  # the silent worker is the longest-known idle worker
             c.start_workers(1)
@@ -574,4 +584,42 @@ def test_a_cancel_gets_through_a_flood_of_forged_control(tmp_path):
         assert c.get(f"/api/v1/jobs/{job}").json()["status"] == "cancelled"
     finally:
         stop.set()
+        c.close()
+
+
+# --- enrolment: a worker proves its operator started it ---------------------------------
+
+
+# slow: a job on real processes beside an anonymous worker (about 15 s)
+@pytest.mark.slow
+@pytest.mark.parametrize("token", [True, False], ids=["token", "no token"])
+def test_an_anonymous_worker_gets_no_island(tmp_path, token):
+    """Item 1 (and the issue's 'workers prove who they are, on loopback too'): a process
+    that speaks the worker protocol with a fresh key of its own and no enrolment is the
+    longest-known idle worker, and is never given an island: its states are refused
+    (`not_enrolled`, logged), and the job runs on the worker started with the
+    enrolment key (the key the token gives, or without a token the one the coordinator
+    wrote next to its store)."""
+    c = Cluster(tmp_path, token=TOKEN if token else None)
+    try:
+        c.start_coordinator()
+        with open_session(ZenohSettings(mode="client", connect=[c.router])) as s:
+            anon = LyingWorker(s)
+            for _ in range(3):
+                anon.announce()
+                time.sleep(0.3)
+            c.start_workers(1)
+            c.wait_workers(1)
+            job = c.submit(small_job(islands=1, generations=4, population=20))
+            try:
+                done = c.wait_job(job, timeout=120)
+            finally:
+                anon.close()
+        assert done["status"] == "finished", done
+        assert not anon.got, "an anonymous worker was given an island"
+        assert all(w != anon.me.id for _, w in assignments(c, job))
+        assert refused(c).get(("worker-state", "not_enrolled"), 0) >= 1
+        log = (tmp_path / "coordinator.log").read_text()
+        assert "not_enrolled" in log and "ISLANDGP_ENROL_KEY" in log
+    finally:
         c.close()

@@ -202,6 +202,9 @@ class WorkerStateMessage(Message):
     # counts the states this worker process signed: a state whose seq is not above the
     # last one accepted is a replay (the coordinator refuses it)
     seq: int = Field(0, ge=0, le=2**62)
+    # HMAC of the coordinator's enrolment key over (worker, public_key): the worker was
+    # started by whoever holds that key (see islandgp.wire.trust.enrolment_proof)
+    enrolment: bytes = Field(b"", max_length=64)
 
 
 class HistoryMessage(Message):

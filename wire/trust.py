@@ -148,6 +148,40 @@ def seal_for(public_key: bytes, secret: bytes) -> bytes:
     return bytes(box.encrypt(secret))
 
 
+# --- enrolment: which workers the coordinator's operator started --------------------------
+
+ENROL_ENV = "ISLANDGP_ENROL_KEY"  # a worker's enrolment key, in hex (never on a command line)
+
+
+def enrol_key_from_token(token: str) -> bytes:
+    """The enrolment key an API token gives: whoever holds the token (the coordinator's
+    operator) can start workers the coordinator accepts."""
+    return hmac.new(token.encode(), b"islandgp worker enrolment v1", hashlib.sha256).digest()
+
+
+def enrolment_proof(key: bytes, worker: str, public_key: bytes) -> bytes:
+    """Proof that the holder of the enrolment key vouches for this worker id and key."""
+    return hmac.new(key, b"enrol\0" + worker.encode() + b"\0" + public_key, hashlib.sha256).digest()
+
+
+def enrolled(key: bytes, worker: str, public_key: bytes, proof: bytes) -> bool:
+    return hmac.compare_digest(proof, enrolment_proof(key, worker, public_key))
+
+
+def enrol_key_from_env(environ: dict[str, str]) -> bytes | None:
+    """The enrolment key in ISLANDGP_ENROL_KEY (hex), or None; TrustError when malformed."""
+    text = environ.get(ENROL_ENV)
+    if not text:
+        return None
+    try:
+        key = bytes.fromhex(text.strip())
+    except ValueError:
+        raise TrustError("enrolment", f"{ENROL_ENV} must be hex") from None
+    if len(key) < 16:
+        raise TrustError("enrolment", f"{ENROL_ENV} must be at least 16 bytes (32 hex digits)")
+    return key
+
+
 class Credentials:
     """What an island signs with: its assignment's id and secret, and the job key."""
 

@@ -10,7 +10,7 @@ from islandgp.cli.connect import add_zenoh_args, load_job_file, zenoh_settings
 from islandgp.cli.options import add, choice, count, number
 from islandgp.common.errors import SettingsError
 from islandgp.island.processes import cores
-from islandgp.wire.trust import CREDENTIALS_ENV, Credentials
+from islandgp.wire.trust import CREDENTIALS_ENV, ENROL_ENV, Credentials
 
 
 def add_parsers(sub) -> None:
@@ -234,6 +234,7 @@ def cmd_coordinator(args: argparse.Namespace) -> int:
             "zenoh": z.model_dump(),
             "assignment_start_timeout": args.assignment_start_timeout,
             "progress_floor": args.progress_floor,
+            "enrol_key": os.environ.get(ENROL_ENV) or None,
             "limits": {
                 "max_islands": args.max_islands,
                 "max_population": args.max_population,
