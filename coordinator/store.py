@@ -132,6 +132,10 @@ class Store:
         self.report_rows = 0
         self.migrants_stored = 0
         self._delta = [0, 0]
+        # each job's latest event id written by this process (event streams read the
+        # store only when it moves; see api.routes.jobs.job_events)
+        self.last_event: dict[str, int] = {}
+        self._new_events: dict[str, int] = {}
         try:
             self._db = self._connect()
             self._db.execute("PRAGMA journal_mode=WAL")
@@ -194,24 +198,27 @@ class Store:
         with self._lock:
             self._db.execute("BEGIN IMMEDIATE")
             self._delta = [0, 0]
+            self._new_events = {}
             try:
                 out = fn(self._db)
             except BaseException:
                 self._db.execute("ROLLBACK")
                 raise
             self._db.execute("COMMIT")
+            self.last_event.update(self._new_events)  # what event streams look at
             self.writes += 1  # after the commit: see coordinator.read_cache
             self.report_rows += self._delta[0]
             self.migrants_stored += self._delta[1]
             return out
 
-    @staticmethod
-    def event(db: sqlite3.Connection, job: str, kind: str, data: dict) -> int:
+    def event(self, db: sqlite3.Connection, job: str, kind: str, data: dict) -> int:
         cur = db.execute(
             "INSERT INTO events (job, kind, data, at) VALUES (?, ?, ?, ?)",
             (job, kind, json.dumps(data), time.time()),
         )
-        return int(cur.lastrowid or 0)
+        eid = int(cur.lastrowid or 0)
+        self._new_events[job] = eid  # known to readers once the transaction commits
+        return eid
 
     # --- jobs --------------------------------------------------------------------------------
 

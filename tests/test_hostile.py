@@ -623,3 +623,70 @@ def test_an_anonymous_worker_gets_no_island(tmp_path, token):
         assert "not_enrolled" in log and "ISLANDGP_ENROL_KEY" in log
     finally:
         c.close()
+
+
+# --- availability: idle event streams cost nothing ---------------------------------------
+
+
+def test_idle_event_streams_do_not_query_the_store(tmp_path, monkeypatch):
+    """Item 5: every SSE client read the store through the server's shared thread pool
+    every 0.25 s, news or not (500 clients: 2,000 thread hops a second, and /health, on
+    the same pool, did not answer in 20 s). A stream now reads the store only when its
+    job's latest event id (kept in memory by the store) moves: 40 idle looks of a
+    stream make one read of its events, and one more after an event."""
+    import asyncio
+
+    from islandgp.coordinator.api.routes import jobs as routes
+    from islandgp.coordinator.store import Store
+
+    store = Store(tmp_path / "s.db")
+    spec = JobSpec.model_validate(small_job())
+    store.add_job("j1", None, spec.model_dump(mode="json"), spec.islands, b"k" * 32)
+    reads = [0]
+    events = store.events
+
+    def counted(*args, **kw):
+        reads[0] += 1
+        return events(*args, **kw)
+
+    store.events = counted  # type: ignore[method-assign]
+
+    class Coordinator:  # what the route reads of the coordinator: its store
+        pass
+
+    c = Coordinator()
+    c.store = store  # type: ignore[attr-defined]
+
+    async def look(n_sleeps: int, cursor: int, news_at: int = -1) -> list:
+        """Run the stream until it has slept `n_sleeps` times (an event of its job comes
+        at sleep `news_at`); the events it sent."""
+        got: list = []
+        sleeps = [0]
+        real_sleep = asyncio.sleep
+
+        async def sleep(t):
+            sleeps[0] += 1
+            if sleeps[0] == news_at:
+                store.set_placement("j1", "needs 2 slots")  # an event of the job
+            if sleeps[0] >= n_sleeps:
+                raise asyncio.CancelledError
+            await real_sleep(0)
+
+        monkeypatch.setattr(routes.asyncio, "sleep", sleep)
+        try:
+            async for ev in routes.job_events("j1", c, cursor):  # type: ignore[arg-type]
+                got.append(ev)
+        except asyncio.CancelledError:
+            pass
+        finally:
+            monkeypatch.setattr(routes.asyncio, "sleep", real_sleep)
+        return got
+
+    first = asyncio.run(look(40, 0))
+    assert reads[0] == 1, reads  # the first look; then nothing new, nothing read
+    cursor = int(first[-1].id) if first else 0
+    reads[0] = 0
+    got = asyncio.run(look(40, cursor, news_at=20))
+    assert [e.event for e in got] == ["placement"], got
+    assert reads[0] == 2, reads  # the first look, and the one after the news
+    store.close()

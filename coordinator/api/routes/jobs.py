@@ -24,7 +24,9 @@ from islandgp.wire.trust import new_secret
 
 router = APIRouter(prefix="/api/v1/jobs", tags=["jobs"])
 TERMINAL = JOB_TERMINAL
-HEAVY_WAIT = 1.0  # seconds a heavy read waits for a place in the pool before a 503
+EVENTS_POLL = 0.25  # seconds between a stream's looks at its job's latest event id
+STATUS_EVERY = 8  # idle looks between reads of the job's status (has it ended?)
+EVENTS_PAGE = 500  # events read at once (Store.events' limit)
 NOT_FOUND: dict[int | str, dict[str, Any]] = {404: {"model": Message, "description": "no such job"}}
 
 
@@ -66,7 +68,7 @@ def _over_limit(field: str, msg: str) -> HTTPException:
 def heavy_slot(coordinator: CoordinatorDep) -> Iterator[None]:
     """A place in the small pool of heavy reads (evaluations, pictures): when it is
     full, 503 at once, so heavy reads can never starve /health and the API."""
-    if not coordinator.heavy.acquire(timeout=HEAVY_WAIT):
+    if not coordinator.heavy.acquire(blocking=False):  # a refusal holds no thread
         raise HTTPException(
             status.HTTP_503_SERVICE_UNAVAILABLE,
             "too many heavy reads at once; retry shortly",
@@ -350,15 +352,29 @@ async def job_events(
     stream ends after the job ends."""
     store = coordinator.store
     idle_after_end = 0
+    idle = 0
+    ended = False
+    fetch = True  # the first look reads the store (events from before this process)
     while True:
-        rows = await asyncio.to_thread(store.events, job_id, cursor)
-        for r in rows:
-            cursor = r["id"]
-            yield ServerSentEvent(raw_data=r["data"], event=r["kind"], id=str(r["id"]))
-        if not rows:
-            job = await asyncio.to_thread(store.job, job_id)
-            if job is not None and job["status"] in TERMINAL:
-                idle_after_end += 1
-                if idle_after_end > 2:
-                    return
-            await asyncio.sleep(0.25)
+        # the store keeps each job's latest event id in memory: a stream reads the store
+        # (in a thread) only when its job has news, so idle streams cost no thread and
+        # no query, however many there are
+        if fetch or ended or store.last_event.get(job_id, 0) > cursor:
+            rows = await asyncio.to_thread(store.events, job_id, cursor, EVENTS_PAGE)
+            for r in rows:
+                cursor = r["id"]
+                yield ServerSentEvent(raw_data=r["data"], event=r["kind"], id=str(r["id"]))
+            fetch = len(rows) >= EVENTS_PAGE  # more waiting: read on at once
+            if rows:
+                idle = 0
+                continue
+        if ended:  # its last events may come just after it ends: look a few times more
+            idle_after_end += 1
+            if idle_after_end > 2:
+                return
+        else:
+            idle += 1
+            if idle % STATUS_EVERY == 1:  # has the job ended? (a read, now and then)
+                job = await asyncio.to_thread(store.job, job_id)
+                ended = job is not None and job["status"] in TERMINAL
+        await asyncio.sleep(EVENTS_POLL)

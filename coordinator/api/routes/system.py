@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import asyncio
+from concurrent.futures import ThreadPoolExecutor
+
 from fastapi import APIRouter, Depends, Response
 from prometheus_client.exposition import CONTENT_TYPE_LATEST
 
@@ -51,10 +54,19 @@ async def list_workers(coordinator: CoordinatorDep) -> Response:
     return Response(coordinator.reads.get(("workers",), doc), media_type="application/json")
 
 
+# /health and /metrics run on threads of their own: never behind heavy reads, streams or
+# any other work in the server's shared thread pool
+SYSTEM_POOL = ThreadPoolExecutor(max_workers=2, thread_name_prefix="islandgp-health")
+
+
+async def _system(fn):
+    return await asyncio.get_running_loop().run_in_executor(SYSTEM_POOL, fn)
+
+
 @router.get("/health", response_model=Health, responses={503: {"model": Health}})
-def health(coordinator: CoordinatorDep, response: Response) -> Health:
+async def health(coordinator: CoordinatorDep, response: Response) -> Health:
     """The store answers and the Zenoh session is open."""
-    h = coordinator.healthy()
+    h = await _system(coordinator.healthy)
     ok = h["store"] and h["zenoh"]
     if not ok:
         response.status_code = 503
@@ -62,8 +74,8 @@ def health(coordinator: CoordinatorDep, response: Response) -> Health:
 
 
 @router.get("/metrics", response_class=Response, responses={200: {"content": {"text/plain": {}}}})
-def metrics(coordinator: CoordinatorDep) -> Response:
+async def metrics(coordinator: CoordinatorDep) -> Response:
     """Prometheus text: jobs by status, reports stored and ingested, migrants, refusals,
     workers and slots, request durations by route, ingest lag, the process (see
     `islandgp.coordinator.metrics`)."""
-    return Response(coordinator.metrics.text(), media_type=CONTENT_TYPE_LATEST)
+    return Response(await _system(coordinator.metrics.text), media_type=CONTENT_TYPE_LATEST)
