@@ -690,3 +690,22 @@ def test_idle_event_streams_do_not_query_the_store(tmp_path, monkeypatch):
     assert [e.event for e in got] == ["placement"], got
     assert reads[0] == 2, reads  # the first look, and the one after the news
     store.close()
+
+
+def test_a_malformed_enrolment_key_is_one_line_from_the_worker():
+    import os
+    import subprocess
+
+    from cluster import ISLANDGP
+
+    for bad, words in (("zz", "must be hex"), ("abcd", "at least 16 bytes")):
+        proc = subprocess.run(
+            [ISLANDGP, "worker", "--connect", "tcp/127.0.0.1:9", "--slots", "2"],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            env={**os.environ, "ISLANDGP_ENROL_KEY": bad},
+        )
+        err = proc.stderr.strip()
+        assert proc.returncode == 2 and len(err.splitlines()) == 1, (proc.returncode, err)
+        assert "ISLANDGP_ENROL_KEY" in err and words in err, err

@@ -8,9 +8,9 @@ from pathlib import Path
 
 from islandgp.cli.connect import add_zenoh_args, load_job_file, zenoh_settings
 from islandgp.cli.options import add, choice, count, number
-from islandgp.common.errors import SettingsError
+from islandgp.common.errors import IslandGPError, SettingsError
 from islandgp.island.processes import cores
-from islandgp.wire.trust import CREDENTIALS_ENV, ENROL_ENV, Credentials
+from islandgp.wire.trust import CREDENTIALS_ENV, ENROL_ENV, Credentials, enrol_key_from_env
 
 
 def add_parsers(sub) -> None:
@@ -36,7 +36,9 @@ def add_parsers(sub) -> None:
         "of its own to the coordinator), each island with --threads evaluator threads, so "
         "the worker never runs more threads than the machine has cores. A slot process "
         "that dies is started again; SIGTERM or Ctrl-C stops every slot after the "
-        "generation in progress.",
+        "generation in progress. A coordinator without Zenoh users gives islands only to "
+        "workers started with its enrolment key in ISLANDGP_ENROL_KEY (hex; it writes it "
+        "to DB.enrol-key: ISLANDGP_ENROL_KEY=$(cat islandgp.db.enrol-key)).",
     )
     add(p, "--id", help="worker id (default: random)")
     add(
@@ -177,6 +179,10 @@ def cmd_worker(args: argparse.Namespace) -> int:
 
     z = zenoh_settings(args)
     z.check_exposure()
+    try:  # a malformed key is one line here, not a traceback in every slot
+        enrol_key_from_env(dict(os.environ))
+    except IslandGPError as exc:
+        raise SettingsError(str(exc)) from None
     threads = args.threads or default_threads(args.slots)
     fixed = [ep for ep in z.listen if not ep.endswith(":0")]
     if args.slots > 1 and fixed:
