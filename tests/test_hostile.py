@@ -10,7 +10,7 @@ import time
 
 import pytest
 import zenoh
-from cluster import Cluster, small_job
+from cluster import TOKEN, Cluster, small_job
 from robots import world_of
 
 from islandgp.common.checkpoint import decode_checkpoint
@@ -28,7 +28,7 @@ from islandgp.wire.messages import (
 )
 from islandgp.wire.session import ZenohSettings, open_session
 from islandgp.wire.status import WorkerState
-from islandgp.wire.trust import Credentials, Envelope, WorkerIdentity
+from islandgp.wire.trust import Credentials, Envelope, WorkerIdentity, enrolment_proof
 
 LIE = "(PROGN2 MF MF)"
 
@@ -55,9 +55,16 @@ class LyingWorker:
     the assignment's secret, and publishes, properly signed, every generation of it
     with `LIE` as the best at 100.0, then `finished`."""
 
-    def __init__(self, session):
+    def __init__(self, session, enrol_key: str = ""):
+        """`enrol_key` (hex): the coordinator's enrolment key, as a worker its operator
+        started holds it (empty: an anonymous worker)."""
         self.session = session
         self.me = WorkerIdentity("w-liar")
+        self.enrolment = (
+            enrolment_proof(bytes.fromhex(enrol_key), self.me.id, self.me.public_key)
+            if enrol_key
+            else b""
+        )
         self.got: list[Assignment] = []
         self.token = session.liveliness().declare_token(worker_key(self.me.id))
         self.state = session.declare_publisher(worker_state_key(self.me.id))
@@ -75,6 +82,7 @@ class LyingWorker:
             public_key=self.me.public_key,
             at=time.time(),
             seq=self.seq,
+            enrolment=self.enrolment,
         )
         self.state.put(self.me.sign(msg.encode()))
 
@@ -151,16 +159,18 @@ def true_score(spec: JobSpec, island: int, generation: int, program: str) -> tup
 # slow: a job on real processes, with a reassignment after the lie (about 20 s)
 @pytest.mark.slow
 def test_a_worker_cannot_claim_a_result_it_did_not_compute(tmp_path):
-    """Item 1: a fake worker on loopback takes an island and reports `(PROGN2 MF MF)` at
-    100.0 for every generation, signed with its assignment's secret. The coordinator
-    scores each report itself: the lies are refused and counted (`bad_score`), the
-    liar is marked suspect, the island goes to a real worker, and the job's stored
+    """Item 1: an enrolled worker (an anonymous one gets no island at all: see
+    test_an_anonymous_worker_gets_no_island) takes an island and reports
+    `(PROGN2 MF MF)` at 100.0 for every generation, signed with its assignment's
+    secret. The coordinator scores each report itself: the lies are refused and
+    counted (`bad_score`), the liar is marked suspect, the island goes to a real
+    worker, and the job's stored
     best is what its program scores."""
     c = Cluster(tmp_path)
     try:
         c.start_coordinator()
         with open_session(ZenohSettings(mode="client", connect=[c.router])) as s:
-            liar = LyingWorker(s)
+            liar = LyingWorker(s, c.enrol_key())  # an enrolled worker, turned
             liar.announce()
             time.sleep(1.0)  # the liar is the longest-known idle worker: it gets the island
             c.start_workers(1)
@@ -493,7 +503,7 @@ def test_a_silent_island_is_given_to_another_worker(tmp_path):
     try:
         c.start_coordinator()
         with open_session(ZenohSettings(mode="client", connect=[c.router])) as s:
-            silent = SilentWorker(s)
+            silent = SilentWorker(s, c.enrol_key())
             silent.announce()
             time.sleep(1.0)  # the silent worker is the longest-known idle worker
             c.start_workers(1)
@@ -511,3 +521,191 @@ def test_a_silent_island_is_given_to_another_worker(tmp_path):
         assert holders[0] == silent.me.id and holders[-1] != silent.me.id, holders
     finally:
         c.close()
+
+
+# --- cancel jamming ----------------------------------------------------------------------
+
+
+# slow: a real worker's island cancelled under a flood of forged control (about 20 s)
+@pytest.mark.slow
+def test_a_cancel_gets_through_a_flood_of_forged_control(tmp_path):
+    """Item 7: forged control messages, as fast as one client can send them, on the
+    island's control key. The island used to read control through an 8-slot buffer that
+    the flood filled, and a lost cancel was never said again (reports of a cancelled
+    job were refused before the repeat). Now control is checked as it arrives, and a
+    proven report of a cancelled job makes the coordinator say it again: the island
+    stops, and its worker is idle again, while the flood goes on."""
+    import os
+
+    from islandgp.wire.messages import ControlMessage
+    from islandgp.wire.trust import seal_hmac
+
+    c = Cluster(tmp_path)
+    stop = threading.Event()
+    try:
+        c.start_coordinator()
+        c.start_workers(1)
+        c.wait_workers(1)
+        job = c.submit(small_job(islands=1, generations=100_000, population=20))
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            (isl,) = c.get(f"/api/v1/jobs/{job}").json()["islands"]
+            if isl["status"] == "running" and isl["generation"] >= 2:
+                break
+            time.sleep(0.1)
+        assert isl["status"] == "running", isl
+        sent = [0]
+
+        def flood() -> None:
+            with open_session(ZenohSettings(mode="client", connect=[c.router])) as s:
+                pub = s.declare_publisher(island_key(job, "control", 0))
+                forged = [
+                    seal_hmac(
+                        os.urandom(32),
+                        os.urandom(8).hex(),
+                        ControlMessage(job=job, island=0, action=action).encode(),
+                    )
+                    for action in ("cancel", "stop")
+                ] + [ControlMessage(job=job, island=0).encode()]
+                while not stop.is_set():
+                    for blob in forged:
+                        pub.put(blob)
+                        sent[0] += 1
+                pub.undeclare()
+
+        t = threading.Thread(target=flood)
+        t.start()
+        time.sleep(2.0)  # the flood is on
+        assert c.post(f"/api/v1/jobs/{job}/cancel").status_code == 200
+        c.wait_workers(1, timeout=90)  # the island stopped: its worker is idle again
+        stop.set()
+        t.join()
+        assert sent[0] > 1000
+        assert c.get(f"/api/v1/jobs/{job}").json()["status"] == "cancelled"
+    finally:
+        stop.set()
+        c.close()
+
+
+# --- enrolment: a worker proves its operator started it ---------------------------------
+
+
+# slow: a job on real processes beside an anonymous worker (about 15 s)
+@pytest.mark.slow
+@pytest.mark.parametrize("token", [True, False], ids=["token", "no token"])
+def test_an_anonymous_worker_gets_no_island(tmp_path, token):
+    """Item 1 (and the issue's 'workers prove who they are, on loopback too'): a process
+    that speaks the worker protocol with a fresh key of its own and no enrolment is the
+    longest-known idle worker, and is never given an island: its states are refused
+    (`not_enrolled`, logged), and the job runs on the worker started with the
+    enrolment key (the key the token gives, or without a token the one the coordinator
+    wrote next to its store)."""
+    c = Cluster(tmp_path, token=TOKEN if token else None)
+    try:
+        c.start_coordinator()
+        with open_session(ZenohSettings(mode="client", connect=[c.router])) as s:
+            anon = LyingWorker(s)
+            for _ in range(3):
+                anon.announce()
+                time.sleep(0.3)
+            c.start_workers(1)
+            c.wait_workers(1)
+            job = c.submit(small_job(islands=1, generations=4, population=20))
+            try:
+                done = c.wait_job(job, timeout=120)
+            finally:
+                anon.close()
+        assert done["status"] == "finished", done
+        assert not anon.got, "an anonymous worker was given an island"
+        assert all(w != anon.me.id for _, w in assignments(c, job))
+        assert refused(c).get(("worker-state", "not_enrolled"), 0) >= 1
+        log = (tmp_path / "coordinator.log").read_text()
+        assert "not_enrolled" in log and "ISLANDGP_ENROL_KEY" in log
+    finally:
+        c.close()
+
+
+# --- availability: idle event streams cost nothing ---------------------------------------
+
+
+def test_idle_event_streams_do_not_query_the_store(tmp_path, monkeypatch):
+    """Item 5: every SSE client read the store through the server's shared thread pool
+    every 0.25 s, news or not (500 clients: 2,000 thread hops a second, and /health, on
+    the same pool, did not answer in 20 s). A stream now reads the store only when its
+    job's latest event id (kept in memory by the store) moves: 40 idle looks of a
+    stream make one read of its events, and one more after an event."""
+    import asyncio
+
+    from islandgp.coordinator.api.routes import jobs as routes
+    from islandgp.coordinator.store import Store
+
+    store = Store(tmp_path / "s.db")
+    spec = JobSpec.model_validate(small_job())
+    store.add_job("j1", None, spec.model_dump(mode="json"), spec.islands, b"k" * 32)
+    reads = [0]
+    events = store.events
+
+    def counted(*args, **kw):
+        reads[0] += 1
+        return events(*args, **kw)
+
+    store.events = counted  # type: ignore[method-assign]
+
+    class Coordinator:  # what the route reads of the coordinator: its store
+        pass
+
+    c = Coordinator()
+    c.store = store  # type: ignore[attr-defined]
+
+    async def look(n_sleeps: int, cursor: int, news_at: int = -1) -> list:
+        """Run the stream until it has slept `n_sleeps` times (an event of its job comes
+        at sleep `news_at`); the events it sent."""
+        got: list = []
+        sleeps = [0]
+        real_sleep = asyncio.sleep
+
+        async def sleep(t):
+            sleeps[0] += 1
+            if sleeps[0] == news_at:
+                store.set_placement("j1", "needs 2 slots")  # an event of the job
+            if sleeps[0] >= n_sleeps:
+                raise asyncio.CancelledError
+            await real_sleep(0)
+
+        monkeypatch.setattr(routes.asyncio, "sleep", sleep)
+        try:
+            async for ev in routes.job_events("j1", c, cursor):  # type: ignore[arg-type]
+                got.append(ev)
+        except asyncio.CancelledError:
+            pass
+        finally:
+            monkeypatch.setattr(routes.asyncio, "sleep", real_sleep)
+        return got
+
+    first = asyncio.run(look(40, 0))
+    assert reads[0] == 1, reads  # the first look; then nothing new, nothing read
+    cursor = int(first[-1].id) if first else 0
+    reads[0] = 0
+    got = asyncio.run(look(40, cursor, news_at=20))
+    assert [e.event for e in got] == ["placement"], got
+    assert reads[0] == 2, reads  # the first look, and the one after the news
+    store.close()
+
+
+def test_a_malformed_enrolment_key_is_one_line_from_the_worker():
+    import os
+    import subprocess
+
+    from cluster import ISLANDGP
+
+    for bad, words in (("zz", "must be hex"), ("abcd", "at least 16 bytes")):
+        proc = subprocess.run(
+            [ISLANDGP, "worker", "--connect", "tcp/127.0.0.1:9", "--slots", "2"],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            env={**os.environ, "ISLANDGP_ENROL_KEY": bad},
+        )
+        err = proc.stderr.strip()
+        assert proc.returncode == 2 and len(err.splitlines()) == 1, (proc.returncode, err)
+        assert "ISLANDGP_ENROL_KEY" in err and words in err, err
