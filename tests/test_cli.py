@@ -30,6 +30,8 @@ def test_evolve_writes_a_complete_run_folder(tmp_path):
         "evolve",
         "--rooms",
         "rect-01,doors-04",
+        "--protocol",
+        "study",  # the rooms as named: the pictures are of them
         "--behaviour",
         "wall",
         "--population",

@@ -18,6 +18,8 @@ ARGS = [
     "evolve",
     "--rooms",
     "rect-01,doors-04",
+    "--protocol",
+    "study",
     "--population",
     "60",
     "--generations",

@@ -111,6 +111,9 @@ def test_a_run_names_each_score_and_shows_the_validation_curve(tmp_path):
     best = (out / "best.txt").read_text().strip()
     start = text.index("targets visited:")
     program_lines = text[start:].split("\n", 1)[1].split("\nrun folder:", 1)[0].splitlines()
+    # the scores' own lines (the gain and the rank correlation) come before the program
+    while program_lines[0].startswith(("gain over", "validation vs held-out")):
+        program_lines.pop(0)
     assert all(len(line) <= 88 for line in program_lines)
     assert to_text(parse(" ".join(program_lines))) == best
     history = json.loads((out / "history.json").read_text())

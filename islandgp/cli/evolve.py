@@ -310,25 +310,28 @@ def job_from_args(args: argparse.Namespace) -> JobSpec:
                 data.setdefault(section, {})[field] = (
                     list(value) if isinstance(value, tuple) else value
                 )
-    learning_given = "learning" in data
-    if "rooms" in data and not learning_given and (args.protocol or "recommended") == "recommended":
+    own = (
+        getattr(args, "rooms", None) is not None
+        and "learning" not in data
+        and (args.protocol or "recommended") == "recommended"
+    )
+    searched = own and "initial" not in (data.get("gp") or {})
+    if own:  # the user's own rooms, named by --rooms: the recommended protocol
         data = own_building(data, Path(args.out) / "protocol")
-        v = data["learning"]["validation"]
+    try:
+        spec = parse_settings(JobSpec, data)
+    except SettingsError as exc:
+        raise SettingsError(f"{args.config}: {exc}" if args.config else str(exc)) from None
+    if own:
+        found = len(spec.gp.initial) if searched else 0
         print(
             f"recommended protocol for your rooms: {len(data['rooms'])} learning, "
-            f"{len(v)} validation (held out), "
-            + (
-                f"{len(data['gp']['initial'])} followers searched on yours, "
-                if data["gp"].get("initial")
-                else ""
-            )
+            f"{len(data['learning']['validation'])} validation (held out), "
+            + (f"{found} followers searched on yours, " if found else "")
             + "the real buildings' test split held out (--protocol study: the study's)",
             file=sys.stderr,
         )
-    try:
-        return parse_settings(JobSpec, data)
-    except SettingsError as exc:
-        raise SettingsError(f"{args.config}: {exc}" if args.config else str(exc)) from None
+    return spec
 
 
 def cmd_evolve(args: argparse.Namespace) -> int:
