@@ -61,7 +61,11 @@ def compile_kernels(
         on_compile(COMPILING)
     started = time.monotonic()
     grids = [build_grid(room, world) for room in resolve_rooms(list(ROOMS))]
-    programs = [parse(text) for text in PROGRAMS]
+    last = world.sensor_count - 1  # a robot with fewer sensors reads its last one instead
+    programs = [
+        parse(text.replace("S06", f"S{min(6, last):02d}").replace("S03", f"S{min(3, last):02d}"))
+        for text in PROGRAMS
+    ]
     for code in programs:  # what the operators use
         check_program(code, functions="MEM3", max_depth=17, sensors=world.sensor_count)
         node_depths(code), subtree_ends(code), tree_depth(code)

@@ -176,11 +176,13 @@ def test_health_says_so_when_the_store_cannot_write(tmp_path):
         c.start_coordinator()
         first = c.submit(small_job())
         assert c.get("/health").json()["store"] is True
-        with open(filler, "wb") as fh:
+        # unbuffered: a write that fills the disk leaves nothing behind for close() to
+        # flush (with a buffer, close raised whenever the free space was not a multiple
+        # of the block written, as the coordinator's enrolment key file made it)
+        with open(filler, "wb", buffering=0) as fh:
             try:
                 while True:
                     fh.write(b"\0" * 65536)
-                    fh.flush()
             except OSError:
                 pass  # the disk is full
         r = c.get("/health")

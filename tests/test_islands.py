@@ -279,7 +279,9 @@ def test_hostile_batches_are_dropped_and_counted(tmp_path):
     are each dropped and counted. The islands finish normally."""
     ports = free_ports(1)
     router = f"tcp/127.0.0.1:{ports[0]}"
-    s = spec(islands=2, generations=40, population=40)
+    # async: under a flood, a subscriber's ring drops real batches too, which a sync
+    # island would wait for (up to sync_timeout); see docs/security.md
+    s = spec(islands=2, generations=40, population=40, migration={"mode": "async"})
     with open_session(ZenohSettings(mode="router", listen=[router])) as attacker:
         arch = Archipelago(s, tmp_path / "run", connect=[router])
         stop = threading.Event()

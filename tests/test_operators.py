@@ -30,8 +30,10 @@ def assert_valid(code, gp: GPSettings):
 @given(seeds, function_sets, st.integers(0, 7), st.integers(0, 3))
 @settings(max_examples=150, deadline=None)
 def test_ramped_half_and_half_depths(seed, functions, low, span):
-    """Full trees have exactly the ramp's depth, grow trees at most; all depths are used."""
-    high = low + span
+    """Full trees have exactly the ramp's depth, grow trees at most; all depths are used
+    (up to the largest initial depth a spec may ask for, 8)."""
+    high = min(low + span, 8)
+    span = high - low
     gp = GPSettings(functions=functions, init_depth=(low, high))
     pop = operators.init_ramped(rng_from(seed), gp, 4 * (span + 1))
     for k, code in enumerate(pop):
