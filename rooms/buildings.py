@@ -40,6 +40,7 @@ import json
 import math
 import os
 import re
+import shutil
 import subprocess
 import sys
 import tarfile
@@ -49,6 +50,7 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
 import numpy as np
+import yaml
 
 from islandgp.common.errors import RoomError, RoomSetError
 from islandgp.common.room import Room, build_grid, load_room
@@ -166,8 +168,6 @@ def read_plans(archive: Path) -> list[FloorPlan]:
             if str(inside.parent) == MAPS and p.suffix == ".png":
                 plans[p.stem] = tar.extractfile(member).read()  # type: ignore[union-attr]
             elif str(inside.parent) == METADATA and p.suffix == ".yaml":
-                import yaml
-
                 meta = yaml.safe_load(tar.extractfile(member).read())  # type: ignore[union-attr]
                 scales[p.stem] = float(meta["scale"])
     return [FloorPlan(n, scales[n], plans[n]) for n in sorted(plans) if n in scales]
@@ -279,8 +279,6 @@ def prepare(
     try:
         work.rename(out)
     except OSError:  # another process made it first: theirs is the same
-        import shutil
-
         shutil.rmtree(work, ignore_errors=True)
     return out
 

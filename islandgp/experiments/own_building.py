@@ -29,6 +29,7 @@ import numpy as np
 from islandgp.common.geometry import HEADINGS
 from islandgp.common.room import Room, build_grid
 from islandgp.common.roomsets import expand, resolve_item
+from islandgp.experiments.followers import search
 from islandgp.rooms.occupancy import write_room
 
 EVERY = 4  # every 4th room validates
@@ -72,8 +73,6 @@ def split(rooms: list[Room]) -> tuple[list[Room], list[Room]]:
 def own_building(data: dict, folder: Path) -> dict:
     """The job spec `data` (which names `rooms`) with the recommended protocol filled in
     where it says nothing: `learning` and, for the wall behaviour, `gp.initial`."""
-    from islandgp.experiments.followers import search
-
     items = expand(data["rooms"])
     rooms = [r for item in items for r in resolve_item(item)]
     learning, held = split(rooms)
