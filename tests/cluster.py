@@ -147,6 +147,17 @@ class Cluster:
             fh.close()
 
 
+def refused(c: Cluster) -> dict[tuple[str, str], float]:
+    """The coordinator's refusal counters by (channel, reason), from /metrics."""
+    out = {}
+    for line in c.get("/metrics").text.splitlines():
+        if line.startswith("islandgp_refused_messages_total{"):
+            labels, value = line.split("} ")
+            parts = dict(p.split("=") for p in labels.split("{", 1)[1].split(","))
+            out[(parts["channel"].strip('"'), parts["reason"].strip('"'))] = float(value)
+    return out
+
+
 def small_job(**over) -> dict:
     spec = {
         "name": "t",

@@ -10,7 +10,7 @@ import time
 
 import pytest
 import zenoh
-from cluster import TOKEN, Cluster, small_job
+from cluster import TOKEN, Cluster, refused, small_job
 from robots import world_of
 
 from islandgp.common.checkpoint import decode_checkpoint
@@ -31,17 +31,6 @@ from islandgp.wire.status import WorkerState
 from islandgp.wire.trust import Credentials, Envelope, WorkerIdentity, enrolment_proof
 
 LIE = "(PROGN2 MF MF)"
-
-
-def refused(c: Cluster) -> dict[tuple[str, str], float]:
-    """The coordinator's refusal counters by (channel, reason), from /metrics."""
-    out = {}
-    for line in c.get("/metrics").text.splitlines():
-        if line.startswith("islandgp_refused_messages_total{"):
-            labels, value = line.split("} ")
-            parts = dict(p.split("=") for p in labels.split("{", 1)[1].split(","))
-            out[(parts["channel"].strip('"'), parts["reason"].strip('"'))] = float(value)
-    return out
 
 
 def suspect(c: Cluster, worker: str) -> bool:

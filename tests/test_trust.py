@@ -14,7 +14,7 @@ import time
 
 import msgpack
 import pytest
-from cluster import Cluster, small_job
+from cluster import Cluster, refused, small_job
 
 from islandgp.common.evolution import Evolution
 from islandgp.common.learning import grids_for
@@ -85,16 +85,6 @@ def real_reports(c: Cluster, job: str) -> dict[tuple[int, int], list[dict]]:
                 body = open_hmac(blob, keys).body
                 m = GenerationMessage.decode(body).model_dump(mode="json")
                 out.setdefault((m["island"], m["generation"]), []).append(m)
-    return out
-
-
-def refused(c: Cluster) -> dict[tuple[str, str], float]:
-    out = {}
-    for line in c.get("/metrics").text.splitlines():
-        if line.startswith("islandgp_refused_messages_total{"):
-            labels, value = line.split("} ")
-            parts = dict(p.split("=") for p in labels.split("{", 1)[1].split(","))
-            out[(parts["channel"].strip('"'), parts["reason"].strip('"'))] = float(value)
     return out
 
 
