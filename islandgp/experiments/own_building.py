@@ -21,12 +21,12 @@ spec's seed), and the spec names them by path, so the job is fixed once made.
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import numpy as np
 
 from islandgp.common.geometry import HEADINGS
+from islandgp.common.learning import with_start
 from islandgp.common.room import Room, build_grid
 from islandgp.common.roomsets import expand, resolve_item
 from islandgp.experiments.followers import search
@@ -48,15 +48,8 @@ def _poses(room: Room, count: int, seed: int, k: int) -> list[Room]:
     out = []
     for j in range(1, count + 1):
         c = int(cells[rng.integers(len(cells))])
-        out.append(
-            dataclasses.replace(
-                room,
-                name=f"{room.name}@{j}",
-                start_x=float(grid.centre_x[c]),
-                start_y=float(grid.centre_y[c]),
-                start_heading=int(rng.integers(HEADINGS)),
-            )
-        )
+        x, y = float(grid.centre_x[c]), float(grid.centre_y[c])
+        out.append(with_start(grid, x, y, int(rng.integers(HEADINGS)), f"{room.name}@{j}").room)
     return out
 
 
