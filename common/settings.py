@@ -295,9 +295,12 @@ class GPSettings(FrozenModel):
         if high > MAX_INIT_DEPTH:
             # a full tree of IFLTE (4 arguments) at depth d has (4^(d+1) - 1) / 3 nodes:
             # 87,381 at 8, 2.3e10 at 17 (an island that never finishes its first generation)
+            # (the count is written out only for depths where it is cheap to compute: a
+            # bound of 10^21 would make the message itself take forever)
+            nodes = f"up to {(4 ** (high + 1) - 1) // 3:,}" if high <= 64 else "more than 10^38"
             raise ValueError(
                 f"init_depth upper bound {high} is over {MAX_INIT_DEPTH}: its full trees "
-                f"would have up to {(4 ** (high + 1) - 1) // 3:,} nodes"
+                f"would have {nodes} nodes"
             )
         return value
 

@@ -268,6 +268,7 @@ HOSTILE_SPECS = [
     ({"gp": {"tournament": 10**15}}, "tournament"),
     ({"population": 30, "gp": {"tournament": 31}}, "tournament 31 is over the population 30"),
     ({"gp": {"init_depth": [17, 17]}}, "init_depth upper bound 17 is over 8"),
+    ({"gp": {"init_depth": [1, 10**21]}}, "more than 10^38 nodes"),
     ({"migration": {"k": 10**18}}, "k"),
     ({"islands": 3, "migration": {"topology": "random_k", "k": 5}}, "migration.k 5"),
     ({"migration": {"count": 10**18}}, "count"),
