@@ -25,6 +25,18 @@ class Limits(FrozenModel):
     heavy_reads: int = Field(
         2, ge=1, le=64, description="evaluations and pictures served at once (503 beyond)"
     )
+    max_connections: int = Field(
+        1000,
+        ge=1,
+        description="HTTP connections at once (fewer where the descriptor limit needs it); "
+        "a new one closes the oldest idle one, or gets 503 when none is idle",
+    )
+    request_timeout: float = Field(
+        15.0, gt=0, le=3600, description="seconds a client has to send a whole request"
+    )
+    keep_alive: int = Field(
+        5, ge=1, le=3600, description="seconds an idle kept-alive connection stays open"
+    )
 
 
 class CoordinatorSettings(FrozenModel):

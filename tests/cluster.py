@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import resource
 import shutil
 import signal
 import subprocess
@@ -27,6 +28,7 @@ class Cluster:
         token: str | None = TOKEN,
         extra: list[str] | None = None,
         worker_extra: list[str] | None = None,
+        coordinator_files: int | None = None,
     ):
         self.tmp = Path(tmp)
         self.db = self.tmp / "coordinator.db"
@@ -36,6 +38,7 @@ class Cluster:
         self.token = token
         self.extra = extra or []
         self.worker_extra = worker_extra or []
+        self.coordinator_files = coordinator_files  # its limit on open files, if given
         self.coordinator: subprocess.Popen | None = None
         self.workers: list[subprocess.Popen] = []
         self.logs: list = []
@@ -60,7 +63,13 @@ class Cluster:
         if self.token:
             args += ["--token", self.token]
         log = self._log("coordinator")
-        self.coordinator = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT)
+        n = self.coordinator_files
+        self.coordinator = subprocess.Popen(
+            args,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            preexec_fn=(lambda: resource.setrlimit(resource.RLIMIT_NOFILE, (n, n))) if n else None,
+        )
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:
             try:

@@ -8,6 +8,7 @@ import sqlite3
 import threading
 import time
 
+import httpx
 import pytest
 import zenoh
 from cluster import TOKEN, Cluster, refused, small_job
@@ -699,3 +700,93 @@ def test_a_malformed_enrolment_key_is_one_line_from_the_worker():
         err = proc.stderr.strip()
         assert proc.returncode == 2 and len(err.splitlines()) == 1, (proc.returncode, err)
         assert "ISLANDGP_ENROL_KEY" in err and words in err, err
+
+
+# --- connections: limits and deadlines ---------------------------------------------------
+
+
+def _closed_by_server(sock, wait: float) -> bool:
+    """Whether the server closed `sock` (EOF, a reset, or a 408/503 and then EOF)."""
+
+    sock.settimeout(wait)
+    try:
+        while True:
+            data = sock.recv(4096)
+            if not data:
+                return True
+            if not data.startswith((b"HTTP/1.1 408", b"HTTP/1.1 503")):
+                return False
+    except (ConnectionResetError, BrokenPipeError):
+        return True
+    except TimeoutError:
+        return False
+
+
+# slow: a worker, a job and 730 hostile sockets (about 20 s)
+@pytest.mark.slow
+def test_silent_and_trickling_sockets_starve_neither_health_nor_the_router(tmp_path):
+    """Item 6: 1,000 slow connections were never timed out, and silent sockets ran the
+    coordinator out of descriptors, so /health was refused and no worker could join the
+    router in the same process. Here the coordinator may open 512 files, and 700 silent
+    sockets plus 30 that send a request a byte at a time are held open: /health still
+    answers, a worker joins and a job finishes, and the server closes every one of
+    those sockets within its request deadline (2 s here)."""
+    import socket as socketlib
+
+    c = Cluster(tmp_path, extra=["--request-timeout", "2"], coordinator_files=512)
+    silent, trickling, stop = [], [], threading.Event()
+
+    def trickle():
+        line = b"GET /api/v1/jobs HTTP/1.1\r\nhost: x\r\n" + b"x-pad: " + b"a" * 200
+        for k in range(len(line)):
+            for s in trickling:
+                try:
+                    s.send(line[k : k + 1])
+                except OSError:
+                    pass
+            if stop.wait(0.2):
+                return
+
+    try:
+        c.start_coordinator()
+        for _ in range(700):
+            silent.append(socketlib.create_connection(("127.0.0.1", c.http_port)))
+        for _ in range(30):
+            trickling.append(socketlib.create_connection(("127.0.0.1", c.http_port)))
+        threading.Thread(target=trickle, daemon=True).start()
+        for _ in range(5):
+            assert httpx.get(f"{c.url}/health", timeout=5).status_code == 200
+        c.start_workers(2)
+        job = c.submit(small_job())
+        assert c.wait_job(job, timeout=120)["status"] == "finished"
+        still_open = [s for s in silent + trickling if not _closed_by_server(s, 4)]
+        assert not still_open, f"{len(still_open)} of 730 hostile sockets still open"
+        assert httpx.get(f"{c.url}/health", timeout=5).status_code == 200
+    finally:
+        stop.set()
+        for s in silent + trickling:
+            s.close()
+        c.close()
+
+
+def test_a_request_sent_too_slowly_gets_408_and_a_silent_socket_is_closed(tmp_path):
+    """Item 6: a socket that never sends a request, and one that stops halfway through
+    its headers, are closed after the request deadline; a kept-alive connection serves
+    a second request, and a whole request in time is answered."""
+    import socket as socketlib
+
+    c = Cluster(tmp_path, extra=["--request-timeout", "1"])
+    try:
+        c.start_coordinator()
+        silent = socketlib.create_connection(("127.0.0.1", c.http_port))
+        half = socketlib.create_connection(("127.0.0.1", c.http_port))
+        half.sendall(b"GET /health HTTP/1.1\r\nhost: x\r\n")
+        with httpx.Client(base_url=c.url, timeout=5) as client:
+            assert client.get("/health").status_code == 200
+            assert client.get("/health").status_code == 200  # the same connection
+        half.settimeout(5)
+        assert half.recv(4096).startswith(b"HTTP/1.1 408 Request Timeout")
+        assert _closed_by_server(half, 5)
+        assert _closed_by_server(silent, 5)
+    finally:
+        c.close()

@@ -120,6 +120,7 @@ def add_parsers(sub) -> None:
         ("max-spec-bytes", 65536),
         ("max-rooms", 200),
         ("heavy-reads", 2),
+        ("max-connections", 1000),
     ):
         add(
             p,
@@ -129,6 +130,13 @@ def add_parsers(sub) -> None:
             help=f"operator limit: {flag.removeprefix('max-').replace('-', ' ')} "
             f"(default {default})",
         )
+    add(
+        p,
+        "--request-timeout",
+        type=number(0.1, 3600),
+        default=15.0,
+        help="seconds a client has to send a whole request before 408 and close (default 15)",
+    )
     add_zenoh_args(p)
     p.set_defaults(func=cmd_coordinator)
 
@@ -242,10 +250,9 @@ def cmd_router(args: argparse.Namespace) -> int:
 
 
 def cmd_coordinator(args: argparse.Namespace) -> int:
-    import uvicorn
-
     from islandgp.common.settings import parse_settings
     from islandgp.coordinator.app import create_app
+    from islandgp.coordinator.serve import serve
     from islandgp.coordinator.settings import CoordinatorSettings
 
     if args.connect:
@@ -273,6 +280,8 @@ def cmd_coordinator(args: argparse.Namespace) -> int:
                 "max_spec_bytes": args.max_spec_bytes,
                 "max_rooms": args.max_rooms,
                 "heavy_reads": args.heavy_reads,
+                "max_connections": args.max_connections,
+                "request_timeout": args.request_timeout,
             },
         },
     )
@@ -282,7 +291,7 @@ def cmd_coordinator(args: argparse.Namespace) -> int:
         f"Zenoh {z.mode} {', '.join(z.listen or z.connect)})",
         flush=True,
     )
-    uvicorn.run(app, host=args.host, port=args.port, log_level="warning", log_config=None)
+    serve(app, args.host, args.port, settings.limits)
     return 0
 
 
