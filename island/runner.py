@@ -5,11 +5,15 @@ liveliness token `islandgp/J/islands/<i>`, status on change, a generation report
 `islandgp/J/stats/<i>` every generation, a checkpoint on `islandgp/J/checkpoints/<i>`
 every K generations, emigrants on `islandgp/J/migrants/<i>` at every migration point,
 and immigrants from `islandgp/J/migrants/*` (or, with a ring or random_k topology, from
-the keys of its senders only) through bounded ring channels (a slow island drops stale
-batches instead of blocking anybody).
+the keys of its senders only).
 
-Every incoming batch is checked (size, schema, version, job, sender, each program) and
-dropped and counted when it fails; nothing a peer sends can crash or corrupt an island.
+Every incoming batch is checked as it arrives, on Zenoh's thread (size, proof of the
+job key, schema, version, job, sender, each program), and dropped and counted when it
+fails; nothing a peer sends can crash or corrupt an island. Only batches that pass are
+kept, at most `KEEP_PER_SENDER` of each sender (its latest): a flood of refused batches
+takes no place from an honest one, so a sync island never waits for a batch a flood
+pushed out (as it did when every sample went through one bounded ring first), and a
+slow island keeps only its senders' latest batches instead of blocking anybody.
 Immigrants are always scored by the receiving island: the scores a batch carries are
 never used (a peer that holds the job key still cannot make a program look better).
 """
@@ -79,9 +83,13 @@ class IslandSummary:
     dropped: int
 
 
+KEEP_PER_SENDER = 4  # a sync sender is at most one migration point ahead
+
+
 @dataclass
 class _Inbox:
-    """Valid batches waiting for a migration point, and what was refused."""
+    """Valid batches waiting for a migration point, and what was refused (written on
+    Zenoh's thread, read by the island's: `lock` guards it)."""
 
     pending: list[MigrantBatch] = field(default_factory=list)
     rejected: Counter = field(default_factory=Counter)
@@ -89,6 +97,7 @@ class _Inbox:
     dropped: int = 0
     batches: int = 0
     last_generation: dict[int, int] = field(default_factory=dict)
+    lock: threading.Condition = field(default_factory=threading.Condition)
 
 
 class IslandRunner:
@@ -106,7 +115,7 @@ class IslandRunner:
         worker: str | None = None,
         stop: threading.Event | None = None,
         evolution: Evolution | None = None,
-        ring_size: int | None = None,
+        keep_per_sender: int = KEEP_PER_SENDER,
         clock=time.time,
         on_publish=None,
         credentials: Credentials | None = None,
@@ -137,7 +146,7 @@ class IslandRunner:
         self.accepts = senders(m.topology, island, spec.islands, m.k, spec.seed)
         self.sends_to = receivers(m.topology, island, spec.islands, m.k, spec.seed)
         self.emigrant_count = m.emigrant_count(spec.population)
-        self.ring_size = ring_size or max(16, 4 * spec.islands)
+        self.keep_per_sender = keep_per_sender
         self.inbox = _Inbox()
         self.subs: list = []  # migrant subscribers (see _declare)
         self.migrants_in = 0
@@ -177,9 +186,7 @@ class IslandRunner:
             wanted = [island_key(job, keys.MIGRANTS, j) for j in sorted(self.accepts)]
         else:
             wanted = [island_key(job, keys.MIGRANTS)]
-        self.subs = [
-            s.declare_subscriber(key, zenoh.handlers.RingChannel(self.ring_size)) for key in wanted
-        ]
+        self.subs = [s.declare_subscriber(key, self._on_batch) for key in wanted]
         # control is checked as it arrives (on Zenoh's thread: an HMAC, microseconds), not
         # queued: a flood of forged control messages cannot push a real cancel out of a
         # buffer before the island reads it
@@ -286,7 +293,7 @@ class IslandRunner:
             migrants_out=self.migrants_out,
             batches_in=self.inbox.batches,
             dropped=self.inbox.dropped,
-            rejected=dict(self.inbox.rejected),
+            rejected=self._rejected(),
             applied=applied,
             worker=self.worker,
             sent_at=self.clock(),
@@ -337,79 +344,78 @@ class IslandRunner:
             return True
         return False
 
-    def _accept(self, sample) -> None:
-        """Validate one sample; keep it in the inbox or count why it was refused."""
+    def _on_batch(self, sample) -> None:
+        """A migrant sample, on Zenoh's thread: checked at once, kept or counted."""
+        with self.inbox.lock:
+            try:
+                if self._accept(sample):
+                    self.inbox.lock.notify_all()
+            except Exception:  # never let a peer's bytes crash the island
+                self.inbox.rejected["error"] += 1
+
+    def _accept(self, sample) -> bool:
+        """Validate one sample; keep it in the inbox (True) or count why it was refused."""
         inbox = self.inbox
         batch = self._decode_batch(sample.payload.to_bytes())
         if isinstance(batch, str):
             inbox.rejected[batch] += 1
-            return
+            return False
         if batch.job != self.job:
             inbox.rejected["job"] += 1
-            return
+            return False
         if keys.last_part(sample.key_expr) != str(batch.source) or not (
             0 <= batch.source < self.spec.islands
         ):
             inbox.rejected["source"] += 1
-            return
+            return False
         if batch.source == self.island:
-            return  # our own batch, seen through a shared session
+            return False  # our own batch, seen through a shared session
         if batch.source not in self.accepts:
             inbox.ignored += 1
-            return
+            return False
         if self._bad_programs(batch):
-            return
+            return False
         last = inbox.last_generation.get(batch.source)
         interval = self.spec.migration.interval
         if last is not None:
             if batch.generation <= last:
                 inbox.rejected["stale"] += 1
-                return
+                return False
             inbox.dropped += max(0, (batch.generation - last) // interval - 1)
         inbox.last_generation[batch.source] = batch.generation
         inbox.batches += 1
         inbox.pending.append(batch)
-
-    def _drain(self) -> None:
-        for sub in self.subs:
-            while True:
-                try:
-                    sample = sub.try_recv()
-                except zenoh.ZError:
-                    break
-                if sample is None:
-                    break
-                try:
-                    self._accept(sample)
-                except Exception:  # never let a peer's bytes crash the island
-                    self.inbox.rejected["error"] += 1
+        mine = [b for b in inbox.pending if b.source == batch.source]
+        if len(mine) > self.keep_per_sender:  # a slow island: the sender's oldest goes
+            inbox.pending.remove(mine[0])
+            inbox.dropped += 1
+        return True
 
     def _collect(self, generation: int) -> list[MigrantBatch]:
         """The batches to apply at this migration point."""
-        self._drain()
-        if self.spec.migration.mode == "async":
-            batches, self.inbox.pending = self.inbox.pending, []
-            return batches
-        deadline = time.monotonic() + self.spec.migration.sync_timeout
-        while True:
-            gone = self._vanished() & self.awaited
-            if gone:  # what it sent before it went has arrived by now
-                self._drain()
-                self.awaited -= gone
-            have = {b.source for b in self.inbox.pending if b.generation == generation}
-            if self.awaited <= have or self.stop.is_set():
-                break
-            if time.monotonic() > deadline:
-                # a neighbour that missed a whole wait is lost: later points go on without
-                # waiting for it (the run is then no longer reproducible, and says so)
-                self.sync_timeouts += 1
-                self.inbox.rejected["sync_timeout"] += 1
-                self.awaited = self.awaited & have
-                break
-            time.sleep(0.001)
-            self._drain()
-        now = [b for b in self.inbox.pending if b.generation == generation]
-        self.inbox.pending = [b for b in self.inbox.pending if b.generation > generation]
+        inbox = self.inbox
+        with inbox.lock:
+            if self.spec.migration.mode == "async":
+                batches, inbox.pending = inbox.pending, []
+                return batches
+            deadline = time.monotonic() + self.spec.migration.sync_timeout
+            while True:
+                # a neighbour whose token went: what it sent before it went has arrived
+                self.awaited -= self._vanished() & self.awaited
+                have = {b.source for b in inbox.pending if b.generation == generation}
+                if self.awaited <= have or self.stop.is_set():
+                    break
+                if time.monotonic() > deadline:
+                    # a neighbour that missed a whole wait is lost: later points go on
+                    # without waiting for it (the run is then no longer reproducible, and
+                    # says so)
+                    self.sync_timeouts += 1
+                    inbox.rejected["sync_timeout"] += 1
+                    self.awaited = self.awaited & have
+                    break
+                inbox.lock.wait(0.05)  # woken by each batch kept; presence checked between
+            now = [b for b in inbox.pending if b.generation == generation]
+            inbox.pending = [b for b in inbox.pending if b.generation > generation]
         return sorted(now, key=lambda b: b.source)
 
     def _vanished(self) -> set[int]:
@@ -536,7 +542,6 @@ class IslandRunner:
                 g = state.generation
                 if g % self.spec.checkpoint_every == 0 or g == self.spec.generations:
                     self._checkpoint(state)
-            self._drain()
             self._status(IslandStatus.FINISHED, state.generation, best=state)
             return self._summary(IslandStatus.FINISHED, state)
         except BaseException as exc:
@@ -552,6 +557,10 @@ class IslandRunner:
         finally:
             self._undeclare()
 
+    def _rejected(self) -> dict[str, int]:
+        with self.inbox.lock:  # Zenoh's thread may be counting
+            return dict(self.inbox.rejected)
+
     def _summary(self, how: IslandStatus, state: IslandState) -> IslandSummary:
         return IslandSummary(
             state=how,
@@ -561,6 +570,6 @@ class IslandRunner:
             final_state=state,
             migrants_in=self.migrants_in,
             migrants_out=self.migrants_out,
-            rejected=dict(self.inbox.rejected),
+            rejected=self._rejected(),
             dropped=self.inbox.dropped,
         )

@@ -103,6 +103,11 @@ def test_a_ring_island_is_sent_only_its_senders_batches():
     ):
         r = IslandRunner(ring, 2, mine, "jr", grids)
         f = IslandRunner(full, 2, mine, "jr", grids)
+        delivered: dict = {r: [], f: []}  # the key of every sample Zenoh hands each island
+        for runner in (r, f):
+            runner._accept = lambda sample, got=delivered[runner]: got.append(  # type: ignore[method-assign]
+                int(str(sample.key_expr).rsplit("/", 1)[1])
+            )
         r._declare()
         f._declare()
         try:
@@ -111,16 +116,8 @@ def test_a_ring_island_is_sent_only_its_senders_batches():
             for src in (0, 1, 3, 4):
                 others.put(key("jr", "migrants", src), msgpack.packb({"src": src}))
             time.sleep(1.0)
-
-            def heard(runner):
-                got = []
-                for sub in runner.subs:
-                    while (sample := sub.try_recv()) is not None:
-                        got.append(int(str(sample.key_expr).rsplit("/", 1)[1]))
-                return sorted(got)
-
-            assert heard(r) == [1]
-            assert heard(f) == [0, 1, 3, 4]
+            assert sorted(delivered[r]) == [1]
+            assert sorted(delivered[f]) == [0, 1, 3, 4]
         finally:
             r._undeclare()
             f._undeclare()
@@ -276,12 +273,13 @@ def test_hostile_batches_are_dropped_and_counted(tmp_path):
     """Batches without the job key's proof are refused (`auth`); batches that carry it
     (an island of the job gone wrong) are still checked: garbage bytes, a wrong version,
     an oversized batch, an invalid program, another job, a bad shape and a false sender
-    are each dropped and counted. The islands finish normally."""
+    are each dropped and counted. Sync migration (the default): the flood takes no place
+    from an honest batch, so no island waits out its sync timeout, and the job ends
+    with exactly the result of the same run without the flood. (Before, a flood pushed
+    honest batches out of the subscriber's ring, and the island waited for them.)"""
     ports = free_ports(1)
     router = f"tcp/127.0.0.1:{ports[0]}"
-    # async: under a flood, a subscriber's ring drops real batches too, which a sync
-    # island would wait for (up to sync_timeout); see docs/security.md
-    s = spec(islands=2, generations=40, population=40, migration={"mode": "async"})
+    s = spec(islands=2, generations=40, population=40, migration={"sync_timeout": 30})
     with open_session(ZenohSettings(mode="router", listen=[router])) as attacker:
         arch = Archipelago(s, tmp_path / "run", connect=[router])
         stop = threading.Event()
@@ -321,6 +319,8 @@ def test_hostile_batches_are_dropped_and_counted(tmp_path):
         for reason in ("auth", "garbage", "version", "oversized", "program", "job", "schema"):
             assert rejected.get(reason, 0) >= 1, (i, reason, rejected)
         assert rejected.get("source", 0) >= 1, (i, rejected)
+        assert "sync_timeout" not in rejected, (i, rejected)
+    assert arch.best() == run_job(tmp_path, s, "quiet").best()
 
 
 def test_two_jobs_on_one_network_do_not_mix(tmp_path):
