@@ -174,8 +174,9 @@ class Scheduler:
         """The island has made no new generation for longer than its progress deadline:
         progress_factor times the generation time observed in this assignment, within
         progress_floor..progress_cap, plus the job's start timeout before its first
-        generation and its sync timeout with sync migration. A worker that says it runs
-        an island and computes nothing (or is stuck) does not hold it for ever."""
+        generation, and its sync timeout when it may be waiting for a neighbour (sync
+        migration, more than one island). A worker that says it runs an island and
+        computes nothing (or is stuck) does not hold it for ever."""
         if isl["status"] not in (IslandStatus.STARTING, IslandStatus.RUNNING):
             return False  # an assigned island that never starts: see _never_started
         key = (job_id, isl["island"])
@@ -191,7 +192,10 @@ class Scheduler:
             return False
         spec = self._spec(job_id)
         s = self.settings
-        extra = spec.migration.sync_timeout if spec.migration.mode == "sync" else 0.0
+        # a sync island may wait up to sync_timeout for a neighbour; a lone island never
+        # waits for anybody
+        waits = spec.migration.mode == "sync" and spec.islands > 1
+        extra = spec.migration.sync_timeout if waits else 0.0
         done = last_gen - first_gen
         if done <= 0:  # no generation seen from this assignment yet
             deadline = s.progress_floor + spec.migration.start_timeout + extra
