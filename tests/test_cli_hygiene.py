@@ -25,6 +25,16 @@ def run(*args, env=None, timeout=120):
     )
 
 
+def help_of(*command: str) -> str:
+    """What `islandgp COMMAND --help` prints (argparse prints `format_help()`), built in
+    this process: thirty start-ups of the command line cost half a minute."""
+    parser = build_parser()
+    for name in command:
+        (sub,) = [a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction"]
+        parser = sub.choices[name]
+    return parser.format_help()
+
+
 def one_line_error(proc, *words):
     err = proc.stderr.strip()
     assert proc.returncode == 2, (proc.returncode, proc.stdout, err)
@@ -242,16 +252,16 @@ def test_one_name_per_concept_across_commands(tmp_path):
     """A job spec is --config, rooms are --rooms, a program can come from --run DIR, and
     every command that lists or reports has --json; the old spellings still work."""
     for command in (["evolve"], ["run"], ["island"], ["submit"]):
-        assert "--config JOB.json" in run(*command, "--help").stdout, command
+        assert "--config JOB.json" in help_of(*command), command
     for command in (["eval"], ["render"], ["trace"], ["evolve"], ["followers"], ["rooms", "show"]):
-        assert "--rooms" in run(*command, "--help").stdout, command
+        assert "--rooms" in help_of(*command), command
     for command in (["eval"], ["render"], ["trace"], ["export"]):
-        assert "--run DIR" in run(*command, "--help").stdout, command
+        assert "--run DIR" in help_of(*command), command
     reporting = [["eval"], ["trace"], ["jobs"], ["submit"], ["watch"], ["fetch"], ["cancel"]]
     reporting += [["evolve"], ["followers"], ["rooms", "list"], ["rooms", "check"]]
     reporting += [["rooms", "show"]]
     for command in [*reporting, ["rooms", "import"]]:
-        assert "--json" in run(*command, "--help").stdout, command
+        assert "--json" in help_of(*command), command
     out = tmp_path / "run"
     evolve = ["evolve", "--rooms", "rect-01", "--population", "10", "--generations", "1"]
     proc = run(*evolve, "--seed", "1", "--out", str(out), "--json")
