@@ -350,8 +350,8 @@ class LearningSettings(FrozenModel):
 # generation learns on 8 rooms, half floors of real scanned buildings (the learning
 # split of `islandgp.rooms.buildings`) and half generated floors drawn as rough scans;
 # the result is picked on the real buildings' validation split and scored at the end on
-# their test split (docs/results.md, "Real buildings in the protocol"). Picked on
-# generated floors, champions ranked the way real buildings do not.
+# their test split (docs/results/real-buildings.md). Picked on generated floors,
+# champions ranked the way real buildings do not.
 DEFAULT_POOL = "real:learning,gen:indoor?size=6-16&rough=0.15"
 DEFAULT_LEARNING = {
     "resample": 1,
@@ -364,7 +364,7 @@ DEFAULT_LEARNING = {
 
 # The default protocol's initial programs for the wall behaviour: eight wall followers
 # of 11-17 nodes, the best of a small template searched on floors of the learning pool
-# (`islandgp followers`; docs/results.md, "Starting from wall followers").
+# (`islandgp followers`; docs/results/followers.md).
 # Each bumps into walls on purpose: `(IFLTE S00 (PROGN2 MF S00) ...)` sees a blocked move
 # as an unchanged front reading. Random search rarely builds that test, and evolution
 # from random trees alone stalls at sweeping the floor.

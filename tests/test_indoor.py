@@ -227,7 +227,7 @@ def test_filters_keep_floors_that_hold_what_was_asked():
     assert all(same_room(a, b) for a, b in zip(plain, loose, strict=True))
     assert plain[0].name != loose[0].name
     # and leaving the filters out names a set exactly as before they existed (76a27f is
-    # the tag size=7-15 had then: the held-out sets of docs/results.md carry it)
+    # the tag size=7-15 had then: the held-out sets of docs/results/*.md carry it)
     assert plain[0].name == "indoor-s11-76a27f-000"
 
 

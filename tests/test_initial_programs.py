@@ -1,5 +1,5 @@
 """Initial programs (`gp.initial`): what a population starts from, and the default
-protocol's wall followers (docs/results.md, "Starting from wall followers")."""
+protocol's wall followers (docs/results/followers.md)."""
 
 from __future__ import annotations
 

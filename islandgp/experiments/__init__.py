@@ -1,5 +1,5 @@
 """`islandgp experiment`: the source study's four experiments, and the noise study its
-further work names (docs/results.md, Noise), with reports and figures.
+further work names (docs/results/noise.md), with reports and figures.
 
     islandgp experiment depth|memory|islands|generalisation|noise \\
         --scale smoke|small|standard|paper \\

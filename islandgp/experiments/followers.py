@@ -16,9 +16,8 @@ held-out set), and the best, by the mean of the two scores, are written out:
 
     islandgp followers --out followers.txt
 
-(about 80 s on 2 cores; `--rooms` searches on other floors). docs/results.md,
-"Starting from wall followers", has the figures; `islandgp.common.settings.DEFAULT_INITIAL`
-holds the result.
+(about 80 s on 2 cores; `--rooms` searches on other floors). docs/results/followers.md
+has the figures; `islandgp.common.settings.DEFAULT_INITIAL` holds the result.
 """
 
 from __future__ import annotations

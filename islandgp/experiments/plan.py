@@ -26,13 +26,13 @@ SCALES: dict[str, dict[str, Any]] = {
         "repetitions": 2,
         "rooms": ["rect-01", "doors-04"],
     },
-    # a first look in minutes on a laptop (docs/results.md's noise study ran at it)
+    # a first look in minutes on a laptop (the small noise study of docs/results/noise.md)
     "small": {"population": 100, "generations": 25, "repetitions": 6, "rooms": "learning"},
     "standard": {"population": 300, "generations": 100, "repetitions": 10, "rooms": "learning"},
     "paper": {"population": 1000, "generations": 500, "repetitions": 10, "rooms": "learning"},
 }
 
-# The noise study (docs/results.md, Noise): controllers evolved without noise and with
+# The noise study (docs/results/noise.md): controllers evolved without noise and with
 # noise of level EVOLVED_NOISE, each scored at every level of NOISE_LEVELS over
 # NOISE_TRIALS[scale] trials per learning room. A level l is sensor noise of relative
 # standard deviation l, turn and step noise of relative standard deviation l, and slips
