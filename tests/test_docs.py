@@ -10,6 +10,7 @@ from islandgp.coordinator.api.routes import jobs, system
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
+RESULTS = ROOT / "docs" / "results"
 
 
 def test_the_readme_is_a_map_with_the_two_commands_first():
@@ -27,8 +28,8 @@ def test_the_readme_is_a_map_with_the_two_commands_first():
 
 
 def test_every_docs_link_to_a_page_resolves():
-    """A relative link in a docs page names a file that exists, and a `#anchor` a heading of
-    the page it points to."""
+    """A relative link in a docs page (the results' topic pages included) names a file that
+    exists, and a `#anchor` a heading of the page it points to."""
 
     def anchors(page: Path) -> set[str]:
         found, code = set(), False
@@ -39,7 +40,8 @@ def test_every_docs_link_to_a_page_resolves():
                 found.add(name.replace(" ", "-"))
         return found
 
-    for page in [README, *sorted((ROOT / "docs").glob("*.md"))]:
+    pages = [README, *sorted((ROOT / "docs").glob("*.md")), *sorted(RESULTS.glob("*.md"))]
+    for page in pages:
         for target, anchor in re.findall(r"\]\(([\w./-]*?)(?:#([\w-]+))?\)", page.read_text()):
             if target.startswith(("http", "mailto")):
                 continue
@@ -47,6 +49,18 @@ def test_every_docs_link_to_a_page_resolves():
             assert dest.exists(), f"{page.name}: {target}"
             if anchor and dest.suffix == ".md":
                 assert anchor in anchors(dest), f"{page.name}: {target}#{anchor}"
+
+
+def test_the_results_page_is_a_map_of_one_page_per_topic():
+    """docs/results.md is short and links every topic page under docs/results/, and each
+    topic page links back to it."""
+    text = (ROOT / "docs" / "results.md").read_text()
+    assert len(text.splitlines()) <= 150
+    topics = sorted(RESULTS.glob("*.md"))
+    assert len(topics) >= 9
+    for page in topics:
+        assert f"](results/{page.name})" in text, page.name
+        assert "](../results.md)" in page.read_text(), page.name
 
 
 def test_the_rest_table_names_every_route():
