@@ -7,7 +7,7 @@ terms, so a program can be scored on it and the same geometry can be rasterised 
 
     import_map("maps/office.yaml")                       # map_server YAML, image next to it
     import_map("floor.png", resolution=0.05)             # a bare image, origin (0, 0)
-    import_map("maps/office.yaml", start=(3.2, 1.7, 0))  # start where you say (x, y, heading)
+    import_map("maps/office.yaml", start=(3.2, 1.7, 90))  # start at x, y (m), heading 90 deg
 
 Pixels (ROS semantics): ``p = (255 - v) / 255`` for a grey value ``v`` (``v / 255`` when
 ``negate`` is 1; colour pixels use the mean of their colour channels, alpha ignored);
@@ -22,8 +22,11 @@ about that corner). Without a start the region is the largest free one, and the 
 is the centre of its free cell (the spec's 0.5 m grid, laid from the walls' bounding-box
 minimum corner) farthest from every wall (ties: the lowest cell index) among the cells
 of the largest set the grid links together, heading along the longest free ray of the
-12 (ties: the lowest heading). With a start, the region is the one holding it. Either
-way the room must then pass `build_grid` and have targets for both behaviours.
+12 (ties: the lowest heading). With a start, the region is the one holding it; its
+heading is in degrees counter-clockwise from +x, one of the robot's 12 (a multiple of 30),
+as `islandgp rooms import --start X,Y,HEADING` takes it (the room file keeps the index
+0..11). Either way the room must then pass `build_grid` and have targets for both
+behaviours.
 
 Floor plans (`plan=True`, `islandgp rooms import --plan`): a plan draws walls on a free
 background and marks no unknown space, so the largest free region is often the world
@@ -332,18 +335,37 @@ def clearest_start(
     return best[0], best[1], int(np.argmax(readings))
 
 
+def heading_index(degrees: float) -> int:
+    """The room file's heading index (0..11) of a heading in degrees counter-clockwise
+    from +x. A heading that is not one of the robot's 12 (a multiple of 30) is a
+    ValueError of one line; 360 is 0 and -30 is 330, as everywhere headings turn.
+    `islandgp rooms import --start` and `import_map(start=...)` both read it here."""
+    step = 360.0 / HEADINGS
+    steps = degrees / step
+    if not math.isfinite(steps) or steps != round(steps):
+        raise ValueError(
+            f"the heading is in degrees, a multiple of {step:g} (0, {step:g}, ..., "
+            f"{360 - step:g}), got {degrees:g}"
+        )
+    return int(round(steps)) % HEADINGS
+
+
 def _checked_start(source: str, start: object) -> tuple[float, float, int]:
-    """(x, y, heading) of a given start, or a RoomError naming what is wrong with it."""
+    """(x, y, heading index) of a given start (x, y in metres, the heading in degrees), or
+    a RoomError naming what is wrong with it."""
     if not (isinstance(start, (tuple, list)) and len(start) == 3):
-        raise RoomError(source, f"start must be (x, y, heading), got {start!r}")
+        raise RoomError(source, f"start must be (x, y, heading in degrees), got {start!r}")
     sx = _number(source, "start x", start[0])
     sy = _number(source, "start y", start[1])
     heading = start[2]
-    if isinstance(heading, bool) or not isinstance(heading, (int, np.integer)):
-        raise RoomError(source, f"start heading must be an integer 0..11, got {heading!r}")
-    if not 0 <= heading < HEADINGS:
-        raise RoomError(source, f"start heading must be in 0..11, got {heading}")
-    return sx, sy, int(heading)
+    if isinstance(heading, (bool, np.bool_)) or not isinstance(
+        heading, (int, float, np.integer, np.floating)
+    ):
+        raise RoomError(source, f"start heading must be a number of degrees, got {heading!r}")
+    try:
+        return sx, sy, heading_index(float(heading))
+    except ValueError as exc:
+        raise RoomError(source, f"start: {exc}") from None
 
 
 def _start_region(occupancy: OccupancyMap, labels: np.ndarray, start) -> int:
@@ -365,11 +387,12 @@ def _start_region(occupancy: OccupancyMap, labels: np.ndarray, start) -> int:
 def map_room(
     occupancy: OccupancyMap,
     *,
-    start: tuple[float, float, int] | None = None,
+    start: tuple[float, float, float] | None = None,
     name: str | None = None,
     plan: bool = False,
 ) -> Room:
-    """The room of one free region of a classified map (see the module docstring).
+    """The room of one free region of a classified map (see the module docstring);
+    `start` is (x, y, heading in degrees).
 
     `plan`: the image is a floor plan, walls drawn on a free background, so the free
     space that reaches the image's border is outside the building and is left out."""
@@ -435,13 +458,17 @@ def map_room(
 def import_map(
     path: str | Path,
     *,
-    start: tuple[float, float, int] | None = None,
+    start: tuple[float, float, float] | None = None,
     resolution: float | None = None,
     name: str | None = None,
     plan: bool = False,
 ) -> Room:
     """Read a map_server YAML or a bare PGM/PNG and return the room of its free region
-    (`plan`: a floor plan, whose free space reaching the image's border is outside)."""
+    (`plan`: a floor plan, whose free space reaching the image's border is outside).
+
+    `start` is (x, y, heading): metres in the map frame and degrees counter-clockwise
+    from +x, a multiple of 30, as `islandgp rooms import --start X,Y,HEADING` takes it;
+    the room keeps the heading as its index (90 degrees is `start_heading` 3)."""
     return map_room(read_map(path, resolution=resolution), start=start, name=name, plan=plan)
 
 

@@ -238,6 +238,37 @@ def test_a_start_heading_is_in_degrees(tmp_path):
     one_line_error(run(*args, "--start", "2.7,2.1,45"), "degrees", "multiple of 30")
 
 
+def test_import_map_takes_the_heading_in_degrees_as_the_cli_does(tmp_path):
+    """`import_map(start=(x, y, 90))` gives the room that `rooms import --start x,y,90`
+    writes (as do 90.0, 450 and -270), and a heading off the robot's 12 is one line with
+    the CLI's words."""
+    import numpy as np
+    from PIL import Image
+
+    from islandgp.common.errors import RoomError
+    from islandgp.common.room import load_room
+    from islandgp.rooms.occupancy import import_map
+
+    img = np.zeros((40, 60), dtype=np.uint8)
+    img[5:35, 5:55] = 254
+    Image.fromarray(img).save(tmp_path / "map.png")
+    out = tmp_path / "room.json"
+    args = ["rooms", "import", str(tmp_path / "map.png"), "--resolution", "0.1", "--out", str(out)]
+    proc = run(*args, "--start", "2.7,2.1,90")
+    assert proc.returncode == 0, proc.stderr
+    cli = load_room(out)
+    room = import_map(tmp_path / "map.png", resolution=0.1, start=(2.7, 2.1, 90))
+    assert room.to_json() == cli.to_json() and room.start_heading == 3
+    for same in (90.0, 450, -270):
+        again = import_map(tmp_path / "map.png", resolution=0.1, start=(2.7, 2.1, same))
+        assert again.to_json() == room.to_json(), same
+    with pytest.raises(RoomError) as info:
+        import_map(tmp_path / "map.png", resolution=0.1, start=(2.7, 2.1, 45))
+    fault = str(info.value).split("start: ", 1)[1]
+    assert "\n" not in str(info.value) and "multiple of 30" in fault
+    one_line_error(run(*args, "--start", "2.7,2.1,45"), fault)
+
+
 def test_one_name_per_concept_across_commands(tmp_path):
     """A job spec is --config, rooms are --rooms, a program can come from --run DIR, and
     every command that lists or reports has --json; the old spellings still work."""

@@ -151,14 +151,15 @@ def test_unknown_cells_are_obstacles(tmp_path):
 
 
 def test_given_start_picks_its_region(tmp_path):
-    """With a start, the walls are those of the free region holding it, not the largest."""
+    """With a start, the walls are those of the free region holding it, not the largest;
+    its heading is in degrees (150 degrees is the room's heading index 5)."""
     img = np.full((40, 80), OCCUPIED, dtype=np.uint8)
     img[2:38, 2:60] = FREE  # the large room, x 0.1..3.0 (resolution 0.05)
     img[2:22, 62:78] = FREE  # a small room, x 3.1..3.9, y 0.9..1.9
     path = save_map(tmp_path, img)
     large = import_map(path)
     assert large.bounds == pytest.approx((0.1, 0.1, 3.0, 1.9))
-    small = import_map(path, start=(3.5, 1.4, 5))
+    small = import_map(path, start=(3.5, 1.4, 150))
     assert small.bounds == pytest.approx((3.1, 0.9, 3.9, 1.9))
     assert (small.start_x, small.start_y, small.start_heading) == (3.5, 1.4, 5)
     assert len(small.walls) == 4
@@ -252,8 +253,10 @@ def test_bad_map_files_give_one_line_naming_the_file(tmp_path, make, fault):
         (rect_with_obstacle(), (1.5, 1.0, 0), "not in free space"),  # in the block
         (rect_with_obstacle(), (0.1, 0.1, 0), "not in free space"),  # in the frame
         (rect_with_obstacle(), (9.0, 1.0, 0), "outside the map"),
-        (rect_with_obstacle(), (0.5, 0.5, 12), "heading must be in 0..11"),
-        (rect_with_obstacle(), (0.5, 0.5, 1.5), "heading must be an integer"),
+        (rect_with_obstacle(), (0.5, 0.5, 45), "in degrees, a multiple of 30"),
+        (rect_with_obstacle(), (0.5, 0.5, 1.5), "in degrees, a multiple of 30"),
+        (rect_with_obstacle(), (0.5, 0.5, math.nan), "in degrees, a multiple of 30"),
+        (rect_with_obstacle(), (0.5, 0.5, "90"), "heading must be a number of degrees"),
         (rect_with_obstacle(), (0.3, 0.5, 0), "less than r"),  # free, but near a wall
     ],
 )
@@ -289,7 +292,7 @@ def test_generated_floor_imports_to_the_same_walls(tmp_path):
     pixels = np.where(plan.region[::-1], FREE, OCCUPIED)  # row 0 of the image is the top
     room = plan.room
     path = save_map(tmp_path, pixels, origin=[-PAD * 0.05, -PAD * 0.05, 0])
-    back = import_map(path, start=(room.start_x, room.start_y, room.start_heading))
+    back = import_map(path, start=(room.start_x, room.start_y, 30 * room.start_heading))
     assert np.allclose(back.walls, room.walls, rtol=0, atol=1e-9)
     assert len(back.walls) == len(room.walls) > 50
 

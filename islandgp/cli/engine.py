@@ -265,9 +265,12 @@ def cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
-def start_pose(text: str) -> tuple[float, float, int]:
-    """X,Y,HEADING with the heading in degrees, a multiple of 30 (the room file's start
-    heading is its index 0..11, 30 degrees each): (x, y, index)."""
+def start_pose(text: str) -> tuple[float, float, float]:
+    """X,Y,HEADING with the heading in degrees, a multiple of 30: (x, y, degrees), the
+    start `import_map` takes. The heading is checked here, by the same reading as
+    `import_map`'s, so that a bad one names --start before the map is read."""
+    from islandgp.rooms.occupancy import heading_index
+
     try:
         x, y, h = text.split(",")
         pose = float(x), float(y), float(h)
@@ -275,12 +278,11 @@ def start_pose(text: str) -> tuple[float, float, int]:
         raise argparse.ArgumentTypeError(f"must be X,Y,HEADING, got {text!r}") from None
     if not all(math.isfinite(v) for v in pose):
         raise argparse.ArgumentTypeError(f"must be finite numbers, got {text!r}")
-    steps = pose[2] / 30.0
-    if steps != round(steps):
-        raise argparse.ArgumentTypeError(
-            f"the heading is in degrees, a multiple of 30 (0, 30, ..., 330), got {h.strip()}"
-        )
-    return pose[0], pose[1], int(round(steps)) % 12
+    try:
+        heading_index(pose[2])
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return pose
 
 
 def _rooms_import(args: argparse.Namespace) -> int:
