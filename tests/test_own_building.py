@@ -47,6 +47,22 @@ def test_every_fourth_room_validates_and_a_lone_room_validates_from_other_poses(
     assert resolve_rooms(again["learning"]["validation"])[2].digest == poses[2].digest
 
 
+def test_coverage_opens_with_the_template_programs_that_cover_the_rooms_best(tmp_path):
+    """The followers are searched for the run's own behaviour: for coverage, the template's
+    best at covering the user's learning rooms (not its best wall followers)."""
+    from islandgp.experiments.followers import search
+
+    cover = own_building({"rooms": NAMES, "behaviour": "coverage"}, tmp_path / "c")
+    wall = own_building({"rooms": NAMES}, tmp_path / "w")
+    learning = (list(cover["rooms"]),)
+    best = [s.program for s in search(learning, "coverage")[:8]]  # type: ignore[arg-type]
+    assert cover["gp"]["initial"] == best
+    assert wall["gp"]["initial"] == [s.program for s in search(learning)[:8]]  # type: ignore[arg-type]
+    assert cover["gp"]["initial"] != wall["gp"]["initial"]
+    plugin = own_building({"rooms": NAMES, "behaviour": "corners"}, tmp_path / "p")
+    assert "initial" not in plugin["gp"]
+
+
 def test_evolve_on_my_building_gets_the_recommended_protocol_and_reports_held_out(tmp_path):
     folder = building(tmp_path)
     out = tmp_path / "run"

@@ -10,9 +10,9 @@ From the rooms named (files, a folder, imported maps), in the order they resolve
   from 4 other start poses, and learns from its own and 1 more each generation.
 - **learning**: the other rooms, resampled every generation (up to 8 a draw), each from
   its own start and 1 fresh pose (`learning.starts = 2`).
-- **initial programs**: the 8 best wall followers of the template (`islandgp
-  followers`) scored on the learning rooms, for the wall behaviour; random trees for
-  others.
+- **initial programs**: the 8 programs of the follower template (`islandgp
+  followers`) that score best on the learning rooms for the run's behaviour (wall or
+  coverage); random trees for a plugin's behaviour.
 - **held out**: the real buildings' test split (`real:test`), scored at the end.
 
 The validation rooms are written as room files into `folder` (poses seeded from the
@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from islandgp.common.behaviours import canonical_behaviour
 from islandgp.common.geometry import HEADINGS
 from islandgp.common.learning import with_start
 from islandgp.common.room import Room, build_grid
@@ -36,6 +37,7 @@ EVERY = 4  # every 4th room validates
 VALIDATION_POSES = 2  # more start poses per held-out room
 SINGLE_ROOM_POSES = 4  # a lone room validates from this many other poses
 FOLLOWERS = 8
+FOLLOWER_BEHAVIOURS = ("wall", "coverage")  # the template's programs serve both
 TEST = "real:test"
 _POSES = 0x706F73
 
@@ -65,7 +67,8 @@ def split(rooms: list[Room]) -> tuple[list[Room], list[Room]]:
 
 def own_building(data: dict, folder: Path) -> dict:
     """The job spec `data` (which names `rooms`) with the recommended protocol filled in
-    where it says nothing: `learning` and, for the wall behaviour, `gp.initial`."""
+    where it says nothing: `learning` and, for the wall and coverage behaviours,
+    `gp.initial`."""
     items = expand(data["rooms"])
     rooms = [r for item in items for r in resolve_item(item)]
     learning, held = split(rooms)
@@ -99,8 +102,9 @@ def own_building(data: dict, folder: Path) -> dict:
     gp = dict(data.get("gp") or {})
     world = data.get("world") or {}
     spec_robot = not (isinstance(world, dict) and ({"robot", "sensor_count"} & set(world)))
-    if "initial" not in gp and spec_robot and data.get("behaviour", "wall") == "wall":
-        best = search(rooms=(learn_paths,))  # type: ignore[arg-type]
+    behaviour = canonical_behaviour(data.get("behaviour", "wall"))
+    if "initial" not in gp and spec_robot and behaviour in FOLLOWER_BEHAVIOURS:
+        best = search(rooms=(learn_paths,), behaviour=behaviour)  # type: ignore[arg-type]
         gp["initial"] = [s.program for s in best[:FOLLOWERS]]
     out["gp"] = gp
     return out
