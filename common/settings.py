@@ -380,19 +380,41 @@ DEFAULT_INITIAL = (
 )
 
 
+# ... and for the coverage behaviour: the same template searched for coverage, on the
+# real buildings' learning split and 40 rough generated floors
+# (`islandgp followers --behaviour coverage --rooms real:learning --rooms
+# "gen:indoor?count=40&seed=7002&size=6-16&rough=0.15"`; docs/results/coverage.md),
+# its 8 best by the mean of the two coverage scores.
+DEFAULT_COVERAGE_INITIAL = (
+    "(IFLTE S00 (PROGN2 MF S00) (PROGN2 TL TL) (IFLTE S10 S01 S00 TR))",
+    "(IFLTE S00 (PROGN2 MF S00) (PROGN2 TR TR) (IFLTE S02 S11 S00 TL))",
+    "(IFLTE S00 (PROGN2 MF S00) (PROGN2 TR TR) (IFLTE S02 S10 S00 TL))",
+    "(IFLTE S00 (PROGN2 MF S00) TL (IFLTE S10 S01 S00 TR))",
+    "(IFLTE S00 (PROGN2 MF S00) (PROGN2 TL TL) (IFLTE S10 S03 S00 TR))",
+    "(IFLTE S00 (PROGN2 MF S00) (PROGN2 TL TL) (IFLTE S09 S08 S00 TR))",
+    "(IFLTE S00 (PROGN2 MF S00) (PROGN2 TR TR) (IFLTE S02 S09 S00 TL))",
+    "(IFLTE S00 (PROGN2 MF S00) (PROGN2 TL TL) (IFLTE S10 S04 S00 TR))",
+)
+
+# the default initial programs of each behaviour that has them
+DEFAULT_INITIAL_BY_BEHAVIOUR = {"wall": DEFAULT_INITIAL, "coverage": DEFAULT_COVERAGE_INITIAL}
+
+
 def default_initial(behaviour: object, gp: dict, world: object) -> list[str]:
-    """The default protocol's `gp.initial` when a spec names none: for the wall
-    behaviour, the DEFAULT_INITIAL programs that fit the spec's depth limit and robot
-    (all of them for the spec's robot); for other behaviours, none."""
+    """The default protocol's `gp.initial` when a spec names none: the behaviour's
+    followers (DEFAULT_INITIAL for the wall, DEFAULT_COVERAGE_INITIAL for coverage) that
+    fit the spec's depth limit and robot (all of them for the spec's robot); for other
+    behaviours, none."""
     from islandgp.common.behaviours import canonical_behaviour
     from islandgp.common.errors import ProgramError
     from islandgp.common.program import check_program, parse
 
     try:
-        if canonical_behaviour(behaviour) != "wall":  # type: ignore[arg-type]
-            return []
+        programs = DEFAULT_INITIAL_BY_BEHAVIOUR.get(canonical_behaviour(behaviour), ())  # type: ignore[arg-type]
     except (KeyError, TypeError, AttributeError):
         return []  # the spec's own error is reported where it is validated
+    if not programs:
+        return []
 
     depth = gp.get("max_depth", GPSettings.model_fields["max_depth"].default)
     try:
@@ -402,7 +424,7 @@ def default_initial(behaviour: object, gp: dict, world: object) -> list[str]:
     if not isinstance(depth, int):
         return []
     fit = []
-    for text in DEFAULT_INITIAL:
+    for text in programs:
         try:
             check_program(parse(text), max_depth=depth, sensors=w.sensor_count)
         except ProgramError:

@@ -33,6 +33,7 @@ _EXPORTS = {
     "WorldSettings": "islandgp.common.settings",
     "MigrationSettings": "islandgp.common.settings",
     "DEFAULT_INITIAL": "islandgp.common.settings",
+    "DEFAULT_COVERAGE_INITIAL": "islandgp.common.settings",
     # programs and rooms
     "parse": "islandgp.common.program",
     "to_text": "islandgp.common.program",

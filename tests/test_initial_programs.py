@@ -17,7 +17,13 @@ from islandgp.common.evolution import Evolution
 from islandgp.common.program import parse, to_text, tree_depth
 from islandgp.common.room import build_grid
 from islandgp.common.roomsets import resolve_rooms
-from islandgp.common.settings import DEFAULT_INITIAL, JobSpec, RunSettings, parse_settings
+from islandgp.common.settings import (
+    DEFAULT_COVERAGE_INITIAL,
+    DEFAULT_INITIAL,
+    JobSpec,
+    RunSettings,
+    parse_settings,
+)
 from islandgp.experiments.followers import search, template
 
 ISLANDGP = shutil.which("islandgp", path=str(Path(sys.executable).parent))
@@ -35,8 +41,10 @@ def test_the_default_protocol_starts_from_the_followers_and_named_rooms_from_ran
     assert JobSpec(learning={"draw": 4}).gp.initial == DEFAULT_INITIAL
     assert JobSpec(gp={"tournament": 4}).gp.initial == DEFAULT_INITIAL
     assert RunSettings(behaviour="wall-following").gp.initial == DEFAULT_INITIAL
-    # they are wall followers: other behaviours start from random trees
-    assert RunSettings(behaviour="coverage").gp.initial == ()
+    # coverage opens with the template's best for coverage (a plugin's behaviour,
+    # which has no followers, starts from random trees)
+    assert RunSettings(behaviour="coverage").gp.initial == DEFAULT_COVERAGE_INITIAL
+    assert RunSettings(behaviour="coverage", rooms="learning").gp.initial == ()
     # the study's protocol (named rooms) is untouched, and so are its job ids
     assert RunSettings(rooms="learning").gp.initial == ()
     # (the old default migration, async with 60 s waits, spelled out: the sync default
@@ -179,6 +187,15 @@ def test_the_followers_template_holds_every_default_program():
 def test_the_followers_search_gives_the_default_initial_programs():
     """The provenance of DEFAULT_INITIAL: the search it documents picks exactly them."""
     assert tuple(s.program for s in search()[: len(DEFAULT_INITIAL)]) == DEFAULT_INITIAL
+
+
+# slow: 4,680 programs on 281 floors (about 5 minutes on 2 cores)
+@pytest.mark.slow
+def test_the_coverage_search_gives_the_default_coverage_programs():
+    """The provenance of DEFAULT_COVERAGE_INITIAL, as its comment gives it."""
+    rooms = ("real:learning", "gen:indoor?count=40&seed=7002&size=6-16&rough=0.15")
+    best = search(rooms, "coverage")[: len(DEFAULT_COVERAGE_INITIAL)]
+    assert tuple(s.program for s in best) == DEFAULT_COVERAGE_INITIAL
 
 
 def test_the_followers_command_prints_and_writes_the_best_of_the_template(tmp_path):

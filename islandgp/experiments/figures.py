@@ -140,3 +140,35 @@ def render_robustness(by_config: dict[str, list[dict]], path: Path) -> Path:
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path
+
+
+def render_seed_arms(
+    arms: dict[str, list[dict]], out: Path, title: str, bar: tuple[str, float] | None = None
+) -> Path:
+    """Per-seed validation and test scores of each arm (a list of `best.json` documents
+    per arm, in seed order), side by side; `bar` is a labelled horizontal line (the best
+    initial program on the test split, say)."""
+    fig, ax = plt.subplots(figsize=(8, 4))
+    seeds = max(len(runs) for runs in arms.values())
+    width = 0.8 / (2 * len(arms))
+    blues, oranges = ("#9ecae1", "#3182bd"), ("#fdae6b", "#e6550d")
+    for a, (name, runs) in enumerate(arms.items()):
+        colours = (blues, oranges)[a % 2]
+        for k, (field, what) in enumerate(
+            (("validation_score", "validation"), ("test_score", "test"))
+        ):
+            x = np.arange(len(runs)) + (2 * a + k - len(arms) + 0.5) * width
+            ax.bar(x, [r[field] for r in runs], width, color=colours[k], label=f"{name}: {what}")
+    if bar is not None:
+        ax.axhline(bar[1], color="red", ls="--", lw=1.2, label=f"{bar[0]} ({bar[1]:.1f})")
+    ax.set_xticks(np.arange(seeds), [f"seed {s + 1}" for s in range(seeds)])
+    ax.set_ylabel("% of target cells visited")
+    low = min(
+        r[f] for runs in arms.values() for r in runs for f in ("validation_score", "test_score")
+    )
+    ax.set_ylim(max(0.0, 5 * np.floor(low / 5) - 5), None)
+    ax.set_title(title)
+    ax.legend(fontsize=7, loc="lower right")
+    fig.savefig(out, dpi=100, bbox_inches="tight")
+    plt.close(fig)
+    return out
