@@ -38,9 +38,10 @@ wrk:
 	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq wrk >/dev/null; } || \
 	  echo "no wrk: the REST latency figure will come from the Python client only"
 
-## test: the whole test suite (fast pass, then the evaluator tests with NUMBA_DISABLE_JIT=1)
+## test: the whole test suite (fast pass, its files spread over the cores, then the
+## evaluator tests with NUMBA_DISABLE_JIT=1)
 test: $(STAMP) browser
-	$(BIN)/pytest -q -m "not slow and not docker"
+	$(BIN)/pytest -q -n auto --dist loadfile -m "not slow and not docker"
 	NUMBA_DISABLE_JIT=1 $(BIN)/pytest -q -m "nojit" -p no:cacheprovider
 
 ## verify: the longer checks (CI runs them too): 2,000 programs against the oracle over all
@@ -57,6 +58,7 @@ bench: $(STAMP) wrk
 	$(PY) -m benchmarks.protocol
 	$(PY) -m benchmarks.coordinator
 	$(PY) -m benchmarks.scale
+	$(PY) -m benchmarks.hostile
 
 ## lint: ruff (style, complexity, no print outside the CLI), mypy, and the layer contracts
 lint: $(STAMP)
