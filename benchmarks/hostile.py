@@ -1,0 +1,183 @@
+"""Hostile-load benchmark: the figures of issue 27's *Done when*, measured, never asserted.
+
+Prints, for a real coordinator process on loopback (a job running on two niced workers):
+- `/health` latency (median, 95th percentile, maximum) alone, under 500 open event
+  streams, and under 300 clients asking for renders as fast as they are answered;
+- the coordinator's resident memory before and after 1,000,000 forged envelopes (fresh
+  signer ids, a forged HMAC each) published on a job's report keys, and how many of
+  them it refused.
+
+The load generator runs on the same two cores as the coordinator, so the figures are
+an upper bound on what a machine with a separate client would see.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import httpx
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+
+from cluster import Cluster, refused, small_job  # noqa: E402
+
+from benchmarks.coordinator import rss_mb  # noqa: E402
+
+TARGET_P95_MS = 100
+STREAMS = 500
+RENDERS = 300
+ENVELOPES = 1_000_000
+STATUS_CHANNEL = "status"
+
+
+def probe_health(url: str, seconds: float) -> list[float]:
+    """GET /health every 20 ms for `seconds` on one kept-alive connection; latencies."""
+    lat = []
+    stop = time.monotonic() + seconds
+    with httpx.Client(base_url=url, timeout=30) as client:
+        while time.monotonic() < stop:
+            t0 = time.perf_counter()
+            assert client.get("/health").status_code == 200
+            lat.append(time.perf_counter() - t0)
+            time.sleep(0.02)
+    return lat
+
+
+def under(load, url: str, seconds: float) -> tuple[list[float], dict]:
+    """/health latencies while `load(stop, counts)` runs on an event loop of its own."""
+    counts: dict = {}
+    stop = threading.Event()
+    thread = threading.Thread(target=lambda: asyncio.run(load(stop, counts)), daemon=True)
+    thread.start()
+    time.sleep(3)  # the load in place first
+    lat = probe_health(url, seconds)
+    stop.set()
+    thread.join(60)
+    return lat, counts
+
+
+def streams(url: str, job: str, n: int):
+    async def load(stop: threading.Event, counts: dict) -> None:
+        limits = httpx.Limits(max_connections=n + 10, max_keepalive_connections=0)
+        async with httpx.AsyncClient(base_url=url, timeout=None, limits=limits) as client:
+
+            async def one() -> None:
+                async with client.stream("GET", f"/api/v1/jobs/{job}/events") as r:
+                    counts["open"] = counts.get("open", 0) + (r.status_code == 200)
+                    async for _ in r.aiter_bytes():
+                        if stop.is_set():
+                            return
+
+            tasks = [asyncio.create_task(one()) for _ in range(n)]
+            while not stop.is_set():
+                await asyncio.sleep(0.1)
+            for t in tasks:
+                t.cancel()
+            await asyncio.gather(*tasks, return_exceptions=True)
+
+    return load
+
+
+def renders(url: str, job: str, n: int):
+    async def load(stop: threading.Event, counts: dict) -> None:
+        limits = httpx.Limits(max_connections=n + 10)
+        async with httpx.AsyncClient(base_url=url, timeout=60, limits=limits) as client:
+
+            async def one() -> None:
+                while not stop.is_set():
+                    r = await client.get(f"/api/v1/jobs/{job}/best/render")
+                    counts[r.status_code] = counts.get(r.status_code, 0) + 1
+
+            await asyncio.gather(*(one() for _ in range(n)))
+
+    return load
+
+
+def forge(c: Cluster, job: str, n: int) -> float:
+    """`n` envelopes with fresh signer ids and a random key on the job's report keys;
+    seconds to publish them."""
+    import zenoh
+
+    from islandgp.wire.keys import STATUS, island_key
+    from islandgp.wire.messages import StatusMessage
+    from islandgp.wire.session import ZenohSettings, open_session
+    from islandgp.wire.trust import seal_hmac
+
+    body = StatusMessage(job=job, island=0, state="running").encode()
+    key = os.urandom(32)
+    with open_session(ZenohSettings(mode="client", connect=[c.router])) as s:
+        pub = s.declare_publisher(
+            island_key(job, STATUS, 0), congestion_control=zenoh.CongestionControl.BLOCK
+        )
+        t0 = time.perf_counter()
+        for k in range(n):
+            pub.put(seal_hmac(key, f"forged-{k}", body))
+        dt = time.perf_counter() - t0
+        pub.undeclare()
+    return dt
+
+
+def ms(lat: list[float]) -> str:
+    p50, p95 = 1000 * np.percentile(lat, 50), 1000 * np.percentile(lat, 95)
+    verdict = "meets target" if p95 < TARGET_P95_MS else "MISSES target"
+    return (
+        f"median {p50:6.1f} ms, p95 {p95:6.1f} ms, max {1000 * max(lat):7.1f} ms "
+        f"({len(lat)} probes)   target p95 < {TARGET_P95_MS} ms: {verdict}"
+    )
+
+
+def main() -> int:
+    from rich.console import Console
+
+    console = Console(width=160)
+    console.print("[bold]islandgp hostile-load benchmark[/bold] (loopback, one machine)")
+    with tempfile.TemporaryDirectory() as tmp:
+        c = Cluster(Path(tmp))
+        try:
+            c.start_coordinator()
+            pid = c.coordinator.pid  # type: ignore[union-attr]
+            env = {**os.environ, "NUMBA_NUM_THREADS": "1"}
+            c.start_workers(2, env=env, nice=10)
+            done = c.submit(small_job())
+            assert c.wait_job(done, timeout=240)["status"] == "finished"
+            job = c.submit(small_job(generations=1_000_000))
+            c.wait_job(job, states=("running",))
+            console.print(f"/health alone:                  {ms(probe_health(c.url, 10))}")
+            with console.status(f"{STREAMS} event streams..."):
+                lat, counts = under(streams(c.url, job, STREAMS), c.url, 15)
+            console.print(f"/health, {STREAMS} event streams:     {ms(lat)}")
+            console.print(f"  streams answered 200: {counts.get('open', 0)} of {STREAMS}")
+            with console.status(f"{RENDERS} clients asking for renders..."):
+                lat, counts = under(renders(c.url, done, RENDERS), c.url, 15)
+            console.print(f"/health, {RENDERS} render clients:    {ms(lat)}")
+            answers = ", ".join(f"{n} x {code}" for code, n in sorted(counts.items()))
+            console.print(f"  renders answered: {answers}")
+            before = rss_mb(pid)
+            with console.status(f"publishing {ENVELOPES:,} forged envelopes..."):
+                dt = forge(c, job, ENVELOPES)
+                n, last, deadline = 0.0, -1.0, time.monotonic() + 600
+                while n != last and n < ENVELOPES and time.monotonic() < deadline:
+                    last = n  # until every one is refused, or none more for 5 s
+                    time.sleep(5)
+                    n = sum(v for (ch, _), v in refused(c).items() if ch == STATUS_CHANNEL)
+            after = rss_mb(pid)
+            console.print(
+                f"{ENVELOPES:,} forged envelopes published in {dt:.0f} s, {n:,.0f} refused; "
+                f"coordinator RSS {before:.0f} MB before, {after:.0f} MB after "
+                f"({after - before:+.0f} MB)"
+            )
+            c.post(f"/api/v1/jobs/{job}/cancel")
+        finally:
+            c.close()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
