@@ -14,10 +14,10 @@ an upper bound on what a machine with a separate client would see.
 from __future__ import annotations
 
 import asyncio
+import multiprocessing
 import os
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
@@ -50,30 +50,44 @@ def probe_health(url: str, seconds: float) -> list[float]:
     return lat
 
 
-def under(load, url: str, seconds: float) -> tuple[list[float], dict]:
-    """/health latencies while `load(stop, counts)` runs on an event loop of its own."""
+def _load_process(kind: str, url: str, job: str, n: int, stop, out) -> None:
     counts: dict = {}
-    stop = threading.Event()
-    thread = threading.Thread(target=lambda: asyncio.run(load(stop, counts)), daemon=True)
-    thread.start()
-    time.sleep(3)  # the load in place first
+    load = (streams if kind == "streams" else renders)(url, job, n)
+    try:
+        asyncio.run(load(stop, counts))
+    finally:
+        out.put(counts)
+
+
+def under(kind: str, url: str, job: str, n: int, seconds: float) -> tuple[list[float], dict]:
+    """/health latencies while `n` clients of `kind` run in a process of their own (so
+    that the load's Python does not slow the probe's)."""
+    ctx = multiprocessing.get_context("spawn")
+    stop, out = ctx.Event(), ctx.Queue()
+    proc = ctx.Process(target=_load_process, args=(kind, url, job, n, stop, out))
+    proc.start()
+    time.sleep(5)  # the load in place first
     lat = probe_health(url, seconds)
     stop.set()
-    thread.join(60)
+    counts = out.get(timeout=120)
+    proc.join(60)
     return lat, counts
 
 
 def streams(url: str, job: str, n: int):
-    async def load(stop: threading.Event, counts: dict) -> None:
+    async def load(stop, counts: dict) -> None:
         limits = httpx.Limits(max_connections=n + 10, max_keepalive_connections=0)
         async with httpx.AsyncClient(base_url=url, timeout=None, limits=limits) as client:
 
             async def one() -> None:
-                async with client.stream("GET", f"/api/v1/jobs/{job}/events") as r:
-                    counts["open"] = counts.get("open", 0) + (r.status_code == 200)
-                    async for _ in r.aiter_bytes():
-                        if stop.is_set():
-                            return
+                try:
+                    async with client.stream("GET", f"/api/v1/jobs/{job}/events") as r:
+                        counts[r.status_code] = counts.get(r.status_code, 0) + 1
+                        async for _ in r.aiter_bytes():
+                            if stop.is_set():
+                                return
+                except httpx.HTTPError as exc:
+                    counts[type(exc).__name__] = counts.get(type(exc).__name__, 0) + 1
 
             tasks = [asyncio.create_task(one()) for _ in range(n)]
             while not stop.is_set():
@@ -86,14 +100,18 @@ def streams(url: str, job: str, n: int):
 
 
 def renders(url: str, job: str, n: int):
-    async def load(stop: threading.Event, counts: dict) -> None:
+    async def load(stop, counts: dict) -> None:
         limits = httpx.Limits(max_connections=n + 10)
         async with httpx.AsyncClient(base_url=url, timeout=60, limits=limits) as client:
 
             async def one() -> None:
                 while not stop.is_set():
-                    r = await client.get(f"/api/v1/jobs/{job}/best/render")
-                    counts[r.status_code] = counts.get(r.status_code, 0) + 1
+                    try:
+                        r = await client.get(f"/api/v1/jobs/{job}/best/render")
+                        key: object = r.status_code
+                    except httpx.HTTPError as exc:  # a kept-alive connection the server
+                        key = type(exc).__name__  # closed as it was reused, say
+                    counts[key] = counts.get(key, 0) + 1
 
             await asyncio.gather(*(one() for _ in range(n)))
 
@@ -124,6 +142,18 @@ def forge(c: Cluster, job: str, n: int) -> float:
     return dt
 
 
+def reports(c: Cluster) -> float:
+    """Generation reports the coordinator has ingested (its /metrics counter)."""
+    for line in c.get("/metrics").text.splitlines():
+        if line.startswith("islandgp_reports_ingested"):
+            return float(line.split()[-1])
+    return 0.0
+
+
+def answers(counts: dict) -> str:
+    return ", ".join(f"{n} x {code}" for code, n in sorted(counts.items(), key=str))
+
+
 def ms(lat: list[float]) -> str:
     p50, p95 = 1000 * np.percentile(lat, 50), 1000 * np.percentile(lat, 95)
     verdict = "meets target" if p95 < TARGET_P95_MS else "MISSES target"
@@ -147,18 +177,23 @@ def main() -> int:
             c.start_workers(2, env=env, nice=10)
             done = c.submit(small_job())
             assert c.wait_job(done, timeout=240)["status"] == "finished"
-            job = c.submit(small_job(generations=1_000_000))
+            # a job at a pace of a few generations a second per island, as real jobs go
+            job = c.submit(small_job(generations=100_000, population=300, rooms="learning"))
             c.wait_job(job, states=("running",))
             console.print(f"/health alone:                  {ms(probe_health(c.url, 10))}")
             with console.status(f"{STREAMS} event streams..."):
-                lat, counts = under(streams(c.url, job, STREAMS), c.url, 15)
+                t0, n0 = time.monotonic(), reports(c)
+                lat, counts = under("streams", c.url, job, STREAMS, 15)
+                rate = (reports(c) - n0) / (time.monotonic() - t0)
             console.print(f"/health, {STREAMS} event streams:     {ms(lat)}")
-            console.print(f"  streams answered 200: {counts.get('open', 0)} of {STREAMS}")
+            console.print(
+                f"  streams answered: {answers(counts)}; the job made {rate:.0f} generation "
+                f"reports a second, each an event to every stream"
+            )
             with console.status(f"{RENDERS} clients asking for renders..."):
-                lat, counts = under(renders(c.url, done, RENDERS), c.url, 15)
+                lat, counts = under("renders", c.url, done, RENDERS, 15)
             console.print(f"/health, {RENDERS} render clients:    {ms(lat)}")
-            answers = ", ".join(f"{n} x {code}" for code, n in sorted(counts.items()))
-            console.print(f"  renders answered: {answers}")
+            console.print(f"  renders answered: {answers(counts)}")
             before = rss_mb(pid)
             with console.status(f"publishing {ENVELOPES:,} forged envelopes..."):
                 dt = forge(c, job, ENVELOPES)
