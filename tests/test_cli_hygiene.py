@@ -214,30 +214,29 @@ def test_each_rooms_action_has_its_own_parser():
 
 def test_rooms_import_into_a_missing_folder_is_one_line(tmp_path):
     """An --out whose folder does not exist is a user error: one line naming it."""
+    out = tmp_path / "missing-folder" / "room.json"
+    proc = run(
+        "rooms", "import", str(square_map(tmp_path)), "--resolution", "0.1", "--out", str(out)
+    )
+    one_line_error(proc, str(out), "cannot write")
+
+
+def square_map(tmp_path: Path) -> Path:
+    """A 60 x 40 pixel map (0.1 m pixels) of one free rectangle inside a wall."""
     import numpy as np
     from PIL import Image
 
     img = np.zeros((40, 60), dtype=np.uint8)
     img[5:35, 5:55] = 254
     Image.fromarray(img).save(tmp_path / "map.png")
-    out = tmp_path / "missing-folder" / "room.json"
-    proc = run(
-        "rooms", "import", str(tmp_path / "map.png"), "--resolution", "0.1", "--out", str(out)
-    )
-    one_line_error(proc, str(out), "cannot write")
+    return tmp_path / "map.png"
 
 
 def test_a_start_heading_is_in_degrees(tmp_path):
     """`--start X,Y,90` starts the room at 90 degrees (index 3 in the room file); a heading
     off the 30-degree lattice is one line saying the unit."""
-    import numpy as np
-    from PIL import Image
-
-    img = np.zeros((40, 60), dtype=np.uint8)
-    img[5:35, 5:55] = 254
-    Image.fromarray(img).save(tmp_path / "map.png")
     out = tmp_path / "room.json"
-    args = ["rooms", "import", str(tmp_path / "map.png"), "--resolution", "0.1", "--out", str(out)]
+    args = ["rooms", "import", str(square_map(tmp_path)), "--resolution", "0.1", "--out", str(out)]
     proc = run(*args, "--start", "2.7,2.1,90")
     assert proc.returncode == 0, proc.stderr
     assert "heading 90 degrees" in proc.stdout
@@ -252,18 +251,12 @@ def test_import_map_takes_the_heading_in_degrees_as_the_cli_does(tmp_path):
     """`import_map(start=(x, y, 90))` gives the room that `rooms import --start x,y,90`
     writes (as do 90.0, 450 and -270), and a heading off the robot's 12 is one line with
     the CLI's words."""
-    import numpy as np
-    from PIL import Image
-
     from islandgp.common.errors import RoomError
     from islandgp.common.room import load_room
     from islandgp.rooms.occupancy import import_map
 
-    img = np.zeros((40, 60), dtype=np.uint8)
-    img[5:35, 5:55] = 254
-    Image.fromarray(img).save(tmp_path / "map.png")
     out = tmp_path / "room.json"
-    args = ["rooms", "import", str(tmp_path / "map.png"), "--resolution", "0.1", "--out", str(out)]
+    args = ["rooms", "import", str(square_map(tmp_path)), "--resolution", "0.1", "--out", str(out)]
     proc = run(*args, "--start", "2.7,2.1,90")
     assert proc.returncode == 0, proc.stderr
     cli = load_room(out)
