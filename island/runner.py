@@ -403,6 +403,10 @@ class IslandRunner:
                 # a neighbour whose token went: what it sent before it went has arrived
                 self.awaited -= self._vanished() & self.awaited
                 have = {b.source for b in inbox.pending if b.generation == generation}
+                # a neighbour already past this point (a later batch came: it went on
+                # while this island was down) sent this point's batch before this island
+                # could hear it; it will not come
+                have |= {j for j, g in inbox.last_generation.items() if g > generation}
                 if self.awaited <= have or self.stop.is_set():
                     break
                 if time.monotonic() > deadline:
@@ -484,7 +488,11 @@ class IslandRunner:
     def _wait_for_peers(self) -> None:
         """Start when every island has been present (or after start_timeout), so that
         early batches are not published to nobody. An island that came and already
-        finished counts as present: the liveliness subscriber keeps what it saw."""
+        finished counts as present: the liveliness subscriber keeps what it saw.
+
+        A resumed island (sync) does not wait for a neighbour that is not present by
+        then: it finished, or died, while this one was down, and its batches will not
+        come (if it comes back, the presence watch waits for it again)."""
         want = {island_key(self.job, keys.PRESENCE, i) for i in range(self.spec.islands)}
         seen: set[str] = set()
         sub = self.session.liveliness().declare_subscriber(
@@ -497,8 +505,14 @@ class IslandRunner:
                     if sample.kind == zenoh.SampleKind.PUT:
                         seen.add(str(sample.key_expr))
                 if want <= seen or time.monotonic() > deadline:
-                    return
+                    break
                 time.sleep(0.005)
+            if self.resume is not None and self.spec.migration.mode == "sync":
+                absent = {
+                    i for i in self.accepts if island_key(self.job, keys.PRESENCE, i) not in seen
+                }
+                self.gone |= absent
+                self.awaited -= absent
         finally:
             sub.undeclare()
 
