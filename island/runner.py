@@ -84,6 +84,7 @@ class IslandSummary:
 
 
 KEEP_PER_SENDER = 4  # a sync sender is at most one migration point ahead
+RESEND_EVERY = 2.0  # seconds between repeats of a sync island's batch while it waits
 
 
 @dataclass
@@ -147,6 +148,7 @@ class IslandRunner:
         self.sends_to = receivers(m.topology, island, spec.islands, m.k, spec.seed)
         self.emigrant_count = m.emigrant_count(spec.population)
         self.keep_per_sender = keep_per_sender
+        self._sent: bytes | None = None  # this island's latest batch (sent again in waits)
         self.inbox = _Inbox()
         self.subs: list = []  # migrant subscribers (see _declare)
         self.migrants_in = 0
@@ -378,7 +380,9 @@ class IslandRunner:
         last = inbox.last_generation.get(batch.source)
         interval = self.spec.migration.interval
         if last is not None:
-            if batch.generation <= last:
+            if batch.generation == last:
+                return False  # a repeat, sent while its sender waits (sync)
+            if batch.generation < last:
                 inbox.rejected["stale"] += 1
                 return False
             inbox.dropped += max(0, (batch.generation - last) // interval - 1)
@@ -399,6 +403,7 @@ class IslandRunner:
                 batches, inbox.pending = inbox.pending, []
                 return batches
             deadline = time.monotonic() + self.spec.migration.sync_timeout
+            again = time.monotonic() + RESEND_EVERY
             while True:
                 # a neighbour whose token went: what it sent before it went has arrived
                 self.awaited -= self._vanished() & self.awaited
@@ -418,6 +423,17 @@ class IslandRunner:
                     self.awaited = self.awaited & have
                     break
                 inbox.lock.wait(0.05)  # woken by each batch kept; presence checked between
+                if time.monotonic() > again and self._sent is not None:
+                    # a neighbour resumed from an older checkpoint may have subscribed
+                    # after this batch went out; without it, it would wait for this
+                    # island's past batch while this one waits for its next (Zenoh's
+                    # thread takes the lock to deliver, so the put is made without it)
+                    inbox.lock.release()
+                    try:
+                        self.pub_migrants.put(self._sent)
+                    finally:
+                        inbox.lock.acquire()
+                    again = time.monotonic() + RESEND_EVERY
             now = [b for b in inbox.pending if b.generation == generation]
             inbox.pending = [b for b in inbox.pending if b.generation > generation]
         return sorted(now, key=lambda b: b.source)
@@ -460,6 +476,7 @@ class IslandRunner:
                 blob = self.credentials.sign_migrants(blob)
             self.pub_migrants.put(blob)
             self.migrants_out += len(out)
+            self._sent = blob
         batches = self._collect(gen)
         if not batches:
             return state, []
