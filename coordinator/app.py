@@ -14,6 +14,7 @@ from fastapi.responses import JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 
 from islandgp.common.version import __version__
+from islandgp.coordinator.api.event_stream import JobTails
 from islandgp.coordinator.api.routes import jobs, system
 from islandgp.coordinator.metrics import Metrics, RequestTimer
 from islandgp.coordinator.service import Coordinator
@@ -35,6 +36,7 @@ def create_app(settings: CoordinatorSettings) -> FastAPI:
         coordinator = Coordinator(settings, store, metrics)
         coordinator.start()
         app.state.coordinator = coordinator
+        app.state.event_tails = JobTails(store)
         # everything loaded so far lives as long as the process: keep it out of the
         # collector's scans, which otherwise show as pauses in the latency tail
         gc.collect()

@@ -4,6 +4,7 @@ failed before its fix; what they check is that the probe is refused, or survived
 
 from __future__ import annotations
 
+import re
 import sqlite3
 import threading
 import time
@@ -616,18 +617,49 @@ def test_an_anonymous_worker_gets_no_island(tmp_path, token):
         c.close()
 
 
-# --- availability: idle event streams cost nothing ---------------------------------------
+# --- availability: event streams cost little --------------------------------------------
 
 
-def test_idle_event_streams_do_not_query_the_store(tmp_path, monkeypatch):
-    """Item 5: every SSE client read the store through the server's shared thread pool
-    every 0.25 s, news or not (500 clients: 2,000 thread hops a second, and /health, on
-    the same pool, did not answer in 20 s). A stream now reads the store only when its
-    job's latest event id (kept in memory by the store) moves: 40 idle looks of a
-    stream make one read of its events, and one more after an event."""
+def _streams(store, n: int, cursor: int = 0):
+    """`n` event streams of job j1 run as the server runs them (the ASGI response on this
+    loop); the bodies each one sent, and a way to make their clients leave."""
     import asyncio
 
-    from islandgp.coordinator.api.routes import jobs as routes
+    from islandgp.coordinator.api.event_stream import JobEventStream, JobTails
+
+    tails = JobTails(store)
+    bodies: list[list[bytes]] = [[] for _ in range(n)]
+    leave = asyncio.Event()
+
+    def one(k: int):
+        first = [True]
+
+        async def receive():
+            if first[0]:
+                first[0] = False
+                return {"type": "http.request", "body": b"", "more_body": False}
+            await leave.wait()
+            return {"type": "http.disconnect"}
+
+        async def send(message):
+            if message["type"] == "http.response.body" and message["body"]:
+                bodies[k].append(message["body"])
+
+        return JobEventStream(tails, "j1", cursor)({"type": "http"}, receive, send)
+
+    return tails, bodies, leave, [asyncio.ensure_future(one(k)) for k in range(n)]
+
+
+async def _until(check, seconds: float = 10.0) -> None:
+    import asyncio
+
+    deadline = asyncio.get_running_loop().time() + seconds
+    while not check():
+        assert asyncio.get_running_loop().time() < deadline, "timed out"
+        await asyncio.sleep(0.01)
+
+
+def _counted_store(tmp_path):
     from islandgp.coordinator.store import Store
 
     store = Store(tmp_path / "s.db")
@@ -641,45 +673,72 @@ def test_idle_event_streams_do_not_query_the_store(tmp_path, monkeypatch):
         return events(*args, **kw)
 
     store.events = counted  # type: ignore[method-assign]
+    return store, reads
 
-    class Coordinator:  # what the route reads of the coordinator: its store
-        pass
 
-    c = Coordinator()
-    c.store = store  # type: ignore[attr-defined]
+def test_event_streams_share_one_store_read_per_event(tmp_path):
+    """Item 5: every SSE client read the store through the server's shared thread pool
+    every 0.25 s, news or not (500 clients: 2,000 thread hops a second, and /health did
+    not answer in 20 s); then each stream read the store once per event, 500 reads for
+    each event. Now a stream reads the store for itself only to catch up; then the job's
+    streams share its tail: idle, they read nothing, and one event is one read for all
+    of them."""
+    import asyncio
 
-    async def look(n_sleeps: int, cursor: int, news_at: int = -1) -> list:
-        """Run the stream until it has slept `n_sleeps` times (an event of its job comes
-        at sleep `news_at`); the events it sent."""
-        got: list = []
-        sleeps = [0]
-        real_sleep = asyncio.sleep
+    store, reads = _counted_store(tmp_path)
 
-        async def sleep(t):
-            sleeps[0] += 1
-            if sleeps[0] == news_at:
-                store.set_placement("j1", "needs 2 slots")  # an event of the job
-            if sleeps[0] >= n_sleeps:
-                raise asyncio.CancelledError
-            await real_sleep(0)
+    async def scenario() -> None:
+        tails, bodies, leave, streams = _streams(store, 20)
+        await _until(lambda: "j1" in tails.tails and tails.tails["j1"].streams == 20)
+        reads[0] = 0
+        await asyncio.sleep(1.0)  # four looks of each stream, with nothing new
+        assert reads[0] == 0, reads
+        await asyncio.to_thread(store.set_placement, "j1", "needs 2 slots")
+        await _until(lambda: all(b"event: placement" in b"".join(b) for b in bodies))
+        assert reads[0] == 1, reads  # one read of the new event, for all 20 streams
+        leave.set()
+        await asyncio.wait_for(asyncio.gather(*streams), 10)
+        assert tails.tails == {}  # the job's tail goes with its last stream
 
-        monkeypatch.setattr(routes.asyncio, "sleep", sleep)
-        try:
-            async for ev in routes.job_events("j1", c, cursor):  # type: ignore[arg-type]
-                got.append(ev)
-        except asyncio.CancelledError:
-            pass
-        finally:
-            monkeypatch.setattr(routes.asyncio, "sleep", real_sleep)
-        return got
+    asyncio.run(scenario())
+    store.close()
 
-    first = asyncio.run(look(40, 0))
-    assert reads[0] == 1, reads  # the first look; then nothing new, nothing read
-    cursor = int(first[-1].id) if first else 0
-    reads[0] = 0
-    got = asyncio.run(look(40, cursor, news_at=20))
-    assert [e.event for e in got] == ["placement"], got
-    assert reads[0] == 2, reads  # the first look, and the one after the news
+
+def test_a_stream_behind_its_jobs_tail_gets_every_event_in_order(tmp_path, monkeypatch):
+    """A burst of events longer than the tail keeps: a stream that had not yet sent them
+    reads them from the store, in order, none twice."""
+    import asyncio
+
+    from islandgp.coordinator.api import event_stream
+
+    monkeypatch.setattr(event_stream, "TAIL", 3)
+    store, _ = _counted_store(tmp_path)
+
+    async def scenario() -> None:
+        tails, bodies, leave, streams = _streams(store, 2)
+        await _until(lambda: "j1" in tails.tails and tails.tails["j1"].streams == 2)
+        before = [len(b"".join(b)) for b in bodies]
+
+        def burst() -> None:
+            for k in range(10):
+                store.set_placement("j1", f"wait {k}")
+
+        await asyncio.to_thread(burst)
+        text = [""] * 2
+
+        def all_came() -> bool:
+            for k in range(2):
+                text[k] = b"".join(bodies[k])[before[k] :].decode()
+            return all("wait 9" in t for t in text)
+
+        await _until(all_came)
+        for t in text:
+            waits = [int(x) for x in re.findall(r"wait (\d+)", t)]
+            assert waits == list(range(10)), t
+        leave.set()
+        await asyncio.wait_for(asyncio.gather(*streams), 10)
+
+    asyncio.run(scenario())
     store.close()
 
 

@@ -7,14 +7,14 @@ import json
 from collections.abc import Iterator
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Depends, Header, HTTPException, Query, Response, status
-from fastapi.sse import EventSourceResponse, ServerSentEvent
+from fastapi import APIRouter, Depends, Header, HTTPException, Query, Request, Response, status
 
 from islandgp.common.errors import IslandGPError
 from islandgp.common.learning import grids_for
 from islandgp.common.roomsets import generated_area
 from islandgp.common.settings import JobSpec
 from islandgp.coordinator.api.deps import CoordinatorDep, require_reader, require_writer
+from islandgp.coordinator.api.event_stream import JobEventStream
 from islandgp.coordinator.export import export_zip
 from islandgp.coordinator.results import best_path, best_render, best_so_far, job_best
 from islandgp.coordinator.schemas import JobCreate, JobPublic, JobsPublic, Message, iso
@@ -24,9 +24,6 @@ from islandgp.wire.trust import new_secret
 
 router = APIRouter(prefix="/api/v1/jobs", tags=["jobs"])
 TERMINAL = JOB_TERMINAL
-EVENTS_POLL = 0.25  # seconds between a stream's looks at its job's latest event id
-STATUS_EVERY = 8  # idle looks between reads of the job's status (has it ended?)
-EVENTS_PAGE = 500  # events read at once (Store.events' limit)
 NOT_FOUND: dict[int | str, dict[str, Any]] = {404: {"model": Message, "description": "no such job"}}
 
 
@@ -336,45 +333,21 @@ def export_job(job_id: str, coordinator: CoordinatorDep) -> Response:
 
 @router.get(
     "/{job_id}/events",
-    response_class=EventSourceResponse,
+    response_class=JobEventStream,
+    status_code=200,
     dependencies=[Depends(require_reader), Depends(existing_job)],
-    responses={**NOT_FOUND, 400: {"model": Message, "description": "bad Last-Event-ID"}},
+    responses={
+        **NOT_FOUND,
+        200: {"content": {"text/event-stream": {}}},
+        400: {"model": Message, "description": "bad Last-Event-ID"},
+    },
 )
 async def job_events(
-    job_id: str,
-    coordinator: CoordinatorDep,
-    cursor: Annotated[int, Depends(event_cursor)],
-):
+    job_id: str, request: Request, cursor: Annotated[int, Depends(event_cursor)]
+) -> JobEventStream:
     """Server-Sent Events: every generation report (`generation`), migration
     (`migration`), island change (`island`, `assignment`), job status change
     (`status`) and, while it is queued, each change of why it waits (`placement`), as
     they arrive. Resumable: send `Last-Event-ID` (or `?after=`). The
     stream ends after the job ends."""
-    store = coordinator.store
-    idle_after_end = 0
-    idle = 0
-    ended = False
-    fetch = True  # the first look reads the store (events from before this process)
-    while True:
-        # the store keeps each job's latest event id in memory: a stream reads the store
-        # (in a thread) only when its job has news, so idle streams cost no thread and
-        # no query, however many there are
-        if fetch or ended or store.last_event.get(job_id, 0) > cursor:
-            rows = await asyncio.to_thread(store.events, job_id, cursor, EVENTS_PAGE)
-            for r in rows:
-                cursor = r["id"]
-                yield ServerSentEvent(raw_data=r["data"], event=r["kind"], id=str(r["id"]))
-            fetch = len(rows) >= EVENTS_PAGE  # more waiting: read on at once
-            if rows:
-                idle = 0
-                continue
-        if ended:  # its last events may come just after it ends: look a few times more
-            idle_after_end += 1
-            if idle_after_end > 2:
-                return
-        else:
-            idle += 1
-            if idle % STATUS_EVERY == 1:  # has the job ended? (a read, now and then)
-                job = await asyncio.to_thread(store.job, job_id)
-                ended = job is not None and job["status"] in TERMINAL
-        await asyncio.sleep(EVENTS_POLL)
+    return JobEventStream(request.app.state.event_tails, job_id, cursor)
