@@ -13,6 +13,7 @@ an upper bound on what a machine with a separate client would see.
 
 from __future__ import annotations
 
+import argparse
 import asyncio
 import multiprocessing
 import os
@@ -118,9 +119,9 @@ def renders(url: str, job: str, n: int):
     return load
 
 
-def forge(c: Cluster, job: str, n: int) -> float:
-    """`n` envelopes with fresh signer ids and a random key on the job's report keys;
-    seconds to publish them."""
+def forge(c: Cluster, job: str, n: int, start: int = 0) -> float:
+    """`n` envelopes with fresh signer ids (numbered from `start`) and a random key on the
+    job's report keys; seconds to publish them."""
     import zenoh
 
     from islandgp.wire.keys import STATUS, island_key
@@ -135,7 +136,7 @@ def forge(c: Cluster, job: str, n: int) -> float:
             island_key(job, STATUS, 0), congestion_control=zenoh.CongestionControl.BLOCK
         )
         t0 = time.perf_counter()
-        for k in range(n):
+        for k in range(start, start + n):
             pub.put(seal_hmac(key, f"forged-{k}", body))
         dt = time.perf_counter() - t0
         pub.undeclare()
@@ -163,9 +164,45 @@ def ms(lat: list[float]) -> str:
     )
 
 
-def main() -> int:
+def refused_status(c: Cluster) -> float:
+    return sum(v for (ch, _), v in refused(c).items() if ch == STATUS_CHANNEL)
+
+
+def flood(c: Cluster, job: str, pid: int, console) -> None:
+    """The forged envelopes in rounds of a quarter, the coordinator's memory after each:
+    bounded memory levels off, a leak grows by about the same step every round."""
+    rounds = 4
+    step = ENVELOPES // rounds
+    before = rss_mb(pid)
+    console.print(f"coordinator RSS before the forgeries: {before:.0f} MB")
+    base = refused_status(c)
+    for r in range(rounds):
+        with console.status(f"publishing forged envelopes {r * step:,} to {(r + 1) * step:,}..."):
+            dt = forge(c, job, step, start=r * step)
+            want = base + (r + 1) * step
+            n, last, deadline = 0.0, -1.0, time.monotonic() + 600
+            while n != last and n < want and time.monotonic() < deadline:
+                last = n  # until every one is refused, or none more for 5 s
+                time.sleep(5)
+                n = refused_status(c)
+        now = rss_mb(pid)
+        console.print(
+            f"  after {(r + 1) * step:>9,} forged envelopes ({dt:.0f} s to publish this "
+            f"round): {n - base:>9,.0f} refused, RSS {now:.0f} MB ({now - before:+.0f} MB)"
+        )
+
+
+def main(argv: list[str] | None = None) -> int:
     from rich.console import Console
 
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.hostile", description=__doc__)
+    parser.add_argument(
+        "--only",
+        choices=["streams", "renders", "forgeries"],
+        action="append",
+        help="measure only this load (repeatable; default: all three)",
+    )
+    parts = set(parser.parse_args(argv).only or ["streams", "renders", "forgeries"])
     console = Console(width=160)
     console.print("[bold]islandgp hostile-load benchmark[/bold] (loopback, one machine)")
     with tempfile.TemporaryDirectory() as tmp:
@@ -181,33 +218,23 @@ def main() -> int:
             job = c.submit(small_job(generations=100_000, population=300, rooms="learning"))
             c.wait_job(job, states=("running",))
             console.print(f"/health alone:                  {ms(probe_health(c.url, 10))}")
-            with console.status(f"{STREAMS} event streams..."):
-                t0, n0 = time.monotonic(), reports(c)
-                lat, counts = under("streams", c.url, job, STREAMS, 15)
-                rate = (reports(c) - n0) / (time.monotonic() - t0)
-            console.print(f"/health, {STREAMS} event streams:     {ms(lat)}")
-            console.print(
-                f"  streams answered: {answers(counts)}; the job made {rate:.0f} generation "
-                f"reports a second, each an event to every stream"
-            )
-            with console.status(f"{RENDERS} clients asking for renders..."):
-                lat, counts = under("renders", c.url, done, RENDERS, 15)
-            console.print(f"/health, {RENDERS} render clients:    {ms(lat)}")
-            console.print(f"  renders answered: {answers(counts)}")
-            before = rss_mb(pid)
-            with console.status(f"publishing {ENVELOPES:,} forged envelopes..."):
-                dt = forge(c, job, ENVELOPES)
-                n, last, deadline = 0.0, -1.0, time.monotonic() + 600
-                while n != last and n < ENVELOPES and time.monotonic() < deadline:
-                    last = n  # until every one is refused, or none more for 5 s
-                    time.sleep(5)
-                    n = sum(v for (ch, _), v in refused(c).items() if ch == STATUS_CHANNEL)
-            after = rss_mb(pid)
-            console.print(
-                f"{ENVELOPES:,} forged envelopes published in {dt:.0f} s, {n:,.0f} refused; "
-                f"coordinator RSS {before:.0f} MB before, {after:.0f} MB after "
-                f"({after - before:+.0f} MB)"
-            )
+            if "streams" in parts:
+                with console.status(f"{STREAMS} event streams..."):
+                    t0, n0 = time.monotonic(), reports(c)
+                    lat, counts = under("streams", c.url, job, STREAMS, 15)
+                    rate = (reports(c) - n0) / (time.monotonic() - t0)
+                console.print(f"/health, {STREAMS} event streams:     {ms(lat)}")
+                console.print(
+                    f"  streams answered: {answers(counts)}; the job made {rate:.0f} "
+                    f"generation reports a second, each an event to every stream"
+                )
+            if "renders" in parts:
+                with console.status(f"{RENDERS} clients asking for renders..."):
+                    lat, counts = under("renders", c.url, done, RENDERS, 15)
+                console.print(f"/health, {RENDERS} render clients:    {ms(lat)}")
+                console.print(f"  renders answered: {answers(counts)}")
+            if "forgeries" in parts:
+                flood(c, job, pid, console)
             c.post(f"/api/v1/jobs/{job}/cancel")
         finally:
             c.close()
