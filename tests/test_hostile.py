@@ -4,6 +4,7 @@ failed before its fix; what they check is that the probe is refused, or survived
 
 from __future__ import annotations
 
+import json
 import re
 import sqlite3
 import threading
@@ -740,6 +741,60 @@ def test_a_stream_behind_its_jobs_tail_gets_every_event_in_order(tmp_path, monke
 
     asyncio.run(scenario())
     store.close()
+
+
+@pytest.mark.slow
+def test_500_event_streams_starve_neither_health_nor_the_job(tmp_path):
+    """Item 5: with 500 SSE clients /health did not answer within 20 s and the job took
+    twice as long. Here 500 clients follow a running job from its start: every /health
+    probe answers within 5 s, the job finishes, and every stream gets every one of the
+    job's generation reports, in order, and its final status, and then ends."""
+    import asyncio
+
+    streams = 500
+    c = Cluster(tmp_path)
+    try:
+        c.start_coordinator()
+        c.start_workers(1)
+        c.wait_workers(1)
+        job = c.submit(small_job(islands=1, generations=80, population=100))
+        got: list[list[tuple[str, str]]] = []
+
+        async def follow() -> None:
+            limits = httpx.Limits(max_connections=streams + 10)
+            async with httpx.AsyncClient(base_url=c.url, timeout=120, limits=limits) as client:
+
+                async def one() -> list[tuple[str, str]]:
+                    out, kind = [], ""
+                    async with client.stream("GET", f"/api/v1/jobs/{job}/events") as r:
+                        assert r.status_code == 200
+                        async for line in r.aiter_lines():
+                            if line.startswith("event: "):
+                                kind = line[7:]
+                            elif line.startswith("data: "):
+                                out.append((kind, line[6:]))
+                    return out
+
+                got.extend(await asyncio.gather(*(one() for _ in range(streams))))
+
+        follower = threading.Thread(target=lambda: asyncio.run(follow()))
+        follower.start()
+        probes = []
+        while follower.is_alive() and len(probes) < 200:
+            probes.append(httpx.get(f"{c.url}/health", timeout=5).status_code)
+            time.sleep(0.1)
+        follower.join(240)
+        assert not follower.is_alive(), "the streams did not end with the job"
+        assert probes and set(probes) == {200}, probes
+        assert c.get(f"/api/v1/jobs/{job}").json()["status"] == "finished"
+        assert len(got) == streams
+        for events in got:
+            gens = [json.loads(d)["generation"] for k, d in events if k == "generation"]
+            assert gens == list(range(81)), gens[:5]  # generation 0, then 80 more
+            statuses = [json.loads(d)["status"] for k, d in events if k == "status"]
+            assert statuses[-1] == "finished", statuses
+    finally:
+        c.close()
 
 
 def test_a_malformed_enrolment_key_is_one_line_from_the_worker():
