@@ -13,25 +13,53 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.patches import Rectangle  # noqa: E402
+from matplotlib.collections import LineCollection, PolyCollection  # noqa: E402
+from matplotlib.colors import to_rgba  # noqa: E402
 
 from islandgp.common.evaluator import Trace  # noqa: E402
 from islandgp.common.room import RoomGrid  # noqa: E402
 
 
 def _draw_room(ax, grid: RoomGrid, targets: np.ndarray | None, visited: np.ndarray | None):
+    """Cells and walls as two collections (one artist each, not one per cell and wall:
+    a real floor has thousands of both)."""
     g = grid.world.cell_size
-    for c in range(grid.cells):
-        i, j = c % grid.ncols, c // grid.ncols
-        x0, y0 = grid.xmin + i * g, grid.ymin + j * g
-        if targets is not None and targets[c]:
-            hit = visited is not None and visited[c]
-            color = "#7fd17f" if hit else ("#f4a3a3" if visited is not None else "#a8c8f0")
-            ax.add_patch(Rectangle((x0, y0), g, g, facecolor=color, edgecolor="none", alpha=0.8))
-        elif grid.reachable[c]:
-            ax.add_patch(Rectangle((x0, y0), g, g, facecolor="#f2f2f2", edgecolor="none"))
-    for x1, y1, x2, y2 in grid.room.walls:
-        ax.plot([x1, x2], [y1, y2], color="black", linewidth=2.2, solid_capstyle="round")
+    cells = np.arange(grid.cells)
+    reachable = np.asarray(grid.reachable, dtype=bool)
+    is_target = np.zeros(grid.cells, dtype=bool) if targets is None else np.asarray(targets, bool)
+    colours = np.full(grid.cells, "", dtype=object)
+    colours[reachable] = "#f2f2f2"
+    if visited is None:
+        colours[is_target] = "#a8c8f0"
+    else:
+        hit = np.asarray(visited, dtype=bool)
+        colours[is_target & hit] = "#7fd17f"
+        colours[is_target & ~hit] = "#f4a3a3"
+    shown = colours != ""
+    x0 = grid.xmin + (cells % grid.ncols)[shown] * g
+    y0 = grid.ymin + (cells // grid.ncols)[shown] * g
+    squares = np.stack(
+        [
+            np.stack([x0, y0], axis=1),
+            np.stack([x0 + g, y0], axis=1),
+            np.stack([x0 + g, y0 + g], axis=1),
+            np.stack([x0, y0 + g], axis=1),
+        ],
+        axis=1,
+    )
+    alphas = np.where(is_target[shown], 0.8, 1.0)
+    ax.add_collection(
+        PolyCollection(
+            squares,
+            facecolors=[to_rgba(c, a) for c, a in zip(colours[shown], alphas, strict=True)],
+            edgecolors="none",
+        )
+    )
+    walls = np.asarray(grid.room.walls, dtype=float).reshape(-1, 2, 2)
+    ax.add_collection(
+        LineCollection(walls, colors="black", linewidths=2.2, capstyle="round", zorder=2)
+    )
+    ax.autoscale_view()
     ax.set_aspect("equal")
     ax.set_xticks([])
     ax.set_yticks([])
