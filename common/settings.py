@@ -433,6 +433,30 @@ def default_initial(behaviour: object, gp: dict, world: object) -> list[str]:
     return fit
 
 
+class StudyProtocolWarning(UserWarning):
+    """A spec names `rooms` and says nothing of `learning`, so it runs the source study's
+    protocol: those rooms every generation, random trees, nothing held out. Fine for a
+    study or a quick look; for a building of your own, `islandgp.own_building` gives the
+    recommended protocol. Giving `learning` (`{"resample": 0}` is the study's) says which
+    protocol is meant and silences it."""
+
+
+def study_protocol_warning(spec: RunSettings | JobSpec) -> str | None:
+    """The words of a `StudyProtocolWarning` for `spec` (a `RunSettings` or a `JobSpec`),
+    or None when it chose its protocol: it names no rooms, or it gives `learning`."""
+    given = spec.model_fields_set
+    if "rooms" not in given or "learning" in given:
+        return None
+    rooms = spec.rooms
+    what = repr(rooms) if isinstance(rooms, str) else f"{len(rooms)} rooms"
+    return (
+        f"rooms={what} with no learning settings: the study's protocol (those rooms every "
+        "generation, random trees, nothing held out, so no score in rooms it never met); "
+        "for rooms of your own building, islandgp.own_building(spec, folder) gives the "
+        'recommended protocol; learning={"resample": 0} keeps the study\'s and says so'
+    )
+
+
 class RunSettings(FrozenModel):
     """One population's run: what to evolve, on which rooms, for how long.
 

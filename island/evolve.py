@@ -1,6 +1,6 @@
 """One population evolved on this machine, with a run folder that survives interruption.
 
-    result = evolve(RunSettings(rooms="learning", population=200, generations=50))
+    result = evolve(RunSettings(population=200, generations=50))
     result.best.program, result.best.score
 
 With `out`, the run folder (see `islandgp.island.run_folder`) is kept up to date: a
@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import threading
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,7 +29,7 @@ from islandgp.common.learning import LearningRooms
 from islandgp.common.program import parse
 from islandgp.common.report import BestProgram, GenerationReport
 from islandgp.common.room import RoomGrid
-from islandgp.common.settings import RunSettings
+from islandgp.common.settings import RunSettings, StudyProtocolWarning, study_protocol_warning
 from islandgp.island.run_folder import RunFolder
 
 OnGeneration = Callable[[GenerationReport], None]
@@ -61,7 +62,12 @@ def evolve(
     on_generation: OnGeneration | None = None,
     pictures: bool = True,
 ) -> EvolveResult:
-    """Evolve one population from generation 0 (see the module docstring)."""
+    """Evolve one population from generation 0 (see the module docstring). Settings
+    that name rooms and no `learning` warn (`StudyProtocolWarning`) that they run the
+    study's protocol."""
+    words = study_protocol_warning(settings)
+    if words is not None:
+        warnings.warn(words, StudyProtocolWarning, stacklevel=2)
     engine = Evolution(settings, grids)
     folder = RunFolder(out) if out is not None else None
     if folder is not None:

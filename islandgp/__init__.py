@@ -4,7 +4,7 @@ The Python API, in the spirit of DEAP and pygmo:
 
     import islandgp as ig
 
-    settings = ig.RunSettings(rooms="learning", population=100, generations=10, seed=1)
+    settings = ig.RunSettings(population=100, generations=10, seed=1)  # default protocol
     result = ig.evolve(settings, out="runs/demo")          # one population
     print(result.best.program, result.best.score)
     ig.score(["(PROGN2 MF TL)"], rooms="learning")[0].score  # score programs
@@ -32,6 +32,7 @@ _EXPORTS = {
     "GPSettings": "islandgp.common.settings",
     "WorldSettings": "islandgp.common.settings",
     "MigrationSettings": "islandgp.common.settings",
+    "StudyProtocolWarning": "islandgp.common.settings",
     "DEFAULT_INITIAL": "islandgp.common.settings",
     "DEFAULT_COVERAGE_INITIAL": "islandgp.common.settings",
     # programs and rooms
@@ -113,9 +114,17 @@ def run_archipelago(spec: Any, out: str, quiet: bool = True) -> Any:
     """Run a job as local island processes over Zenoh; returns an `ArchipelagoResult`
     (its best program, each island's end and `errors`, the run folder). Raises
     `IslandsFailed`, naming each island's cause, when no island reported a generation
-    (a behaviour registered only in this script, say: put it in a plugin)."""
+    (a behaviour registered only in this script, say: put it in a plugin). A spec that
+    names rooms and no `learning` warns (`StudyProtocolWarning`) that it runs the
+    study's protocol."""
+    import warnings
+
+    from islandgp.common.settings import StudyProtocolWarning, study_protocol_warning
     from islandgp.island.archipelago import run_local
 
+    words = study_protocol_warning(spec)
+    if words is not None:
+        warnings.warn(words, StudyProtocolWarning, stacklevel=2)
     return run_local(spec, out, quiet=quiet)
 
 
@@ -142,6 +151,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the lazy names, imported for re
         JobSpec,
         MigrationSettings,
         RunSettings,
+        StudyProtocolWarning,
         WorldSettings,
     )
     from islandgp.coordinator.client import Client

@@ -96,7 +96,9 @@ def test_a_constant_or_short_list_has_no_rank_correlation():
 
 
 def test_a_run_without_initial_programs_or_held_out_rooms_reports_no_gain(tmp_path):
-    settings = RunSettings(rooms="learning", population=12, generations=1, seed=2)
+    settings = RunSettings(
+        rooms="learning", learning={"resample": 0}, population=12, generations=1, seed=2
+    )
     evolve(settings, out=tmp_path / "run", pictures=False)
     doc = json.loads((tmp_path / "run" / "best.json").read_text())
     assert "gain" not in doc and "initial" not in doc and "spearman" not in doc

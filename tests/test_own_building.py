@@ -100,3 +100,30 @@ def test_protocol_study_learns_on_the_rooms_as_named(tmp_path):
     settings = json.loads((out / "settings.json").read_text())["settings"]
     assert settings["learning"]["resample"] == 0 and settings["learning"]["validation"] is None
     assert settings["gp"]["initial"] == []
+
+
+def test_python_runs_that_name_rooms_say_they_get_the_studys_protocol(tmp_path):
+    """Issue 25: `ig.RunSettings(rooms=my_maps, ...)` got the study's protocol (random
+    trees, nothing held out; 1.5% on a fourth map) and nothing said so. `ig.evolve` now
+    warns, naming the way to the recommended protocol; settings that give `learning`,
+    or name no rooms, or come from the CLI (which chooses the protocol itself), do not."""
+    import warnings
+
+    import pytest
+
+    import islandgp as ig
+
+    folder = building(tmp_path)
+    implicit = ig.RunSettings(rooms=str(folder) + "/", population=10, generations=0, seed=1)
+    with pytest.warns(ig.StudyProtocolWarning, match="own_building") as caught:
+        ig.evolve(implicit)
+    assert "study's protocol" in str(caught[0].message)
+    assert caught[0].filename == __file__  # it points at the caller's line
+    chosen = [
+        ig.RunSettings(rooms="rect-01", learning={"resample": 0}, population=10, generations=0),
+        ig.JobSpec(rooms="rect-01", population=10, generations=0).run_settings(),
+    ]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ig.StudyProtocolWarning)
+        for settings in chosen:
+            ig.evolve(settings)

@@ -432,7 +432,12 @@ def test_a_noisy_runs_best_json_has_the_score_the_run_reported(tmp_path):
 
     world = world_of("noisy", 150)
     settings = RunSettings(
-        rooms="rect-01,doors-04", population=16, generations=4, seed=3, world=world.model_dump()
+        rooms="rect-01,doors-04",
+        learning={"resample": 0},
+        population=16,
+        generations=4,
+        seed=3,
+        world=world.model_dump(),
     )
     result = evolve(settings, out=tmp_path / "run", pictures=False)
     doc = json.loads((tmp_path / "run" / "best.json").read_text())
