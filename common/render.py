@@ -50,14 +50,14 @@ def _draw_room(ax, grid: RoomGrid, targets: np.ndarray | None, visited: np.ndarr
     alphas = np.where(is_target[shown], 0.8, 1.0)
     ax.add_collection(
         PolyCollection(
-            squares,
+            list(squares),
             facecolors=[to_rgba(c, a) for c, a in zip(colours[shown], alphas, strict=True)],
             edgecolors="none",
         )
     )
     walls = np.asarray(grid.room.walls, dtype=float).reshape(-1, 2, 2)
     ax.add_collection(
-        LineCollection(walls, colors="black", linewidths=2.2, capstyle="round", zorder=2)
+        LineCollection(list(walls), colors="black", linewidths=2.2, capstyle="round", zorder=2)
     )
     ax.autoscale_view()
     ax.set_aspect("equal")
