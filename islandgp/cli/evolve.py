@@ -8,58 +8,33 @@ import sys
 import threading
 from pathlib import Path
 
-from islandgp.cli.options import (
-    SHARED,
-    add,
-    choice,
-    count,
-    depth_range,
-    number,
-    programs_file,
-    read_json_file,
-)
+from islandgp.cli.model_flags import flag_fields, section_flags, spec_sections
+from islandgp.cli.options import SHARED, add, choice, count, programs_file, read_json_file
 from islandgp.cli.show import best_lines
 from islandgp.common.errors import SettingsError
-from islandgp.common.settings import JobSpec, RunSettings, parse_settings
+from islandgp.common.settings import (
+    GPSettings,
+    JobSpec,
+    LearningSettings,
+    MigrationSettings,
+    RunSettings,
+    WorldSettings,
+    parse_settings,
+)
 from islandgp.experiments.own_building import own_building
 
-# flag -> (section of the job spec, field); a flag left unset keeps the spec's value
-GP_FLAGS = {
-    "functions": "functions",
-    "init_depth": "init_depth",
-    "max_depth": "max_depth",
-    "tournament": "tournament",
-    "parent_selection": "selection",
-    "crossover_rate": "crossover_rate",
-    "internal_node_rate": "internal_node_rate",
-    "mutation_rate": "mutation_rate",
-    "point_mutation_rate": "point_mutation_rate",
-    "point_node_rate": "point_node_rate",
-    "mutation_depth": "mutation_depth",
-    "grow_function_rate": "grow_function_rate",
-    "elitism": "elitism",
-    "parsimony": "parsimony",
-    "initial": "initial",
-}
-LEARNING_FLAGS = {
-    "resample": "resample",
-    "draw": "draw",
-    "starts": "starts",
-    "validation": "validation",
-    "hall_of_fame": "hall_of_fame",
-    "test": "test",
-}
-WORLD_FLAGS = {"budget": "budget", "trials": "trials"}
-MIGRATION_FLAGS = {
-    "interval": "interval",
-    "fraction": "fraction",
-    "emigrants": "count",
-    "topology": "topology",
-    "k": "k",
-    "migration_mode": "mode",
-    "selection": "selection",
-    "replacement": "replacement",
-}
+# Every GP, learning, world and migration setting is a flag made from its model's Field
+# (`islandgp.cli.model_flags`): the model is its one declaration. The command says only
+# what the model cannot: flag names where two sections share a field name, and the
+# parser of --initial, which reads a file.
+GP_RENAME = {"selection": "parent_selection"}
+GP_PARSERS = {"initial": programs_file}
+MIGRATION_RENAME = {"count": "emigrants", "mode": "migration_mode"}
+# dest -> field, per section of the job spec; a flag left unset keeps the spec's value
+GP_FLAGS = flag_fields(GPSettings, GP_RENAME, GP_PARSERS)
+LEARNING_FLAGS = flag_fields(LearningSettings)
+WORLD_FLAGS = flag_fields(WorldSettings)
+MIGRATION_FLAGS = flag_fields(MigrationSettings, MIGRATION_RENAME)
 RUN_FLAGS = ("rooms", "behaviour", "population", "generations", "seed", "islands")
 
 
@@ -95,13 +70,7 @@ def add_world_args(p: argparse.ArgumentParser) -> None:
         help="world settings as JSON (the robot, its noise, trials...; a job spec's "
         '"world" is read too); the flags below win',
     )
-    add(p, "--budget", type=count(1), help="step budget per room (default 600)")
-    add(
-        p,
-        "--trials",
-        type=count(1, 1000),
-        help="runs of each program in each room, each with its own noise (default 1)",
-    )
+    section_flags(p, WorldSettings)
 
 
 def read_world_file(path: str) -> dict:
@@ -165,75 +134,16 @@ def add_parser(sub) -> None:
         action="store_true",
         help="no progress display: the result as one JSON document (best.json, the run folder)",
     )
-    g = p.add_argument_group("genetic programming")
-    add(
-        g,
-        "--functions",
-        type=choice("MEM0", "MEM1", "MEM2", "MEM3"),
-        help="function set (default MEM3)",
-    )
-    add(
-        g,
-        "--init-depth",
-        type=depth_range,
-        metavar="LOW,HIGH",
-        help="ramped half-and-half depths (default 2,4)",
-    )
-    add(g, "--max-depth", type=count(0, 64), help="maximum tree depth in edges (default 17)")
-    add(g, "--tournament", type=count(1), help="tournament size (default 7)")
-    add(
-        g,
-        "--parent-selection",
-        choices=("tournament", "lexicase"),
-        help="parents by tournament or by epsilon-lexicase over the learning rooms",
-    )
-    add(
-        g, "--crossover-rate", type=number(0, 1), help="subtree crossover probability (default 0.9)"
-    )
-    add(
-        g,
-        "--internal-node-rate",
-        type=number(0, 1),
-        help="crossover picks an internal node this often (default 0.9)",
-    )
-    add(g, "--mutation-rate", type=number(0, 1), help="subtree mutation probability (default 0.1)")
-    add(
-        g,
-        "--point-mutation-rate",
-        type=number(0, 1),
-        help="point mutation probability: nodes change into others of the same arity (default 0)",
-    )
-    add(
-        g,
-        "--point-node-rate",
-        type=number(0, 1),
-        help="point mutation: the chance that each node changes (default 0.05)",
-    )
-    add(
-        g,
-        "--mutation-depth",
-        type=count(0, 17),
-        help="depth limit of a mutation's subtree (default 4)",
-    )
-    add(
-        g,
-        "--grow-function-rate",
-        type=number(0, 1),
-        help="grow: chance of a function above the limit (default 0.5)",
-    )
-    add(g, "--elitism", type=count(0), help="best programs copied unchanged (default 1)")
-    add(
-        g,
-        "--parsimony",
-        type=number(0, 10),
-        help="bloat control: selection takes this many points per node off the score (default 0)",
-    )
-    add(
-        g,
-        "--initial",
-        type=programs_file,
-        metavar="FILE",
-        help="programs (one per line, # comments) that open the initial population",
+    section_flags(
+        p.add_argument_group("genetic programming"),
+        GPSettings,
+        rename=GP_RENAME,
+        parsers=GP_PARSERS,
+        metavars={"initial": "FILE"},
+        helps={
+            "initial": "programs (a file: one per line, # comments) that open the initial "
+            "population, one copy each; ramped half-and-half trees fill the rest"
+        },
     )
     lg = p.add_argument_group(
         "learning protocol (default without --rooms: fresh indoor floors every generation)"
@@ -246,38 +156,11 @@ def add_parser(sub) -> None:
         "poses of yours, followers searched on yours, the real buildings' test split held "
         "out) or study (those rooms every generation, random trees, as the source study)",
     )
-    add(
-        lg,
-        "--resample",
-        type=count(0),
-        help="draw fresh learning rooms every K generations (0: never)",
-    )
-    add(lg, "--draw", type=count(1, 200), help="rooms per draw (default 8)")
-    add(lg, "--starts", type=count(1, 16), help="start poses per learning room (default 1)")
-    add(lg, "--validation", metavar="ROOMS", help="held-out rooms that pick the result")
-    add(lg, "--hall-of-fame", type=count(1), help="programs per generation scored on them (10)")
-    add(lg, "--test", metavar="ROOMS", help="held-out rooms only scored at the end")
+    section_flags(lg, LearningSettings, metavars={"validation": "ROOMS", "test": "ROOMS"})
     w = p.add_argument_group("world")
     add_world_args(w)
     m = p.add_argument_group("migration (with --islands)")
-    add(m, "--interval", type=count(1), help="generations between migrations (default 5)")
-    add(
-        m, "--fraction", type=number(0, 0.5), help="share of an island that emigrates (default 0.1)"
-    )
-    add(m, "--emigrants", type=count(1), help="number of emigrants (overrides --fraction)")
-    add(
-        m,
-        "--topology",
-        help="fully_connected, ring, random_k, or a plugin's (default fully_connected)",
-    )
-    add(m, "--k", type=count(1), help="random_k: senders per island (default 2)")
-    add(m, "--migration-mode", type=choice("async", "sync"), help="async or sync (default async)")
-    add(m, "--selection", help="emigrants: best, tournament, random, or a plugin's (default best)")
-    add(
-        m,
-        "--replacement",
-        help="immigrants replace: worst, random, tournament_worst (default worst)",
-    )
+    section_flags(m, MigrationSettings, rename=MIGRATION_RENAME)
     p.set_defaults(func=cmd_evolve)
 
 
@@ -298,18 +181,17 @@ def job_from_args(args: argparse.Namespace) -> JobSpec:
             **(world if isinstance(world, dict) else {}),
             **read_world_file(args.world),
         }
-    for section, fields in (
-        ("gp", GP_FLAGS),
-        ("world", WORLD_FLAGS),
-        ("migration", MIGRATION_FLAGS),
-        ("learning", LEARNING_FLAGS),
-    ):
-        for flag, field in fields.items():
-            value = getattr(args, flag)
-            if value is not None:
-                data.setdefault(section, {})[field] = (
-                    list(value) if isinstance(value, tuple) else value
-                )
+    given = spec_sections(
+        args,
+        {
+            "gp": GP_FLAGS,
+            "world": WORLD_FLAGS,
+            "migration": MIGRATION_FLAGS,
+            "learning": LEARNING_FLAGS,
+        },
+    )
+    for section, values in given.items():
+        data.setdefault(section, {}).update(values)
     own = (
         getattr(args, "rooms", None) is not None
         and "learning" not in data

@@ -203,8 +203,16 @@ def count(minimum: int = 0, maximum: int | None = None) -> Callable[[str], int]:
     return parse
 
 
-def number(minimum: float | None = None, maximum: float | None = None) -> Callable[[str], float]:
-    """A finite float in [minimum, maximum]."""
+def number(
+    minimum: float | None = None,
+    maximum: float | None = None,
+    *,
+    low_open: bool = False,
+    high_open: bool = False,
+) -> Callable[[str], float]:
+    """A finite float in [minimum, maximum] (an open end with `low_open`/`high_open`)."""
+    lo = "(" if low_open else "["
+    hi = ")" if high_open else "]"
 
     def parse(text: str) -> float:
         try:
@@ -213,22 +221,16 @@ def number(minimum: float | None = None, maximum: float | None = None) -> Callab
             raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
         if value != value or value in (float("inf"), float("-inf")):
             raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
-        if (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
-            raise argparse.ArgumentTypeError(f"{value} is out of range ({minimum}..{maximum})")
+        below = minimum is not None and (value <= minimum if low_open else value < minimum)
+        above = maximum is not None and (value >= maximum if high_open else value > maximum)
+        if below or above:
+            raise argparse.ArgumentTypeError(
+                f"{value} is out of range (must be in {lo}{minimum}, {maximum}{hi})"
+            )
         return value
 
     parse.__name__ = "number"
     return parse
-
-
-def depth_range(text: str) -> tuple[int, int]:
-    """LOW,HIGH (or one depth for both)."""
-    low, _, high = text.partition(",")
-    try:
-        pair = (int(low), int(high or low))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be LOW,HIGH, got {text!r}") from None
-    return pair
 
 
 def choice(*names: str) -> Callable[[str], str]:
