@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import ipaddress
-
 from pydantic import Field, model_validator
 
 from islandgp.common.settings import FrozenModel
-from islandgp.wire.session import ZenohSettings
+from islandgp.wire.session import ZenohSettings, is_loopback_host
 
 WEAK_TOKENS = {"changeme", "token", "secret", "password", "islandgp"}
 
@@ -131,18 +129,9 @@ class CoordinatorSettings(FrozenModel):
                 ) from None
         if self.token is not None and (len(self.token) < 8 or self.token.lower() in WEAK_TOKENS):
             raise ValueError("token is too weak: use at least 8 characters, not a common word")
-        if self.token is None and not _is_loopback(self.host):
+        if self.token is None and not is_loopback_host(self.host):
             raise ValueError(f"refusing to listen on {self.host} without a token (--token)")
         if not self.open_reads and self.token is None:
             raise ValueError("closed reads need a token")
         self.zenoh.check_exposure()
         return self
-
-
-def _is_loopback(host: str) -> bool:
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False

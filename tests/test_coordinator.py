@@ -14,18 +14,7 @@ import pytest
 from cluster import TOKEN, Cluster, small_job
 from httpx_sse import connect_sse
 
-EXAMPLE = {
-    "name": "demo",
-    "behaviour": "wall",
-    "rooms": "learning",
-    "islands": 3,
-    "population": 40,
-    "generations": 8,
-    "seed": 1,
-    "migration": {"interval": 5, "fraction": 0.1, "topology": "fully_connected", "mode": "async"},
-    "gp": {"functions": "MEM2", "init_depth": [2, 4], "max_depth": 17, "tournament": 7},
-    "world": {"budget": 600},
-}
+from islandgp.coordinator.schemas import EXAMPLE_JOB as EXAMPLE
 
 
 @pytest.fixture(scope="module")

@@ -119,7 +119,11 @@ def is_loopback_endpoint(endpoint: str) -> bool:
     proto, _, rest = endpoint.partition("/")
     if proto == "unixsock-stream":
         return True
-    host = rest.split("#", 1)[0].rsplit(":", 1)[0].strip("[]")
+    return is_loopback_host(rest.split("#", 1)[0].rsplit(":", 1)[0].strip("[]"))
+
+
+def is_loopback_host(host: str) -> bool:
+    """localhost, 127.x.y.z and ::1 are this machine."""
     if host == "localhost":
         return True
     try:
