@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import queue
@@ -27,6 +28,9 @@ from typing import cast
 import zenoh
 
 from islandgp.common.codec import MAX_MESSAGE_BYTES
+from islandgp.common.errors import IslandGPError
+from islandgp.common.learning import grids_for
+from islandgp.common.roomsets import generated_area
 from islandgp.common.settings import JobSpec
 from islandgp.coordinator.gate import REFUSAL_LOG_EVERY, AssignmentInfo, Gate
 from islandgp.coordinator.metrics import Metrics
@@ -149,6 +153,16 @@ def enrolment_key(settings: CoordinatorSettings) -> bytes | None:
 
 def new_job_id() -> str:
     return "j" + uuid.uuid4().hex[:12]
+
+
+class SubmitRefused(IslandGPError):
+    """A job this coordinator will not take: over one of its limits (`kind` "limit"),
+    rooms it cannot build ("rooms"), or a full queue ("queue"); `field` names the part
+    of the spec at fault."""
+
+    def __init__(self, kind: str, field: str, message: str):
+        super().__init__(message)
+        self.kind, self.field = kind, field
 
 
 class Coordinator:
@@ -571,6 +585,58 @@ class Coordinator:
             self.store.lose_island(a.job, a.island, a.worker, "claimed a score it did not earn")
         self._control_island(a.job, a.island, a.aid, a.secret, "stop")
         self.wake.set()
+
+    def submit(self, spec: JobSpec) -> str:
+        """Store a job (validated by the caller) and wake the scheduler; its id. Checks
+        this coordinator's limits first, the rooms' count before any is built (a
+        thousand large generated rooms would cost minutes of CPU), then builds them
+        (SubmitRefused names the fault)."""
+        limits = self.settings.limits
+        for field, value, limit in (
+            ("islands", spec.islands, limits.max_islands),
+            ("population", spec.population, limits.max_population),
+            ("generations", spec.generations, limits.max_generations),
+        ):
+            if value > limit:
+                raise SubmitRefused(
+                    "limit", field, f"{field} {value} is over this coordinator's limit of {limit}"
+                )
+        data = spec.model_dump(mode="json")
+        if len(json.dumps(data)) > limits.max_spec_bytes:
+            raise SubmitRefused(
+                "limit", "spec", f"the job spec is over {limits.max_spec_bytes} bytes"
+            )
+        for what, rooms in (
+            ("rooms", spec.rooms),
+            ("learning.validation", spec.learning.validation),
+            ("learning.test", spec.learning.test),
+        ):
+            try:
+                planned, _ = generated_area(rooms, spec.learning.draw)
+            except IslandGPError:
+                continue  # named below, where the rooms are resolved
+            if planned > limits.max_rooms:
+                raise SubmitRefused(
+                    "limit",
+                    "rooms",
+                    f"{what}: {planned} rooms, over the limit of {limits.max_rooms}",
+                )
+        try:
+            grids = grids_for(spec, allow_paths=False)
+        except IslandGPError as exc:
+            raise SubmitRefused("rooms", "rooms", str(exc)) from None
+        if len(grids) > limits.max_rooms:
+            raise SubmitRefused(
+                "limit", "rooms", f"{len(grids)} rooms, over the limit of {limits.max_rooms}"
+            )
+        if self.store.count_jobs(JobStatus.QUEUED) >= limits.max_queued_jobs:
+            raise SubmitRefused(
+                "queue", "", f"{limits.max_queued_jobs} jobs are already queued; try later"
+            )
+        job_id = new_job_id()
+        self.store.add_job(job_id, spec.name, data, spec.islands, new_secret())
+        self.wake.set()
+        return job_id
 
     def cancel(self, job_id: str) -> bool:
         """Cancel a job that has not ended; False when it had."""

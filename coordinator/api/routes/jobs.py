@@ -9,18 +9,14 @@ from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, Header, HTTPException, Query, Request, Response, status
 
-from islandgp.common.errors import IslandGPError
-from islandgp.common.learning import grids_for
-from islandgp.common.roomsets import generated_area
 from islandgp.common.settings import JobSpec
 from islandgp.coordinator.api.deps import CoordinatorDep, require_reader, require_writer
 from islandgp.coordinator.api.event_stream import JobEventStream
 from islandgp.coordinator.export import export_zip
 from islandgp.coordinator.results import best_path, best_render, best_so_far, job_best
 from islandgp.coordinator.schemas import JobCreate, JobPublic, JobsPublic, Message, iso
-from islandgp.coordinator.service import new_job_id
+from islandgp.coordinator.service import SubmitRefused
 from islandgp.wire.status import JOB_TERMINAL, JobStatus
-from islandgp.wire.trust import new_secret
 
 router = APIRouter(prefix="/api/v1/jobs", tags=["jobs"])
 TERMINAL = JOB_TERMINAL
@@ -53,13 +49,6 @@ def _public(coordinator, job) -> JobPublic:
     islands = coordinator.store.islands(job["id"])
     best = json.loads(job["best"]) if job["best"] else best_so_far(islands)
     return JobPublic.from_rows(job, islands, best)
-
-
-def _over_limit(field: str, msg: str) -> HTTPException:
-    return HTTPException(
-        status.HTTP_422_UNPROCESSABLE_CONTENT,
-        [{"loc": ["body", field], "type": "operator_limit", "msg": msg}],
-    )
 
 
 def heavy_slot(coordinator: CoordinatorDep) -> Iterator[None]:
@@ -117,49 +106,16 @@ async def event_cursor(
 def submit_job(spec: JobCreate, coordinator: CoordinatorDep) -> JobPublic:
     """Submit a job. It is stored before this answers 201, and starts when enough idle
     workers are connected for all of its islands."""
-    limits = coordinator.settings.limits
-    for field, value, limit in (
-        ("islands", spec.islands, limits.max_islands),
-        ("population", spec.population, limits.max_population),
-        ("generations", spec.generations, limits.max_generations),
-    ):
-        if value > limit:
-            raise _over_limit(field, f"{field} {value} is over this coordinator's limit of {limit}")
-    data = JobSpec(**spec.model_dump()).model_dump(mode="json")
-    if len(json.dumps(data)) > limits.max_spec_bytes:
-        raise _over_limit("spec", f"the job spec is over {limits.max_spec_bytes} bytes")
-    # rooms are built below; their count is checked from the items first (a thousand
-    # large generated rooms would cost minutes of CPU before the count check after)
-    for what, rooms in (
-        ("rooms", spec.rooms),
-        ("learning.validation", spec.learning.validation),
-        ("learning.test", spec.learning.test),
-    ):
-        try:
-            planned, _ = generated_area(rooms, spec.learning.draw)
-        except IslandGPError:
-            continue  # named below, where the rooms are resolved
-        if planned > limits.max_rooms:
-            raise _over_limit(
-                "rooms", f"{what}: {planned} rooms, over the limit of {limits.max_rooms}"
-            )
-    try:
-        grids = grids_for(JobSpec(**spec.model_dump()), allow_paths=False)
-    except IslandGPError as exc:
+    try:  # validated once, as the body (a JobCreate is a JobSpec); the domain checks follow
+        job_id = coordinator.submit(spec)
+    except SubmitRefused as exc:
+        if exc.kind == "queue":
+            raise HTTPException(status.HTTP_429_TOO_MANY_REQUESTS, str(exc)) from None
+        kind = "operator_limit" if exc.kind == "limit" else "rooms"
         raise HTTPException(
             status.HTTP_422_UNPROCESSABLE_CONTENT,
-            [{"loc": ["body", "rooms"], "type": "rooms", "msg": str(exc)}],
+            [{"loc": ["body", exc.field], "type": kind, "msg": str(exc)}],
         ) from None
-    if len(grids) > limits.max_rooms:
-        raise _over_limit("rooms", f"{len(grids)} rooms, over the limit of {limits.max_rooms}")
-    if coordinator.store.count_jobs(JobStatus.QUEUED) >= limits.max_queued_jobs:
-        raise HTTPException(
-            status.HTTP_429_TOO_MANY_REQUESTS,
-            f"{limits.max_queued_jobs} jobs are already queued; try later",
-        )
-    job_id = new_job_id()
-    coordinator.store.add_job(job_id, spec.name, data, spec.islands, new_secret())
-    coordinator.wake.set()
     return _public(coordinator, coordinator.store.job(job_id))
 
 
