@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeVar
+from typing import TYPE_CHECKING, Annotated, Any, ClassVar, Literal, TypeVar
 
 from pydantic import (
     BaseModel,
@@ -36,6 +36,18 @@ class FrozenModel(BaseModel):
 
     model_config = ConfigDict(frozen=True, extra="forbid", strict=True, allow_inf_nan=False)
 
+    # The one rule of identity: fields added after job ids, score hashes and checkpoints
+    # were first written are left out of them while they hold their defaults (or while
+    # the field they serve holds its own: then they change nothing), so that what was
+    # written before them still matches. A new field of that kind is named here by its
+    # model, with the field it serves or None, and nowhere else.
+    HASHED_WHEN_SET: ClassVar[dict[str, str | None]] = {}
+
+    def identity(self) -> dict:
+        """The settings as JSON, for job ids, score hashes and checkpoints (see
+        `HASHED_WHEN_SET`)."""
+        return identity_document(type(self), self.model_dump(mode="json"))
+
     @model_validator(mode="before")
     @classmethod
     def _arrays_as_tuples(cls, data: object) -> object:
@@ -58,6 +70,29 @@ class FrozenModel(BaseModel):
                 except UnicodeEncodeError:
                     raise ValueError("text must be valid Unicode (no lone surrogates)") from None
         return value
+
+
+def identity_document(model: type[FrozenModel], doc: dict) -> dict:
+    """`doc` (settings of `model` as JSON, perhaps written by an older version) without
+    the fields of `model.HASHED_WHEN_SET` that change nothing: those at their defaults,
+    and those whose served field is at its default."""
+
+    def at_default(name: str) -> bool:
+        default = model.model_fields[name].get_default(call_default_factory=True)
+        if isinstance(default, BaseModel):
+            default = default.model_dump(mode="json")
+        elif isinstance(default, tuple):
+            default = list(default)
+        return doc.get(name, default) == default
+
+    return {
+        name: value
+        for name, value in doc.items()
+        if name not in model.HASHED_WHEN_SET
+        or not (
+            at_default(name) or ((served := model.HASHED_WHEN_SET[name]) and at_default(served))
+        )
+    }
 
 
 DEFAULT_SENSORS = tuple(30.0 * k for k in range(12))  # the spec's 12 sensors, S00 ahead
@@ -122,6 +157,8 @@ class RobotSettings(FrozenModel):
 
 class WorldSettings(FrozenModel):
     """The robot world's constants (spec: robot-world.md). Defaults are the spec's."""
+
+    HASHED_WHEN_SET = {"robot": None, "trials": None}  # since the robot and noise came
 
     radius: float = Field(0.2, gt=0, le=10, description="robot disc radius r (m)")
     step_length: float = Field(0.3, gt=0, le=20, description="MF/MB step length L (m)")
@@ -189,17 +226,6 @@ class WorldSettings(FrozenModel):
     def noisy(self) -> bool:
         return self.robot.noise.any
 
-    def identity(self) -> dict:
-        """What scores depend on, as a dict: the spec's fields, plus `robot` and `trials`
-        only where they differ from the defaults (so hashes of default worlds, and the
-        job ids of default specs, are what they were before the robot was a setting)."""
-        data = self.model_dump()
-        if self.default_robot:
-            data.pop("robot")
-        if self.trials == 1:
-            data.pop("trials")
-        return data
-
 
 MAX_INIT_DEPTH = 8  # the deepest initial trees (see GPSettings._depth_range)
 # defaults that a smaller population or a shorter job may keep (the bounds on these
@@ -210,6 +236,12 @@ DEFAULT_CHECKPOINT_EVERY = 5
 
 class GPSettings(FrozenModel):
     """Genetic programming settings (spec: Evolution defaults)."""
+
+    HASHED_WHEN_SET = {
+        "point_mutation_rate": None,
+        "point_node_rate": "point_mutation_rate",  # changes nothing while that is 0
+        "initial": None,
+    }
 
     functions: FunctionSetName = Field("MEM3", description="function set MEM0..MEM3")
     init_depth: tuple[int, int] = Field(
@@ -261,12 +293,6 @@ class GPSettings(FrozenModel):
         description="programs (text form) that open the initial population, one copy each "
         "(as many as the population holds); ramped half-and-half trees fill the rest",
     )
-
-    def identity(self) -> dict:
-        """The settings as a dict, without the point-mutation fields while point mutation
-        is off and without `initial` while it is empty (so the job ids of specs without
-        them are what they were before them)."""
-        return gp_document(self.model_dump(mode="json"))
 
     @field_validator("initial")
     @classmethod
@@ -594,31 +620,14 @@ def evaluation_hash(
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
-def gp_document(gp: dict) -> dict:
-    """GP settings as JSON without the point-mutation fields while point mutation is off
-    (or the document predates it), so what was written before it still matches."""
-    if gp.get("point_mutation_rate", 0) == 0:
-        gp = {k: v for k, v in gp.items() if k not in ("point_mutation_rate", "point_node_rate")}
-    if not gp.get("initial", ()):
-        gp = {k: v for k, v in gp.items() if k != "initial"}
-    return gp
-
-
 def settings_document(settings: BaseModel | dict) -> dict:
-    """Settings as JSON, with a default `world.robot` and `world.trials` and point
-    mutation while it is off left out: how checkpoints record and compare settings, so
-    those written before these were settings still match."""
+    """Settings of a run as JSON, each section by the one rule of identity
+    (`FrozenModel.HASHED_WHEN_SET`): how checkpoints record and compare settings, so
+    that those written before a later field still match."""
     doc = settings.model_dump(mode="json") if isinstance(settings, BaseModel) else dict(settings)
-    if isinstance(doc.get("gp"), dict):
-        doc["gp"] = gp_document(doc["gp"])
-    world = doc.get("world")
-    if isinstance(world, dict):
-        world = dict(world)
-        if world.get("robot") == RobotSettings().model_dump(mode="json"):
-            world.pop("robot")
-        if world.get("trials") == 1:
-            world.pop("trials")
-        doc["world"] = world
+    for section, model in (("gp", GPSettings), ("world", WorldSettings)):
+        if isinstance(doc.get(section), dict):
+            doc[section] = identity_document(model, doc[section])
     return doc
 
 

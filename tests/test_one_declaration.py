@@ -1,6 +1,7 @@
-"""One declaration per setting: the CLI's settings flags are made from the models' Fields
-(issue 28). A field added to a model is a flag, with the Field's help, bounds and
-default, and its value reaches the job spec, with no edit to the CLI."""
+"""One declaration per setting (issue 28): the CLI's settings flags are made from the
+models' Fields, so a field added to a model is a flag, with the Field's help, bounds and
+default, and its value reaches the job spec, with no edit to the CLI; and job-id
+compatibility for a field added later is one rule, named by its model."""
 
 from __future__ import annotations
 
@@ -98,3 +99,34 @@ def test_every_setting_of_evolve_shows_its_models_default(model, rename):
             flag = "--" + dest.replace("_", "-")
             after = text[text.index(flag + " ", text.index("options:")) :]
             assert f"(default {info.default})" in after[:400], (flag, after[:400])
+
+
+def test_a_setting_added_later_keeps_the_ids_of_specs_without_it():
+    """The one rule of identity: a field named in its model's `HASHED_WHEN_SET` is left
+    out of job ids, score hashes and checkpoints while it holds its default, so adding
+    it changes no id written before; set, it is hashed like any other."""
+    from islandgp.common.settings import identity_document, settings_document
+
+    class Later(ScratchGP):
+        HASHED_WHEN_SET = {
+            **GPSettings.HASHED_WHEN_SET,
+            "brood_size": None,
+            "cooling": "brood_size",
+        }
+
+    before = GPSettings().identity()
+    assert Later().identity() == before
+    assert Later(brood_size=4).identity() == {**before, "brood_size": 4}
+    # a field that serves another changes nothing, and is left out, while that one is off
+    assert Later(cooling=0.9).identity() == before
+    assert Later(brood_size=4, cooling=0.9).identity() == {
+        **before,
+        "brood_size": 4,
+        "cooling": 0.9,
+    }
+    # an older document (without the field) and a new one at its default compare equal
+    assert identity_document(Later, {**before, "brood_size": 3}) == before
+    # the settings' own later fields: a default robot, one trial, no point mutation, no
+    # initial programs are left out of a checkpoint's settings as of old
+    doc = settings_document({"gp": GPSettings().model_dump(mode="json"), "world": {"trials": 1}})
+    assert doc == {"gp": before, "world": {}}
