@@ -32,9 +32,9 @@ _EXPORTS = {
     "GPSettings": "islandgp.common.settings",
     "WorldSettings": "islandgp.common.settings",
     "MigrationSettings": "islandgp.common.settings",
-    "StudyProtocolWarning": "islandgp.common.settings",
-    "DEFAULT_INITIAL": "islandgp.common.settings",
-    "DEFAULT_COVERAGE_INITIAL": "islandgp.common.settings",
+    "StudyProtocolWarning": "islandgp.common.learning_protocol",
+    "DEFAULT_INITIAL": "islandgp.common.learning_protocol",
+    "DEFAULT_COVERAGE_INITIAL": "islandgp.common.learning_protocol",
     # programs and rooms
     "parse": "islandgp.common.program",
     "to_text": "islandgp.common.program",
@@ -119,7 +119,7 @@ def run_archipelago(spec: Any, out: str, quiet: bool = True) -> Any:
     study's protocol."""
     import warnings
 
-    from islandgp.common.settings import StudyProtocolWarning, study_protocol_warning
+    from islandgp.common.learning_protocol import StudyProtocolWarning, study_protocol_warning
     from islandgp.island.archipelago import run_local
 
     words = study_protocol_warning(spec)
@@ -141,6 +141,11 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the lazy names, imported for re
     from islandgp.common.evaluator import Evaluator, ProgramResult, RoomResult
     from islandgp.common.evolution import Evolution
     from islandgp.common.learning import grids_for
+    from islandgp.common.learning_protocol import (
+        DEFAULT_COVERAGE_INITIAL,
+        DEFAULT_INITIAL,
+        StudyProtocolWarning,
+    )
     from islandgp.common.migration import replacements, selections, topologies
     from islandgp.common.program import parse, to_text
     from islandgp.common.report import BestProgram, GenerationReport
@@ -151,7 +156,6 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the lazy names, imported for re
         JobSpec,
         MigrationSettings,
         RunSettings,
-        StudyProtocolWarning,
         WorldSettings,
     )
     from islandgp.coordinator.client import Client

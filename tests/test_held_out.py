@@ -14,8 +14,9 @@ from islandgp.common.evaluator import Evaluator
 from islandgp.common.evolution import Evolution
 from islandgp.common.held_out import held_out_report, spearman
 from islandgp.common.learning import LearningRooms
+from islandgp.common.learning_protocol import DEFAULT_INITIAL
 from islandgp.common.program import parse
-from islandgp.common.settings import DEFAULT_INITIAL, RunSettings
+from islandgp.common.settings import RunSettings
 from islandgp.island.evolve import evolve
 
 VALIDATION = "doors-01"  # an initial program other than the learning-best is best here

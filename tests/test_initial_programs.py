@@ -14,16 +14,11 @@ import pytest
 from islandgp.common.errors import SettingsError
 from islandgp.common.evaluator import Evaluator
 from islandgp.common.evolution import Evolution
+from islandgp.common.learning_protocol import DEFAULT_COVERAGE_INITIAL, DEFAULT_INITIAL
 from islandgp.common.program import parse, to_text, tree_depth
 from islandgp.common.room import build_grid
 from islandgp.common.roomsets import resolve_rooms
-from islandgp.common.settings import (
-    DEFAULT_COVERAGE_INITIAL,
-    DEFAULT_INITIAL,
-    JobSpec,
-    RunSettings,
-    parse_settings,
-)
+from islandgp.common.settings import JobSpec, RunSettings, parse_settings
 from islandgp.experiments.followers import search, template
 
 ISLANDGP = shutil.which("islandgp", path=str(Path(sys.executable).parent))

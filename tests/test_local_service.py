@@ -10,10 +10,10 @@ import pytest
 from cluster import small_job
 
 from islandgp.common.evaluator import Evaluator
+from islandgp.common.learning_protocol import DEFAULT_INITIAL
 from islandgp.common.program import parse
 from islandgp.common.room import build_grid
 from islandgp.common.roomsets import resolve_rooms
-from islandgp.common.settings import DEFAULT_INITIAL
 from islandgp.coordinator.client import Client, ClientError
 from islandgp.coordinator.local import LocalService
 

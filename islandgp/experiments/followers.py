@@ -17,7 +17,7 @@ held-out set), and the best, by the mean of the two scores, are written out:
     islandgp followers --out followers.txt
 
 (about 80 s on 2 cores; `--rooms` searches on other floors). docs/results/followers.md
-has the figures; `islandgp.common.settings.DEFAULT_INITIAL` holds the result.
+has the figures; `islandgp.common.learning_protocol.DEFAULT_INITIAL` holds the result.
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from islandgp.common.settings import DEFAULT_LEARNING
+from islandgp.common.learning_protocol import DEFAULT_LEARNING
 
 STUDIES = ("depth", "memory", "islands", "generalisation", "noise")
 POOL_DRAWN = "pool, drawn"  # generalisation: 8 pool rooms drawn every generation
