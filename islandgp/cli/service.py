@@ -144,7 +144,8 @@ def add_parsers(sub) -> None:
         "compile",
         help="compile the evaluator into numba's cache (once per machine; make install does)",
         description="Compile the evaluator's numba kernels into numba's on-disk cache "
-        "($NUMBA_CACHE_DIR, else __pycache__ beside the code), so that every later process "
+        "(numba-<digest of the kernels' sources> under $NUMBA_CACHE_DIR, else under "
+        "__pycache__ beside the code), so that every later process "
         "loads them in about a second. make install and the image build run it; run, "
         "evolve and worker do it themselves before they start islands.",
     )
@@ -300,8 +301,9 @@ def cmd_compile(args: argparse.Namespace) -> int:
 
     say("compiling the evaluator's kernels into numba's cache, or loading them if done")
     seconds = compile_kernels()
-    where = os.environ.get("NUMBA_CACHE_DIR") or "__pycache__ beside the code"
-    print(f"evaluator ready in {seconds:.1f} s (numba cache: {where})")
+    from islandgp.common.jit import kernel_cache_dir
+
+    print(f"evaluator ready in {seconds:.1f} s (numba cache: {kernel_cache_dir()})")
     return 0
 
 
