@@ -134,15 +134,22 @@ class JobEventStream(Response):
         finally:
             watcher.cancel()
 
+    async def _page(self, cursor: int) -> tuple[int, bytes, bool]:
+        """The job's events after `cursor` read from the store (at most `PAGE`),
+        formatted: the last one's id, the bytes, and whether the page was full."""
+        rows = await asyncio.to_thread(self.tails.store.events, self.job_id, cursor, PAGE)
+        upto = rows[-1]["id"] if rows else cursor
+        return upto, b"".join(map(_format, rows)), len(rows) >= PAGE
+
     async def _stream(self, send: Send, gone: asyncio.Event) -> None:
         store, job_id, cursor = self.tails.store, self.job_id, self.cursor
         # catch up from the store alone, page by page, until at the job's latest event
         while not gone.is_set():
-            rows = await asyncio.to_thread(store.events, job_id, cursor, PAGE)
-            if rows:
-                cursor = rows[-1]["id"]
-                await send(_body(b"".join(_format(r) for r in rows)))
-            if len(rows) < PAGE:
+            upto, chunk, full = await self._page(cursor)
+            if chunk:
+                cursor = upto
+                await send(_body(chunk))
+            if not full:
                 break
         tail = self.tails.join(job_id, cursor)
         try:
@@ -153,9 +160,7 @@ class JobEventStream(Response):
                 ):
                     await self.tails.refresh(job_id, tail)
                 if cursor < tail.start:  # behind the tail (or came before it): the store
-                    rows = await asyncio.to_thread(store.events, job_id, cursor, PAGE)
-                    upto = rows[-1]["id"] if rows else cursor
-                    chunk = b"".join(map(_format, rows))
+                    upto, chunk, _ = await self._page(cursor)
                 else:
                     upto, chunk = tail.after(cursor)
                 now = time.monotonic()
