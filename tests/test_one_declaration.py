@@ -25,6 +25,8 @@ class ScratchGP(GPSettings):
 
     brood_size: int = Field(3, ge=1, le=9, description="children bred per crossover")
     cooling: float = Field(0.5, gt=0, le=1, description="how fast the temperature falls")
+    shuffle: bool = Field(False, description="shuffle the parents first")
+    offset: int = Field(0, description="an unbounded whole number")
 
 
 def parser_of(model):
@@ -49,8 +51,13 @@ def test_a_new_gp_setting_is_a_flag_from_its_one_declaration(monkeypatch):
     text = " ".join(text.split())
     assert "--brood-size" in text and "children bred per crossover (default 3)" in text
     assert "how fast the temperature falls (default 0.5)" in text
-    args = parse(["--brood-size", "5", "--cooling", "0.25"])
-    assert spec_sections(args, {"gp": fields})["gp"] == {"brood_size": 5, "cooling": 0.25}
+    args = parse(["--brood-size", "5", "--cooling", "0.25", "--shuffle", "yes", "--offset", "-3"])
+    assert spec_sections(args, {"gp": fields})["gp"] == {
+        "brood_size": 5,
+        "cooling": 0.25,
+        "shuffle": True,
+        "offset": -3,
+    }
     # its bounds are the Field's: 1..9, and above 0 for the float
     for bad in (["--brood-size", "10"], ["--brood-size", "0"], ["--cooling", "0"]):
         with pytest.raises(SystemExit):
@@ -111,11 +118,15 @@ def test_a_setting_added_later_keeps_the_ids_of_specs_without_it():
         HASHED_WHEN_SET = {
             **GPSettings.HASHED_WHEN_SET,
             "brood_size": None,
-            "cooling": "brood_size",
+            "cooling": "brood_size",  # changes nothing while brood_size is at its default
+            "shuffle": None,
+            "offset": None,
         }
 
     before = GPSettings().identity()
     assert Later().identity() == before
+    # a field the model does not name is hashed, at its default too
+    assert ScratchGP().identity()["brood_size"] == 3
     assert Later(brood_size=4).identity() == {**before, "brood_size": 4}
     # a field that serves another changes nothing, and is left out, while that one is off
     assert Later(cooling=0.9).identity() == before

@@ -23,7 +23,7 @@ from pydantic import BaseModel
 from pydantic.fields import FieldInfo
 from pydantic_core import PydanticUndefined
 
-from islandgp.cli.options import add, choice, count, number
+from islandgp.cli.options import add, choice, count, number, parse_bool
 
 
 def _bounds(info: FieldInfo) -> tuple[float | None, float | None, bool, bool]:
@@ -70,9 +70,9 @@ def parser_for(info: FieldInfo) -> tuple[Callable[[str], Any], str | None] | Non
     kind = _scalar(info.annotation)
     low, high, low_open, high_open = _bounds(info)
     if kind is bool:
-        return None
+        return parse_bool, "true|false"
     if kind is int:
-        lo = 0 if low is None else int(low) + (1 if low_open else 0)
+        lo = None if low is None else int(low) + (1 if low_open else 0)
         hi = None if high is None else int(high) - (1 if high_open else 0)
         return count(lo, hi), None
     if kind is float:

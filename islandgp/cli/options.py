@@ -60,7 +60,7 @@ def env_name(flag: str, command: tuple[str, ...] = ()) -> str:
     return ENV_PREFIX + "_".join(parts).upper().replace("-", "_")
 
 
-def _parse_bool(text: str) -> bool:
+def parse_bool(text: str) -> bool:
     value = text.strip().lower()
     if value in ("1", "true", "yes", "on"):
         return True
@@ -93,7 +93,7 @@ def add(
             default = bool(default)
         return parser.add_argument(*flags, default=default, help=help, **kw)
     if action_kind == "store_true":
-        marker = EnvFlag(flags[0], _parse_bool, bool(default), "switch")
+        marker = EnvFlag(flags[0], parse_bool, bool(default), "switch")
         action = parser.add_argument(*flags, default=UNSET, help=help, **kw)
     elif action_kind == "append":  # argparse appends to the default: None stands for unset
         marker = EnvFlag(flags[0], str, default, "list", item_type=type)
@@ -162,7 +162,7 @@ def _env_default(marker: EnvFlag, where: str) -> Any:
     if raw is None:
         return marker.default
     if marker.kind == "switch":
-        return _env_value(marker, raw, _parse_bool, where)
+        return _env_value(marker, raw, parse_bool, where)
     if marker.kind == "list":
         items = [x.strip() for x in raw.split(",") if x.strip()]
         parse = marker.item_type or str
@@ -186,16 +186,19 @@ def _env_value(marker: EnvFlag, raw: str, parse: Callable[[str], Any], where: st
 # --- types --------------------------------------------------------------------------------
 
 
-def count(minimum: int = 0, maximum: int | None = None) -> Callable[[str], int]:
-    """An integer in [minimum, maximum]."""
+def count(minimum: int | None = 0, maximum: int | None = None) -> Callable[[str], int]:
+    """An integer in [minimum, maximum] (None: no bound on that side)."""
 
     def parse(text: str) -> int:
         try:
             value = int(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-        if value < minimum or (maximum is not None and value > maximum):
-            bound = f"{minimum}..{maximum}" if maximum is not None else f">= {minimum}"
+        if (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
+            if minimum is not None and maximum is not None:
+                bound = f"{minimum}..{maximum}"
+            else:
+                bound = f">= {minimum}" if minimum is not None else f"<= {maximum}"
             raise argparse.ArgumentTypeError(f"{value} is out of range (must be {bound})")
         return value
 
