@@ -69,6 +69,14 @@ def report(job: str, island: int, gen: int) -> GenerationMessage:
     )
 
 
+def reports_ingested(c: Cluster) -> float:
+    """Generation reports the coordinator has ingested (its /metrics counter)."""
+    for line in c.get("/metrics").text.splitlines():
+        if line.startswith("islandgp_reports_ingested"):
+            return float(line.split()[-1])
+    return 0.0
+
+
 def rss_mb(pid: int) -> float:
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
         if line.startswith("VmRSS:"):
@@ -154,11 +162,7 @@ def ingest_over_zenoh(c: Cluster, job: str, n: int) -> float:
         for i, b in enumerate(blobs):
             pubs[i % len(islands)].put(b)
         deadline = time.monotonic() + 300
-        while time.monotonic() < deadline:
-            text = c.get("/metrics").text
-            line = [ln for ln in text.splitlines() if ln.startswith("islandgp_reports_ingested")]
-            if line and float(line[0].split()[-1]) >= n:
-                break
+        while time.monotonic() < deadline and reports_ingested(c) < n:
             time.sleep(0.05)
         dt = time.perf_counter() - t0
         for p in pubs:

@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 from cluster import Cluster, refused, small_job  # noqa: E402
 
-from benchmarks.coordinator import rss_mb  # noqa: E402
+from benchmarks.coordinator import reports_ingested, rss_mb  # noqa: E402
 
 TARGET_P95_MS = 100
 STREAMS = 500
@@ -143,14 +143,6 @@ def forge(c: Cluster, job: str, n: int, start: int = 0) -> float:
     return dt
 
 
-def reports(c: Cluster) -> float:
-    """Generation reports the coordinator has ingested (its /metrics counter)."""
-    for line in c.get("/metrics").text.splitlines():
-        if line.startswith("islandgp_reports_ingested"):
-            return float(line.split()[-1])
-    return 0.0
-
-
 def answers(counts: dict) -> str:
     return ", ".join(f"{n} x {code}" for code, n in sorted(counts.items(), key=str))
 
@@ -220,9 +212,9 @@ def main(argv: list[str] | None = None) -> int:
             console.print(f"/health alone:                  {ms(probe_health(c.url, 10))}")
             if "streams" in parts:
                 with console.status(f"{STREAMS} event streams..."):
-                    t0, n0 = time.monotonic(), reports(c)
+                    t0, n0 = time.monotonic(), reports_ingested(c)
                     lat, counts = under("streams", c.url, job, STREAMS, 15)
-                    rate = (reports(c) - n0) / (time.monotonic() - t0)
+                    rate = (reports_ingested(c) - n0) / (time.monotonic() - t0)
                 console.print(f"/health, {STREAMS} event streams:     {ms(lat)}")
                 console.print(
                     f"  streams answered: {answers(counts)}; the job made {rate:.0f} "
