@@ -255,3 +255,41 @@ def test_what_a_controller_needs_depends_on_its_memory_functions():
                 for s in range(tr.steps)
             ]
             assert got == want, (text, grid.room.name)
+
+
+TEMPLATES = Path(__file__).resolve().parent.parent / "common" / "controller_templates"
+
+
+def test_the_controller_templates_are_code_as_they_stand():
+    """Issue 28: the controllers' code lived in Python strings (430 of export.py's 587
+    lines) that no tool could read. The templates are a complete Python module and C
+    header and source for the program "MF" in the spec's world: the module runs (its
+    controller steps forward), and an export is its own constants above the marker and
+    the template's code, byte for byte, below it."""
+    from islandgp.common.export import MARKERS
+
+    module = load_python((TEMPLATES / "controller.py").read_text())
+    robot = module.Controller(0.0, 0.0, 10, 10)
+    assert robot.act([1.0] * 12, 2.25, 2.25, 0.0) == "MF"
+    exported = {**export_controller(parse("MF"), WorldSettings(), "python")}
+    exported.update(export_controller(parse("MF"), WorldSettings(), "c"))
+    for suffix, text in exported.items():
+        template = (TEMPLATES / f"controller{suffix}").read_text()
+        assert text == template.replace(MARKERS[suffix] + "\n", "\n"), suffix
+        # an export of another program differs only above the marker
+        other = export_controller(
+            parse("(PROGN2 TL MF)"), WorldSettings(), "c" if suffix != ".py" else "python"
+        )
+        below = template.split(MARKERS[suffix] + "\n", 1)[1]
+        assert other[suffix].endswith(below)
+
+
+@pytest.mark.skipif(CC is None, reason="no C compiler (cc)")
+def test_the_c_template_compiles_as_it_stands(tmp_path):
+    proc = subprocess.run(
+        [CC, "-std=c99", "-Wall", "-Werror", "-ffp-contract=off", "-fsyntax-only"]
+        + ["-I", str(TEMPLATES), str(TEMPLATES / "controller.c")],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 0, proc.stderr
