@@ -38,6 +38,7 @@ from islandgp.common.program import (
     IMEM2,
     MB,
     MF,
+    NAMES,
     PROGN2,
     S12,
     SS,
@@ -1044,7 +1045,6 @@ class Trace:
     def action_records(self) -> list[dict]:
         """One record per action, what `islandgp trace --json` prints: step, pose before
         the action (heading in degrees), the readings the program saw, the action."""
-        from islandgp.common.program import NAMES
 
         if self.readings is None or self.actions is None or self.angle is None:
             raise ValueError("this trace was recorded without readings")

@@ -47,7 +47,7 @@ def spearman(a: np.ndarray, b: np.ndarray) -> float | None:
     list is constant or shorter than MIN_RANKED."""
     if len(a) < MIN_RANKED or np.ptp(a) == 0 or np.ptp(b) == 0:
         return None
-    from scipy.stats import spearmanr
+    from scipy.stats import spearmanr  # noqa: PLC0415 (scipy costs 0.3 s to import)
 
     rho = float(spearmanr(a, b).statistic)
     return rho if math.isfinite(rho) else None

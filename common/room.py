@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from islandgp.common.behaviours import get_behaviour
 from islandgp.common.errors import RoomError
 from islandgp.common.geometry import (
     DIRECTIONS,
@@ -346,7 +347,6 @@ class RoomGrid:
 
     def targets(self, behaviour: str) -> np.ndarray:
         """Boolean mask of target cells for a registered behaviour (cached)."""
-        from islandgp.common.behaviours import get_behaviour
 
         spec = get_behaviour(behaviour)
         if spec.name not in self._targets:

@@ -43,6 +43,7 @@ list, a comma-separated string, or a line of a set file)::
 from __future__ import annotations
 
 import functools
+import json
 import os
 import re
 from dataclasses import dataclass
@@ -51,9 +52,11 @@ from importlib.resources.abc import Traversable
 from pathlib import Path
 
 from islandgp.common.errors import RoomError, RoomSetError
-from islandgp.common.room import Room, load_room
+from islandgp.common.room import Room, load_room, parse_room
+from islandgp.common.settings import WorldSettings
+from islandgp.rooms import generate
 from islandgp.rooms.buildings import SPLITS, building_rooms, cache_dir
-from islandgp.rooms.indoor import COUNTED, RANGED, IndoorParams, indoor_rooms
+from islandgp.rooms.indoor import COUNTED, RANGED, IndoorParams, indoor_params, indoor_rooms
 
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$")
 
@@ -222,8 +225,6 @@ def parse_gen(item: str) -> GenSpec:
         raise fault(f"seed must be below 2**63 (9223372036854775808), got {seed}")
     params = tuple((k, _param(k, raw[k], fault)) for k in INDOOR_PARAMS if k in raw)
     if kind == "indoor":
-        from islandgp.rooms.indoor import indoor_params
-
         try:
             indoor_params(**dict(params))
         except RoomError as exc:
@@ -273,12 +274,6 @@ def _generated(spec: GenSpec) -> tuple[Room, ...]:
 
 def _bundled_kind(kind: str, count: int, seed: int) -> list[Room]:
     """Rooms like the bundled ones of `kind`, room k with the kind's k-th plan (cycled)."""
-    import json
-
-    from islandgp.common.room import parse_room
-    from islandgp.common.settings import WorldSettings
-    from islandgp.rooms import generate
-
     by_kind: dict[str, list] = {
         "rect": generate.RECT_PLAN,
         "l-shape": generate.L_PLAN,

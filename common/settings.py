@@ -20,12 +20,15 @@ from pydantic import (
     model_validator,
 )
 
-from islandgp.common.errors import SettingsError
+from islandgp.common import migration
+from islandgp.common.behaviours import behaviour_names, canonical_behaviour
+from islandgp.common.errors import ProgramError, RoomSetError, SettingsError
 from islandgp.common.learning_protocol import (
     DEFAULT_INITIAL_BY_BEHAVIOUR,
     DEFAULT_LEARNING,
     DEFAULT_POOL,
 )
+from islandgp.common.program import check_program, check_sensors_text, parse, to_text
 
 if TYPE_CHECKING:
     from islandgp.common.registry import Registry
@@ -304,8 +307,6 @@ class GPSettings(FrozenModel):
     def _programs(cls, value: tuple[str, ...], info: ValidationInfo) -> tuple[str, ...]:
         """Each program parses, fits the function set and the depth limit (declared
         before it), and is kept in its printed form."""
-        from islandgp.common.errors import ProgramError
-        from islandgp.common.program import check_program, parse, to_text
 
         functions, max_depth = info.data.get("functions"), info.data.get("max_depth")
         out = []
@@ -382,9 +383,6 @@ def default_initial(behaviour: object, gp: dict, world: object) -> list[str]:
     followers (DEFAULT_INITIAL for the wall, DEFAULT_COVERAGE_INITIAL for coverage) that
     fit the spec's depth limit and robot (all of them for the spec's robot); for other
     behaviours, none."""
-    from islandgp.common.behaviours import canonical_behaviour
-    from islandgp.common.errors import ProgramError
-    from islandgp.common.program import check_program, parse
 
     try:
         programs = DEFAULT_INITIAL_BY_BEHAVIOUR.get(canonical_behaviour(behaviour), ())  # type: ignore[arg-type]
@@ -465,7 +463,6 @@ class RunSettings(FrozenModel):
     @field_validator("behaviour")
     @classmethod
     def _known_behaviour(cls, value: str) -> str:
-        from islandgp.common.behaviours import behaviour_names, canonical_behaviour
 
         try:
             return canonical_behaviour(value)
@@ -497,9 +494,6 @@ class RunSettings(FrozenModel):
             )
         self._rooms_cost()
         if self.gp.initial:
-            from islandgp.common.errors import ProgramError
-            from islandgp.common.program import check_sensors_text
-
             for k, text in enumerate(self.gp.initial):
                 try:
                     check_sensors_text(text, self.world.sensor_count)
@@ -517,8 +511,9 @@ class RunSettings(FrozenModel):
     def _rooms_cost(self) -> None:
         """The generated rooms the spec asks for (learning, validation, test) fit
         MAX_GENERATED_AREA, checked from the items before any room is built."""
-        from islandgp.common.errors import RoomSetError
-        from islandgp.common.roomsets import MAX_GENERATED_AREA, generated_area
+        # the one import that must stay here: room sets need the generators of rooms/,
+        # which import these settings (the back-up arrow of issue 28)
+        from islandgp.common.roomsets import MAX_GENERATED_AREA, generated_area  # noqa: PLC0415
 
         rooms, area = 0, 0.0
         for what in (self.rooms, self.learning.validation, self.learning.test):
@@ -586,7 +581,6 @@ def parse_settings(model: type[M], data: dict, where: str = "") -> M:
 
 def _registered(kind: str, value: str) -> str:
     """The canonical name of a migration policy (ValueError naming the known ones)."""
-    from islandgp.common import migration
 
     by_kind: dict[str, Registry[Any]] = {
         "topology": migration.topologies,

@@ -14,6 +14,15 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
+import numba
+
+from islandgp.common import evaluator
+from islandgp.common.evaluator import Evaluator
+from islandgp.common.program import check_program, node_depths, parse, subtree_ends, tree_depth
+from islandgp.common.room import build_grid
+from islandgp.common.roomsets import resolve_rooms
+from islandgp.common.settings import WorldSettings
+
 # a room of at most 9 walls (plain loops) and a generated floor (the wall index), and
 # programs that read, move, turn and use both memories
 ROOMS = ("rect-01", "gen:indoor?count=1&seed=1&size=6-8")
@@ -29,8 +38,6 @@ def cache_ready(world=None) -> bool:
     the kernels load in about a second; else they are compiled). It reads numba's cache
     index; False when that cannot be read."""
     try:
-        from islandgp.common import evaluator
-
         general = world is not None and not world.default_robot
         kernel = evaluator._evaluate_batch_robot if general else evaluator._evaluate_batch
         index = kernel._cache._cache_file._load_index()  # {} when the source changed
@@ -46,15 +53,8 @@ def compile_kernels(
     """Compile, or load from numba's cache, the kernels a run of this world uses (the
     spec's robot by default); returns the seconds it took. When the cache does not hold
     them yet (a first run), `on_compile` is told first, with COMPILING."""
-    import numba
-
     if numba.config.DISABLE_JIT:  # type: ignore[attr-defined]
         return 0.0  # plain Python: nothing to compile
-    from islandgp.common.evaluator import Evaluator
-    from islandgp.common.program import check_program, node_depths, parse, subtree_ends, tree_depth
-    from islandgp.common.room import build_grid
-    from islandgp.common.roomsets import resolve_rooms
-    from islandgp.common.settings import WorldSettings
 
     world = world if world is not None else WorldSettings()
     if on_compile is not None and not cache_ready(world):

@@ -10,6 +10,7 @@ from importlib.resources import files
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
+from fastapi.openapi.utils import get_openapi
 from fastapi.responses import JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 
@@ -99,7 +100,6 @@ def _printable(part: object) -> object:
 def _declare_closed_reads(app: FastAPI) -> None:
     """With closed reads, the OpenAPI document says that every read under /api/v1 needs
     the bearer token too (the check itself is `require_reader`)."""
-    from fastapi.openapi.utils import get_openapi
 
     def openapi() -> dict:
         if app.openapi_schema is None:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import functools
 import json
+import tempfile
+from pathlib import Path
 
 from islandgp.common.evaluator import Evaluator
 from islandgp.common.held_out import held_out_report
@@ -155,10 +157,7 @@ def best_path(spec: JobSpec, program: str, room: str | None) -> dict:
 
 
 def best_render(spec: JobSpec, program: str, room: str | None, fmt: str) -> bytes:
-    import tempfile
-    from pathlib import Path
-
-    from islandgp.common.render import render_trace
+    from islandgp.common.render import render_trace  # noqa: PLC0415 (matplotlib: only when drawing)
 
     ev = evaluator_for(spec)
     q = room_index(spec, room)

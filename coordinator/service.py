@@ -35,6 +35,7 @@ from islandgp.common.settings import JobSpec
 from islandgp.coordinator.gate import REFUSAL_LOG_EVERY, AssignmentInfo, Gate
 from islandgp.coordinator.metrics import Metrics
 from islandgp.coordinator.read_cache import ReadCache
+from islandgp.coordinator.results import job_best
 from islandgp.coordinator.scheduler import Scheduler, Workers
 from islandgp.coordinator.settings import CoordinatorSettings
 from islandgp.coordinator.store import Store
@@ -434,8 +435,6 @@ class Coordinator:
         ]
         if missing:
             return  # the audit backfills quiet islands and completes it
-        from islandgp.coordinator.results import job_best
-
         best = job_best(self.store, job_id, spec, held_out=True)
         self.store.set_job_status(job_id, JobStatus.FINISHED, best=best)
         for isl in self.store.islands(job_id):

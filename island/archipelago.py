@@ -386,8 +386,8 @@ def run_local(
 ) -> ArchipelagoResult:
     """Run a whole job as local island processes, with a combined live view (unless
     `quiet`), and write its run folder."""
-    from rich.live import Live
-    from rich.table import Table
+    from rich.live import Live  # noqa: PLC0415 (rich: only for the live view)
+    from rich.table import Table  # noqa: PLC0415
 
     grids = grids_for(spec)
     # compile the kernels here, once, so that the islands load numba's cache instead of

@@ -25,6 +25,7 @@ from islandgp.common.program import parse
 from islandgp.common.report import BestProgram, GenerationReport
 from islandgp.common.room import RoomGrid
 from islandgp.common.settings import JobSpec
+from islandgp.island.evolve import held_out_scores
 from islandgp.island.run_folder import RunFolder
 from islandgp.wire.messages import GenerationMessage
 
@@ -126,8 +127,7 @@ def write_job_folder(
     grids: list[RoomGrid],
 ) -> tuple[RunFolder, list[Path]]:
     """Write the folder; returns it and the paths of the best program's pictures."""
-    from islandgp.common.render import render_islands
-    from islandgp.island.evolve import held_out_scores
+    from islandgp.common.render import render_islands  # noqa: PLC0415 (matplotlib: only when drawing)
 
     folder = RunFolder(out)
     folder.path.mkdir(parents=True, exist_ok=True)

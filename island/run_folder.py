@@ -24,6 +24,8 @@ import platform
 from collections.abc import Sequence
 from pathlib import Path
 
+import numba
+import numpy
 from pydantic import BaseModel
 
 from islandgp.common.evaluator import Evaluator
@@ -35,9 +37,6 @@ from islandgp.common.version import __version__
 
 
 def software_versions() -> dict:
-    import numba
-    import numpy
-
     return {
         "islandgp": __version__,
         "python": platform.python_version(),
@@ -100,7 +99,7 @@ class RunFolder:
         return self.write_file(name, blob)
 
     def write_convergence(self, history: Sequence[BaseModel | dict], title: str) -> Path:
-        from islandgp.common.render import render_convergence
+        from islandgp.common.render import render_convergence  # noqa: PLC0415 (matplotlib: only when drawing)
 
         return render_convergence(_rows(history), self.path / "convergence.png", title)
 
@@ -116,7 +115,7 @@ class RunFolder:
         """best.txt, best.json and a path picture per room; returns the picture paths.
         In a noisy world the figures are those of `generation`'s noise: the generation
         that scored the program, so best.json's score is the one the run reported."""
-        from islandgp.common.render import render_trace
+        from islandgp.common.render import render_trace  # noqa: PLC0415 (matplotlib: only when drawing)
 
         self.write_file("best.txt", to_text(program) + "\n")
         (result,) = evaluator.results([program], generation=generation)

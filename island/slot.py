@@ -62,8 +62,8 @@ def _watch_parent(worker, parent: int) -> None:
 
 def run_slot(config: SlotConfig, say) -> int:
     """Run the slot's worker until it is stopped; `say(line)` answers the supervisor."""
-    from islandgp.island.draw_share import SharedDraws
-    from islandgp.island.worker import Slot, Worker  # the engine: only in slot processes
+    from islandgp.island.draw_share import SharedDraws  # noqa: PLC0415 (see below)
+    from islandgp.island.worker import Slot, Worker  # noqa: PLC0415 (the engine: only in slot processes)
 
     worker = Worker(
         config.zenoh,

@@ -50,6 +50,7 @@ from islandgp.common.errors import RoomError
 from islandgp.common.geometry import DIRECTIONS, HEADINGS, min_wall_distance
 from islandgp.common.room import Room, build_grid, read_text
 from islandgp.common.settings import WorldSettings
+from islandgp.rooms.generate import room_text
 
 YAML_KEYS = ("image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh")
 MODES = ("trinary", "scale")
@@ -135,7 +136,7 @@ def boundary_walls(region: np.ndarray) -> np.ndarray:
 
 def free_regions(free: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Labels of the 4-connected free regions (0: not free) and each label's pixel count."""
-    from scipy.ndimage import label
+    from scipy.ndimage import label  # noqa: PLC0415 (scipy costs 0.3 s to import)
 
     labels, count = label(free, structure=FOUR)
     sizes = np.bincount(labels.ravel(), minlength=count + 1)
@@ -159,7 +160,7 @@ def _number(source: str, key: str, value: object) -> float:
 
 
 def _read_yaml(path: Path) -> dict:
-    import yaml
+    import yaml  # noqa: PLC0415 (only for ROS map files)
 
     source = str(path)
     text = read_text(path, "map")
@@ -190,7 +191,7 @@ def _thresholds(source: str, occupied: object, free: object) -> tuple[float, flo
 
 def _pixels(source: str, image: Path) -> np.ndarray:
     """Grey values 0..255 (float64, rows top-down) of a PGM/PNG image."""
-    from PIL import Image, UnidentifiedImageError
+    from PIL import Image, UnidentifiedImageError  # noqa: PLC0415 (only for image maps)
 
     try:
         with Image.open(image) as opened:
@@ -474,8 +475,6 @@ def import_map(
 
 def write_room(room: Room, path: str | Path) -> Path:
     """Write `room` as a room file in the bundled files' layout (one wall per line)."""
-    from islandgp.rooms.generate import room_text
-
     path = Path(path)
     path.write_text(room_text(room.to_json()), encoding="utf-8")
     return path
