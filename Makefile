@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml tests/plugin/pyproject.toml
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev]'
 	$(PY) -m pip install --quiet -e tests/plugin
-	$(PY) -m islandgp.cli.buildings
+	$(PY) -m islandgp.cli.prepare_buildings
 	$(BIN)/islandgp compile
 	@touch $(STAMP)
 

@@ -109,8 +109,8 @@ def signed(job: str, secrets: list[bytes], island: int, gen: int) -> bytes:
 def ingest_in_process(tmp: Path, n: int) -> float:
     """Reports through the coordinator's whole ingest path: the gate (proof, ownership,
     range), decoding, and SQLite in batched transactions."""
+    from islandgp.coordinator.config import CoordinatorSettings
     from islandgp.coordinator.service import Coordinator
-    from islandgp.coordinator.settings import CoordinatorSettings
 
     store = Store(tmp / "ingest.db")
     secrets = running_job(store, "jb", 10, 1_000_000)

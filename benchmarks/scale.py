@@ -51,7 +51,7 @@ from cluster import ISLANDGP, Cluster, small_job  # noqa: E402
 from zenoh_tap import Tap  # noqa: E402
 
 from islandgp.common.migration import receivers  # noqa: E402
-from islandgp.island.processes import free_ports, stop_processes  # noqa: E402
+from islandgp.island.local_processes import free_ports, stop_processes  # noqa: E402
 from islandgp.wire.session import ZenohSettings  # noqa: E402
 
 KINDS = ("stats", "migrants", "checkpoints", "status")

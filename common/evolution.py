@@ -30,11 +30,11 @@ from islandgp.common import operators
 from islandgp.common.checkpoint import decode_checkpoint, encode_checkpoint
 from islandgp.common.codec import MessageError
 from islandgp.common.evaluator import Evaluator, PackedRooms, pack_rooms
+from islandgp.common.generation_report import BestProgram, GenerationReport
 from islandgp.common.learning import LearningRooms
 from islandgp.common.migration import migration_rng, replacements, selections
 from islandgp.common.program import check_program, parse, terminals_for, to_text
 from islandgp.common.ranking import rank_order
-from islandgp.common.report import BestProgram, GenerationReport
 from islandgp.common.room import RoomGrid
 from islandgp.common.settings import RunSettings, evaluation_hash, settings_document
 

@@ -17,9 +17,9 @@ from fastapi.staticfiles import StaticFiles
 from islandgp.common.version import __version__
 from islandgp.coordinator.api.event_stream import JobTails
 from islandgp.coordinator.api.routes import jobs, system
+from islandgp.coordinator.config import CoordinatorSettings
 from islandgp.coordinator.metrics import Metrics, RequestTimer
 from islandgp.coordinator.service import Coordinator
-from islandgp.coordinator.settings import CoordinatorSettings
 from islandgp.coordinator.store import Store
 
 DASHBOARD = files("islandgp.dashboards")

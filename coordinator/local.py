@@ -23,7 +23,7 @@ from pathlib import Path
 
 from islandgp.common.errors import IslandGPError
 from islandgp.coordinator.client import Client, ClientError
-from islandgp.island.processes import free_ports, stop_processes
+from islandgp.island.local_processes import free_ports, stop_processes
 from islandgp.wire.trust import ENROL_ENV, enrol_key_from_token
 
 Watch = Callable[[str, str, str | None], int]

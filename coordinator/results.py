@@ -8,11 +8,11 @@ import tempfile
 from pathlib import Path
 
 from islandgp.common.evaluator import Evaluator
+from islandgp.common.generation_report import BestProgram
 from islandgp.common.held_out import held_out_report
 from islandgp.common.learning import LearningRooms, grids_for
 from islandgp.common.program import parse
 from islandgp.common.ranking import rank_key
-from islandgp.common.report import BestProgram
 from islandgp.common.settings import JobSpec
 from islandgp.coordinator.store import Store
 from islandgp.coordinator.verify import ClaimError, Verifier

@@ -23,7 +23,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from islandgp.common.settings import JobSpec
-from islandgp.coordinator.settings import CoordinatorSettings
+from islandgp.coordinator.config import CoordinatorSettings
 from islandgp.coordinator.store import Store
 from islandgp.wire.keys import worker_assign_key
 from islandgp.wire.messages import Assignment, AssignmentReply, MessageError

@@ -32,7 +32,7 @@ from typing import Any
 import uvicorn
 from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
 
-from islandgp.coordinator.settings import Limits
+from islandgp.coordinator.config import Limits
 
 log = logging.getLogger(__name__)
 

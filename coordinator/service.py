@@ -32,12 +32,12 @@ from islandgp.common.errors import IslandGPError
 from islandgp.common.learning import grids_for
 from islandgp.common.roomsets import generated_area
 from islandgp.common.settings import JobSpec
+from islandgp.coordinator.config import CoordinatorSettings
 from islandgp.coordinator.gate import REFUSAL_LOG_EVERY, AssignmentInfo, Gate
 from islandgp.coordinator.metrics import Metrics
 from islandgp.coordinator.read_cache import ReadCache
 from islandgp.coordinator.results import job_best
 from islandgp.coordinator.scheduler import Scheduler, Workers
-from islandgp.coordinator.settings import CoordinatorSettings
 from islandgp.coordinator.store import Store
 from islandgp.wire import keys
 from islandgp.wire.keys import island_key, worker_key, worker_state_key

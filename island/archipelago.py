@@ -24,9 +24,9 @@ from pathlib import Path
 import zenoh
 
 from islandgp.common.errors import IslandsFailed
+from islandgp.common.generation_report import BestProgram, GenerationReport
 from islandgp.common.learning import grids_for
 from islandgp.common.ranking import best_of
-from islandgp.common.report import BestProgram, GenerationReport
 from islandgp.common.room import RoomGrid
 from islandgp.common.settings import JobSpec
 from islandgp.common.warm import compile_kernels
@@ -40,7 +40,7 @@ from islandgp.island.job_folder import (
     migrations,
     write_job_folder,
 )
-from islandgp.island.processes import free_ports, stop_processes
+from islandgp.island.local_processes import free_ports, stop_processes
 from islandgp.island.run_folder import RunFolder
 from islandgp.wire import keys
 from islandgp.wire.keys import island_key

@@ -29,8 +29,8 @@ import numpy
 from pydantic import BaseModel
 
 from islandgp.common.evaluator import Evaluator
+from islandgp.common.generation_report import HISTORY_FIELDS, BestProgram
 from islandgp.common.program import to_text
-from islandgp.common.report import HISTORY_FIELDS, BestProgram
 from islandgp.common.room import RoomGrid
 from islandgp.common.settings import RunSettings
 from islandgp.common.version import __version__

@@ -29,9 +29,9 @@ import zenoh
 
 from islandgp.common.errors import ProgramError
 from islandgp.common.evolution import DrawShare, Evolution, IslandState
+from islandgp.common.generation_report import BestProgram, GenerationReport
 from islandgp.common.migration import receivers, senders
 from islandgp.common.program import check_program, from_key
-from islandgp.common.report import BestProgram, GenerationReport
 from islandgp.common.room import RoomGrid
 from islandgp.common.settings import JobSpec, evaluation_hash
 from islandgp.wire import keys

@@ -24,7 +24,7 @@ from pydantic import Field
 from islandgp.common.errors import IslandGPError
 from islandgp.common.logs import configure_logging
 from islandgp.common.settings import FrozenModel
-from islandgp.island.processes import worker_prefix
+from islandgp.island.local_processes import worker_prefix
 from islandgp.wire.session import ZenohSettings
 
 log = logging.getLogger(__name__)

@@ -34,7 +34,7 @@ from pathlib import Path
 
 from islandgp.common.errors import IslandGPError
 from islandgp.island.draw_share import new_folder
-from islandgp.island.processes import cores, worker_prefix
+from islandgp.island.local_processes import cores, worker_prefix
 from islandgp.island.slot import ERROR, READY, SlotConfig
 from islandgp.wire.session import ZenohSettings
 

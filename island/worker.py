@@ -33,7 +33,7 @@ from islandgp.common.errors import IslandGPError
 from islandgp.common.logs import island_context
 from islandgp.common.settings import JobSpec
 from islandgp.island.draw_share import SharedDraws
-from islandgp.island.processes import worker_prefix
+from islandgp.island.local_processes import worker_prefix
 from islandgp.island.runner import IslandRunner
 from islandgp.wire import keys
 from islandgp.wire.keys import island_key, worker_assign_key, worker_key, worker_state_key

@@ -51,11 +51,11 @@ _EXPORTS = {
     "Evolution": "islandgp.common.evolution",
     "search_followers": "islandgp.experiments.followers",
     "own_building": "islandgp.experiments.own_building",
-    "GenerationReport": "islandgp.common.report",
-    "BestProgram": "islandgp.common.report",
-    "evolve": "islandgp.island.evolve",
-    "resume": "islandgp.island.evolve",
-    "EvolveResult": "islandgp.island.evolve",
+    "GenerationReport": "islandgp.common.generation_report",
+    "BestProgram": "islandgp.common.generation_report",
+    "evolve": "islandgp.island.population",
+    "resume": "islandgp.island.population",
+    "EvolveResult": "islandgp.island.population",
     "RunFolder": "islandgp.island.run_folder",
     # islands and the service
     "Archipelago": "islandgp.island.archipelago",
@@ -140,6 +140,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the lazy names, imported for re
     )
     from islandgp.common.evaluator import Evaluator, ProgramResult, RoomResult
     from islandgp.common.evolution import Evolution
+    from islandgp.common.generation_report import BestProgram, GenerationReport
     from islandgp.common.learning import grids_for
     from islandgp.common.learning_protocol import (
         DEFAULT_COVERAGE_INITIAL,
@@ -148,7 +149,6 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the lazy names, imported for re
     )
     from islandgp.common.migration import replacements, selections, topologies
     from islandgp.common.program import parse, to_text
-    from islandgp.common.report import BestProgram, GenerationReport
     from islandgp.common.room import Room, RoomGrid, build_grid, load_room
     from islandgp.common.roomsets import resolve_rooms
     from islandgp.common.settings import (
@@ -161,5 +161,5 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the lazy names, imported for re
     from islandgp.coordinator.client import Client
     from islandgp.coordinator.local import LocalService
     from islandgp.island.archipelago import Archipelago, ArchipelagoResult
-    from islandgp.island.evolve import EvolveResult, evolve, resume
+    from islandgp.island.population import EvolveResult, evolve, resume
     from islandgp.island.run_folder import RunFolder

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import httpx
 
-from islandgp.island.processes import free_ports, stop_processes
+from islandgp.island.local_processes import free_ports, stop_processes
 from islandgp.wire.trust import ENROL_ENV, enrol_key_from_token
 
 ISLANDGP = shutil.which("islandgp", path=str(Path(sys.executable).parent))

@@ -18,7 +18,7 @@ import pytest
 from cluster import ISLANDGP, Cluster, small_job
 from tcp_proxy import TcpProxy
 
-from islandgp.island.processes import free_ports, stop_processes
+from islandgp.island.local_processes import free_ports, stop_processes
 from islandgp.wire.keys import island_key
 from islandgp.wire.messages import GenerationMessage, HistoryMessage, StatusMessage
 from islandgp.wire.session import ZenohSettings, open_session

@@ -20,7 +20,7 @@ import pytest
 import yaml
 
 from islandgp.common.settings import JobSpec
-from islandgp.island.processes import free_ports
+from islandgp.island.local_processes import free_ports
 
 kubernetes_validate = pytest.importorskip(
     "kubernetes_validate", reason="kubernetes-validate is a dev dependency: pip install -e '.[dev]'"

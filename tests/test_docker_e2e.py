@@ -21,7 +21,7 @@ import httpx
 import pytest
 
 from islandgp.coordinator.client import Client
-from islandgp.island.processes import free_ports
+from islandgp.island.local_processes import free_ports
 from islandgp.wire.session import ZenohError, ZenohSettings, open_session
 
 ROOT = Path(__file__).resolve().parent.parent

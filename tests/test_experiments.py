@@ -239,7 +239,7 @@ def test_report_shows_unseen_room_counts_and_tests_only_like_measures(tmp_path):
     each row is scored on, and the pool-drawn runs (one unseen room each: they learn on
     54 of the 60 and are picked on 5) are not tested against averages over 50-60 rooms
     on that measure, though they are on every other."""
-    from islandgp.experiments.report import write_report
+    from islandgp.experiments.study_report import write_report
 
     folder = Path(__file__).parent.parent / "docs" / "results" / "generalisation-paper"
     runs = plan("generalisation", "paper", 10)

@@ -1,4 +1,4 @@
-"""Exported controllers (islandgp.common.export, `islandgp export`): fed the readings and
+"""Exported controllers (islandgp.common.controller_export, `islandgp export`): fed the readings and
 poses of an engine trace, the Python and the C controller (compiled here with the
 system's cc) return exactly the trace's actions, noise-free and noisy, for programs of
 every function set, including programs that act several times in one pass of the tree."""
@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 from robots import bundled, generated_room, programs_for, world_of
 
+from islandgp.common.controller_export import c_controller, export_controller, python_controller
 from islandgp.common.evaluator import Evaluator
-from islandgp.common.export import c_controller, export_controller, python_controller
 from islandgp.common.program import NAMES, parse
 from islandgp.common.room import build_grid
 from islandgp.common.settings import WorldSettings
@@ -266,7 +266,7 @@ def test_the_controller_templates_are_code_as_they_stand():
     header and source for the program "MF" in the spec's world: the module runs (its
     controller steps forward), and an export is its own constants above the marker and
     the template's code, byte for byte, below it."""
-    from islandgp.common.export import MARKERS
+    from islandgp.common.controller_export import MARKERS
 
     module = load_python((TEMPLATES / "controller.py").read_text())
     robot = module.Controller(0.0, 0.0, 10, 10)

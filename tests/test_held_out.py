@@ -17,7 +17,7 @@ from islandgp.common.learning import LearningRooms
 from islandgp.common.learning_protocol import DEFAULT_INITIAL
 from islandgp.common.program import parse
 from islandgp.common.settings import RunSettings
-from islandgp.island.evolve import evolve
+from islandgp.island.population import evolve
 
 VALIDATION = "doors-01"  # an initial program other than the learning-best is best here
 TEST = "doors-02,free-walls-03,u-shape-01,pillars-01,rect-03"

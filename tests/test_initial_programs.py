@@ -221,7 +221,7 @@ def test_a_default_protocol_run_folder_resumes_with_its_followers(tmp_path):
     (the checkpoint's settings must match) and ends exactly as the whole run did."""
     import threading
 
-    from islandgp.island.evolve import evolve, resume
+    from islandgp.island.population import evolve, resume
 
     settings = RunSettings(
         population=16,

@@ -10,7 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from islandgp.island.processes import free_ports
+from islandgp.island.local_processes import free_ports
 from islandgp.wire.keys import key
 from islandgp.wire.messages import CheckpointMessage, GenerationMessage
 from islandgp.wire.session import ZenohSettings, open_session

@@ -15,7 +15,7 @@ import zenoh
 from islandgp.common.program import parse
 from islandgp.common.settings import JobSpec
 from islandgp.island.archipelago import Archipelago
-from islandgp.island.processes import free_ports
+from islandgp.island.local_processes import free_ports
 from islandgp.wire.keys import key
 from islandgp.wire.session import ZenohSettings, open_session
 

@@ -129,7 +129,7 @@ def test_every_program_of_a_generation_meets_the_same_rooms_elites_rescored():
 
 
 def test_the_champion_is_picked_on_validation_and_reported(tmp_path):
-    from islandgp.island.evolve import evolve
+    from islandgp.island.population import evolve
 
     result = evolve(small(), out=tmp_path / "run")
     best = result.best
@@ -149,7 +149,7 @@ def test_the_champion_is_picked_on_validation_and_reported(tmp_path):
 def test_a_resampled_run_resumes_bit_identically(tmp_path):
     import threading
 
-    from islandgp.island.evolve import evolve, resume
+    from islandgp.island.population import evolve, resume
 
     whole = evolve(small(), out=tmp_path / "a", pictures=False)
     stop = threading.Event()
@@ -280,7 +280,7 @@ def test_lexicase_picks_specialists_and_never_a_generalist_beaten_on_every_case(
 def test_lexicase_runs_are_seeded_and_resume_bit_identically(tmp_path):
     import threading
 
-    from islandgp.island.evolve import evolve, resume
+    from islandgp.island.population import evolve, resume
 
     lex = small(gp={"selection": "lexicase"})
     whole = evolve(lex, out=tmp_path / "a", pictures=False)

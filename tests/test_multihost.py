@@ -39,7 +39,7 @@ import pytest
 from cluster import ISLANDGP
 from netns import Lan, LanError, unavailable
 
-from islandgp.island.processes import stop_processes
+from islandgp.island.local_processes import stop_processes
 
 pytestmark = pytest.mark.slow
 

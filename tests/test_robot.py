@@ -428,7 +428,7 @@ def test_a_noisy_runs_best_json_has_the_score_the_run_reported(tmp_path):
     scored the best, with the run's seed), not generation 0's noise draw."""
     import json
 
-    from islandgp.island.evolve import evolve
+    from islandgp.island.population import evolve
 
     world = world_of("noisy", 150)
     settings = RunSettings(

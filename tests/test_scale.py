@@ -12,7 +12,7 @@ import subprocess
 import pytest
 from cluster import ISLANDGP, Cluster, environ_ok, small_job
 
-from islandgp.island.processes import free_ports, stop_processes
+from islandgp.island.local_processes import free_ports, stop_processes
 
 pytestmark = [
     pytest.mark.slow,  # 50 worker processes take about 3 minutes to start on 2 cores

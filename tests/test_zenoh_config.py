@@ -11,7 +11,7 @@ import zenoh
 
 from islandgp.common.errors import SettingsError
 from islandgp.common.settings import parse_settings
-from islandgp.island.processes import free_ports
+from islandgp.island.local_processes import free_ports
 from islandgp.wire.session import ZenohError, ZenohSettings, make_config, open_session
 
 

@@ -1,9 +1,9 @@
 """The `islandgp` command. It parses arguments and prints; the work is in the library.
 
 Commands by group: `evolve` (islandgp.cli.evolve); `eval`, `render`, `rooms`, `followers`
-(islandgp.cli.engine); `trace`, `export` (islandgp.cli.robot); `island`, `worker`, `router`,
-`coordinator`, `run`, `compile` (islandgp.cli.service); `submit`, `jobs`, `watch`, `fetch`, `cancel`
-(islandgp.cli.client); `experiment` (islandgp.cli.experiment).
+(islandgp.cli.engine); `trace`, `export` (islandgp.cli.trace_export); `island`, `worker`, `router`,
+`coordinator`, `run`, `compile` (islandgp.cli.launch); `submit`, `jobs`, `watch`, `fetch`, `cancel`
+(islandgp.cli.job_commands); `experiment` (islandgp.cli.experiment).
 
 User mistakes (unknown room, bad program text, a bad setting or ISLANDGP_* variable, an
 unreachable coordinator or Zenoh endpoint, a path that cannot be read or written) print
@@ -38,7 +38,7 @@ class Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from islandgp.cli import client, engine, evolve, experiment, robot, service
+    from islandgp.cli import engine, evolve, experiment, job_commands, launch, trace_export
     from islandgp.common.version import __version__
 
     parser = Parser(
@@ -48,9 +48,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     evolve.add_parser(sub)
     engine.add_parsers(sub)
-    robot.add_parsers(sub)
-    service.add_parsers(sub)
-    client.add_parsers(sub)
+    trace_export.add_parsers(sub)
+    launch.add_parsers(sub)
+    job_commands.add_parsers(sub)
     experiment.add_parser(sub)
     scope_env(parser)
     return parser

@@ -12,7 +12,7 @@ import numpy as np
 
 from islandgp.cli.evolve import add_rooms_args, add_world_args, world_fields
 from islandgp.cli.options import add, count, number, read_program_lines
-from islandgp.cli.robot import (
+from islandgp.cli.trace_export import (
     add_one_room_arg,
     add_program_args,
     check_text_sensors,

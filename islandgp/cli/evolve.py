@@ -218,7 +218,7 @@ def job_from_args(args: argparse.Namespace) -> JobSpec:
 
 def cmd_evolve(args: argparse.Namespace) -> int:
     from islandgp.common.jit import set_threads
-    from islandgp.island.processes import stop_on_signals
+    from islandgp.island.local_processes import stop_on_signals
 
     if args.threads:
         set_threads(args.threads)
@@ -228,12 +228,12 @@ def cmd_evolve(args: argparse.Namespace) -> int:
         return _resume(args, stop)
     spec = job_from_args(args)
     out = Path(args.out)
-    from islandgp.cli.service import compile_first
+    from islandgp.cli.launch import compile_first
 
     compile_first(spec)  # before the first generation (and before the islands start)
     if spec.islands > 1:
         return _evolve_islands(args, spec, out)
-    from islandgp.island.evolve import evolve
+    from islandgp.island.population import evolve
 
     with _progress(args.quiet or args.json, spec.generations) as on_generation:
         result = evolve(
@@ -247,7 +247,7 @@ def cmd_evolve(args: argparse.Namespace) -> int:
 
 
 def _resume(args: argparse.Namespace, stop: threading.Event) -> int:
-    from islandgp.island.evolve import resume
+    from islandgp.island.population import resume
     from islandgp.island.run_folder import RunFolder
 
     folder = RunFolder(args.resume)

@@ -13,8 +13,8 @@ kept as `runs/<config>-r<k>.json` and never redone, so an interrupted experiment
 """
 
 from islandgp.experiments.plan import REFERENCE, REFERENCE_OF, SCALES, STUDIES, Run, plan
-from islandgp.experiments.report import write_report
-from islandgp.experiments.runner import run_study
+from islandgp.experiments.study_report import write_report
+from islandgp.experiments.study_runner import run_study
 
 __all__ = [
     "REFERENCE",

@@ -12,7 +12,7 @@ from fastapi import APIRouter, Depends, Header, HTTPException, Query, Request, R
 from islandgp.common.settings import JobSpec
 from islandgp.coordinator.api.deps import CoordinatorDep, require_reader, require_writer
 from islandgp.coordinator.api.event_stream import JobEventStream
-from islandgp.coordinator.export import export_zip
+from islandgp.coordinator.job_export import export_zip
 from islandgp.coordinator.results import best_path, best_render, best_so_far, job_best
 from islandgp.coordinator.schemas import JobCreate, JobPublic, JobsPublic, Message, iso
 from islandgp.coordinator.service import SubmitRefused

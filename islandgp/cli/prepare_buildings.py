@@ -1,4 +1,4 @@
-"""`python -m islandgp.cli.buildings`: prepare the real buildings' rooms once per machine
+"""`python -m islandgp.cli.prepare_buildings`: prepare the real buildings' rooms once per machine
 (`make install` runs it; the default protocol needs them, see islandgp.rooms.buildings)."""
 
 from __future__ import annotations

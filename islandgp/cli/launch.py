@@ -10,7 +10,7 @@ from pathlib import Path
 from islandgp.cli.connect import add_config_arg, add_zenoh_args, load_job_file, zenoh_settings
 from islandgp.cli.options import SHARED, add, choice, count, number
 from islandgp.common.errors import IslandGPError, SettingsError
-from islandgp.island.processes import cores
+from islandgp.island.local_processes import cores
 from islandgp.wire.trust import CREDENTIALS_ENV, ENROL_ENV, Credentials, enrol_key_from_env
 
 
@@ -167,7 +167,7 @@ def add_parsers(sub) -> None:
 def cmd_island(args: argparse.Namespace) -> int:
     from islandgp.island.draw_share import ENV as SHARED_DRAWS_ENV
     from islandgp.island.draw_share import SharedDraws
-    from islandgp.island.process import run_island_process
+    from islandgp.island.island_process import run_island_process
 
     if not args.config:
         raise SettingsError("island needs the job spec: --config JOB.json")
@@ -253,8 +253,8 @@ def cmd_router(args: argparse.Namespace) -> int:
 def cmd_coordinator(args: argparse.Namespace) -> int:
     from islandgp.common.settings import parse_settings
     from islandgp.coordinator.app import create_app
+    from islandgp.coordinator.config import CoordinatorSettings
     from islandgp.coordinator.serve import serve
-    from islandgp.coordinator.settings import CoordinatorSettings
 
     if args.connect:
         z = zenoh_settings(args)
@@ -328,7 +328,7 @@ def compile_first(spec=None, logged: bool = False) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from islandgp.cli.client import watch_job
+    from islandgp.cli.job_commands import watch_job
     from islandgp.common.settings import JobSpec, parse_settings
     from islandgp.coordinator.local import DEFAULT_JOB, run_service
 

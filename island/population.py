@@ -24,11 +24,11 @@ from pathlib import Path
 from islandgp.common.errors import SettingsError
 from islandgp.common.evaluator import Evaluator
 from islandgp.common.evolution import Evolution, IslandState, distinct_best
+from islandgp.common.generation_report import BestProgram, GenerationReport
 from islandgp.common.held_out import held_out_report
 from islandgp.common.learning import LearningRooms
 from islandgp.common.learning_protocol import StudyProtocolWarning, study_protocol_warning
 from islandgp.common.program import parse
-from islandgp.common.report import BestProgram, GenerationReport
 from islandgp.common.room import RoomGrid
 from islandgp.common.settings import RunSettings
 from islandgp.island.run_folder import RunFolder

@@ -14,7 +14,7 @@ from pathlib import Path
 from islandgp.common.evolution import DrawShare
 from islandgp.common.logs import island_context
 from islandgp.common.settings import JobSpec
-from islandgp.island.processes import stop_on_signals
+from islandgp.island.local_processes import stop_on_signals
 from islandgp.island.runner import IslandRunner, IslandSummary
 from islandgp.wire.session import ZenohSettings, open_session
 from islandgp.wire.trust import Credentials

@@ -1,5 +1,6 @@
 """`islandgp trace` and `islandgp export`: a program's actions step by step, and the
-program as a controller for a real robot (the code generation is islandgp.common.export)."""
+program as a controller for a real robot (the code generation is
+islandgp.common.controller_export)."""
 
 from __future__ import annotations
 
@@ -153,7 +154,7 @@ def _from_run(path: str):
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    from islandgp.common.export import export_controller
+    from islandgp.common.controller_export import export_controller
 
     program, world = program_and_world(args)
     out = Path(args.out)

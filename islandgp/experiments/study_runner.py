@@ -24,7 +24,7 @@ def _local_single(run_json: str) -> dict:
     """One single-population run in this (spawned, single-threaded) process."""
     from islandgp.common.jit import set_threads
     from islandgp.common.settings import JobSpec
-    from islandgp.island.evolve import evolve
+    from islandgp.island.population import evolve
 
     set_threads(1)
     run = Run(**json.loads(run_json))
