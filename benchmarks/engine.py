@@ -87,7 +87,7 @@ ROOMS_PER_TIER = 8
 FIRST_CALL = """
 import time; t0 = time.perf_counter()
 from islandgp.common.room import build_grid
-from islandgp.common.roomsets import resolve_rooms
+from islandgp.rooms.catalog import resolve_rooms
 from islandgp.common.evaluator import Evaluator
 from islandgp.common.program import parse
 grids = [build_grid(r) for r in resolve_rooms('learning')]
@@ -129,7 +129,7 @@ def mark(ok: bool) -> str:
 
 def bundled_rooms_near(walls: int, count: int) -> list:
     """`count` bundled rooms with walls-2 .. walls+4 walls, spread over the name order."""
-    from islandgp.common.roomsets import resolve_rooms, room_names
+    from islandgp.rooms.catalog import resolve_rooms, room_names
 
     near = [r for r in resolve_rooms(room_names()) if walls - 2 <= len(r.walls) <= walls + 4]
     step = max(1, len(near) // count)
@@ -350,7 +350,7 @@ def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
     if "--scaling" in args:
         from islandgp.common.room import build_grid
-        from islandgp.common.roomsets import resolve_rooms
+        from islandgp.rooms.catalog import resolve_rooms
 
         console = Console(width=160)
         grids = [build_grid(r) for r in resolve_rooms("learning")]
@@ -360,7 +360,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if "--robot" in args:
         from islandgp.common.room import build_grid
-        from islandgp.common.roomsets import resolve_rooms
+        from islandgp.rooms.catalog import resolve_rooms
 
         console = Console(width=160)
         grids = [build_grid(r) for r in resolve_rooms("learning")]
@@ -373,7 +373,7 @@ def main(argv: list[str] | None = None) -> int:
     from islandgp.common.jit import set_threads
     from islandgp.common.program import to_text
     from islandgp.common.room import build_grid
-    from islandgp.common.roomsets import resolve_rooms
+    from islandgp.rooms.catalog import resolve_rooms
 
     console = Console(width=160)
     console.print(

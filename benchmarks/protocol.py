@@ -21,8 +21,9 @@ from islandgp.common.evolution import Evolution
 from islandgp.common.jit import set_threads
 from islandgp.common.program import parse
 from islandgp.common.room import build_grid
-from islandgp.common.roomsets import resolve_rooms
 from islandgp.common.settings import RunSettings
+from islandgp.rooms.catalog import resolve_rooms
+from islandgp.rooms.learning import LearningRooms
 
 POPULATION = 200  # one island of the issue's 5 x 200
 GENERATIONS = 6
@@ -31,7 +32,7 @@ LATE = Path(__file__).with_name("late-population.txt")
 
 def seconds_per_generation(settings: RunSettings) -> tuple[float, float]:
     """(seconds per bred generation, seconds of it spent drawing rooms)."""
-    engine = Evolution(settings)
+    engine = Evolution(settings, learning=LearningRooms(settings))
     state, _ = engine.init()
     drawing = 0.0
     t0 = time.perf_counter()
@@ -47,7 +48,8 @@ def late_generation(programs: list) -> tuple[float, float, float]:
     """(seconds to draw 8 fresh default floors and build their evaluator, seconds to score
     `programs` on them, seconds to score them on the fixed learning set), each the mean
     over GENERATIONS draws."""
-    engine = Evolution(RunSettings(population=len(programs), generations=60, seed=1))
+    settings = RunSettings(population=len(programs), generations=60, seed=1)
+    engine = Evolution(settings, learning=LearningRooms(settings))
     fixed = [build_grid(r) for r in resolve_rooms("learning")]
     draw = score = score_fixed = 0.0
     for g in range(1, GENERATIONS + 1):
@@ -69,7 +71,7 @@ def main() -> int:
     set_threads(2)
     fixed = RunSettings(rooms="learning", population=POPULATION, generations=GENERATIONS, seed=1)
     default = RunSettings(population=POPULATION, generations=GENERATIONS, seed=1)
-    Evolution(fixed).init()  # compile
+    Evolution(fixed, learning=LearningRooms(fixed)).init()  # compile
     t_fixed, _ = seconds_per_generation(fixed)
     t_default, t_draw = seconds_per_generation(default)
     console.print(

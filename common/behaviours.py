@@ -13,22 +13,31 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 
 from islandgp.common.registry import Registry
 
-if TYPE_CHECKING:
-    from islandgp.common.room import RoomGrid
+
+class RoomCells(Protocol):
+    """What a behaviour reads of a room's grid (`islandgp.common.room.RoomGrid` has
+    these and more: `centre_x`, `centre_y`, `blocked`, ...). Typed here by shape so
+    that behaviours sit below the room that asks them for targets."""
+
+    reachable: np.ndarray  # bool per cell
+    wall_distance: np.ndarray  # metres from each cell's centre to the nearest wall
+    world: Any  # the WorldSettings the grid was built for (`near_wall`: r + g)
 
 
 @dataclass(frozen=True)
 class Behaviour:
     name: str
-    mark_targets: Callable[[RoomGrid], np.ndarray]
+    mark_targets: Callable[[Any], np.ndarray]  # a RoomGrid -> a bool mask over its cells
     description: str
 
+
+MarkTargets = TypeVar("MarkTargets", bound=Callable[..., np.ndarray])
 
 behaviours: Registry[Behaviour] = Registry("behaviour")
 
@@ -36,7 +45,7 @@ behaviours: Registry[Behaviour] = Registry("behaviour")
 def register(name: str, aliases: tuple[str, ...] = ()):
     """Decorator: register `fn(grid) -> mask` as behaviour `name` (and its aliases)."""
 
-    def decorate(fn: Callable[[RoomGrid], np.ndarray]) -> Callable[[RoomGrid], np.ndarray]:
+    def decorate(fn: MarkTargets) -> MarkTargets:
         doc = (fn.__doc__ or "").strip().splitlines()
         behaviours.register(name, Behaviour(name, fn, doc[0] if doc else ""), aliases=aliases)
         return fn
@@ -58,12 +67,12 @@ def behaviour_names() -> list[str]:
 
 
 @register("wall", aliases=("wall-following", "wall_following"))
-def wall_following(grid: RoomGrid) -> np.ndarray:
+def wall_following(grid: RoomCells) -> np.ndarray:
     """Reachable cells whose centre is at most r + g from a wall."""
     return grid.reachable & (grid.wall_distance <= grid.world.near_wall)
 
 
 @register("coverage", aliases=("cover",))
-def coverage(grid: RoomGrid) -> np.ndarray:
+def coverage(grid: RoomCells) -> np.ndarray:
     """Every reachable cell."""
     return grid.reachable.copy()

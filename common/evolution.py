@@ -1,6 +1,7 @@
 """The seeded evolution loop of one population, usable alone or as an island.
 
-    engine = Evolution(settings)             # rooms from the settings' learning protocol
+    engine = Evolution(settings, grids)      # fixed learning rooms, or
+    engine = Evolution(settings, learning=LearningRooms(settings))  # the settings' protocol
     state, report = engine.init(seed)        # generation 0, evaluated
     state, report = engine.step(state)       # the next generation
     blob = engine.checkpoint(state); state = engine.restore(blob)
@@ -12,7 +13,8 @@ bit-identically. `generations = G` means generation 0 (the initial population) a
 G bred generations after it, so G + 1 reports.
 
 Each generation is scored on the rooms the learning protocol gives it
-(`islandgp.common.learning`); with validation rooms, the generation's hall of fame is
+(`islandgp.rooms.learning`, built above the engine and passed in as a `LearningSource`);
+with validation rooms, the generation's hall of fame is
 scored on them too, and the best so far is the state's *champion*: the run's result.
 """
 
@@ -31,7 +33,6 @@ from islandgp.common.checkpoint import decode_checkpoint, encode_checkpoint
 from islandgp.common.codec import MessageError
 from islandgp.common.evaluator import Evaluator, PackedRooms, pack_rooms
 from islandgp.common.generation_report import BestProgram, GenerationReport
-from islandgp.common.learning import LearningRooms
 from islandgp.common.migration import migration_rng, replacements, selections
 from islandgp.common.program import check_program, parse, terminals_for, to_text
 from islandgp.common.ranking import rank_order
@@ -135,24 +136,55 @@ class DrawShare(Protocol):
         ...
 
 
+class LearningSource(Protocol):
+    """Where a population's learning rooms come from, generation by generation, and the
+    validation rooms that pick its result: the settings' learning protocol
+    (`islandgp.rooms.learning.LearningRooms`), resolved above the engine and passed in."""
+
+    validation: list[RoomGrid] | None
+
+    def draw_index(self, generation: int) -> int:
+        """Which draw of rooms generation `generation` learns on."""
+        ...
+
+    def at(self, generation: int) -> list[RoomGrid]:
+        """Generation `generation`'s learning rooms."""
+        ...
+
+    def draw_key(self, index: int) -> str:
+        """A digest naming draw `index` (where draws are shared)."""
+        ...
+
+    def adopt(self, index: int, grids: list[RoomGrid]) -> None:
+        """Take draw `index` as built elsewhere (by another population of the run)."""
+        ...
+
+    def hash_at(self, generation: int) -> str:
+        """A digest of what generation `generation`'s scores depend on."""
+        ...
+
+
 class Evolution:
     """A population's evolution with fixed settings.
 
-    `grids` fixes the learning rooms (and no validation); without it the rooms come
-    from the settings' learning protocol. `share`: where the learning draws are shared
-    with other populations of the run (speed only: a draw is the same either way)."""
+    Give either `grids` (fixed learning rooms, no validation) or `learning` (the rooms
+    of the settings' learning protocol: `LearningRooms(settings)`). `share`: where the
+    learning draws are shared with other populations of the run (speed only: a draw is
+    the same either way)."""
 
     def __init__(
         self,
         settings: RunSettings,
         grids: list[RoomGrid] | None = None,
         *,
-        allow_paths: bool = True,
+        learning: LearningSource | None = None,
         share: DrawShare | None = None,
     ):
+        if (grids is None) == (learning is None):
+            raise TypeError("Evolution takes either grids or learning, not both or neither")
         self.settings = settings
         self.share = share
-        self.rooms = None if grids is not None else LearningRooms(settings, allow_paths=allow_paths)
+        self.rooms = learning
         self.grids: list[RoomGrid] = grids if grids is not None else []
         self._evaluators: dict[int, Evaluator] = {}
         self.evaluator = self.evaluator_at(0)

@@ -7,10 +7,18 @@ Data and one check, importing nothing of the settings, so that `settings` can us
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import Protocol
 
-if TYPE_CHECKING:
-    from islandgp.common.settings import JobSpec, RunSettings
+
+class NamesRooms(Protocol):
+    """What the warning reads of a spec (a `RunSettings` or a `JobSpec`)."""
+
+    @property
+    def model_fields_set(self) -> set[str]: ...  # the fields the user gave
+
+    @property
+    def rooms(self) -> str | list[str]: ...
+
 
 # The default protocol (a spec that names neither rooms nor learning gets it): every
 # generation learns on 8 rooms, half floors of real scanned buildings (the learning
@@ -74,7 +82,7 @@ class StudyProtocolWarning(UserWarning):
     protocol is meant and silences it."""
 
 
-def study_protocol_warning(spec: RunSettings | JobSpec) -> str | None:
+def study_protocol_warning(spec: NamesRooms) -> str | None:
     """The words of a `StudyProtocolWarning` for `spec` (a `RunSettings` or a `JobSpec`),
     or None when it chose its protocol: it names no rooms, or it gives `learning`."""
     given = spec.model_fields_set

@@ -22,7 +22,7 @@ from pydantic import (
 
 from islandgp.common import migration
 from islandgp.common.behaviours import behaviour_names, canonical_behaviour
-from islandgp.common.errors import ProgramError, RoomSetError, SettingsError
+from islandgp.common.errors import ProgramError, SettingsError
 from islandgp.common.learning_protocol import (
     DEFAULT_INITIAL_BY_BEHAVIOUR,
     DEFAULT_LEARNING,
@@ -352,7 +352,7 @@ class GPSettings(FrozenModel):
 
 
 class LearningSettings(FrozenModel):
-    """How the rooms a population learns on are chosen (`islandgp.common.learning`)."""
+    """How the rooms a population learns on are chosen (`islandgp.rooms.learning`)."""
 
     resample: int = Field(
         0,
@@ -492,7 +492,6 @@ class RunSettings(FrozenModel):
             raise ValueError(
                 f"gp.tournament {self.gp.tournament} is over the population {self.population}"
             )
-        self._rooms_cost()
         if self.gp.initial:
             for k, text in enumerate(self.gp.initial):
                 try:
@@ -507,26 +506,6 @@ class RunSettings(FrozenModel):
                 "set learning.resample to draw from it, or give count= and seed="
             )
         return self
-
-    def _rooms_cost(self) -> None:
-        """The generated rooms the spec asks for (learning, validation, test) fit
-        MAX_GENERATED_AREA, checked from the items before any room is built."""
-        # the one import that must stay here: room sets need the generators of rooms/,
-        # which import these settings (the back-up arrow of issue 28)
-        from islandgp.common.roomsets import MAX_GENERATED_AREA, generated_area  # noqa: PLC0415
-
-        rooms, area = 0, 0.0
-        for what in (self.rooms, self.learning.validation, self.learning.test):
-            try:
-                n, a = generated_area(what, self.learning.draw)
-            except RoomSetError:
-                continue  # named by the room checks, with their own message
-            rooms, area = rooms + n, area + a
-        if area > MAX_GENERATED_AREA:
-            raise ValueError(
-                f"the rooms ask for {rooms} generated rooms of {area:,.0f} m2 of floor in all, "
-                f"over the limit of {MAX_GENERATED_AREA:,.0f} m2 (fewer or smaller rooms)"
-            )
 
 
 def evaluation_hash(

@@ -14,7 +14,8 @@ memory; no table of reports or migrations is scanned.
 from __future__ import annotations
 
 import time
-from typing import TYPE_CHECKING
+from collections import Counter
+from typing import Protocol
 
 from prometheus_client import (
     CollectorRegistry,
@@ -26,10 +27,25 @@ from prometheus_client import (
 from prometheus_client.core import CounterMetricFamily, GaugeMetricFamily
 from prometheus_client.registry import Collector
 
+from islandgp.coordinator.gate import Gate
+from islandgp.coordinator.read_cache import ReadCache
+from islandgp.coordinator.scheduler import Workers
+from islandgp.coordinator.store import Store
 from islandgp.wire.status import JobStatus, WorkerState
 
-if TYPE_CHECKING:
-    from islandgp.coordinator.service import Coordinator
+
+class Observed(Protocol):
+    """What a scrape reads of the coordinator (`islandgp.coordinator.service.Coordinator`),
+    typed by shape so that the figures sit below the service that keeps them."""
+
+    store: Store
+    gate: Gate
+    reads: ReadCache
+    workers: Workers
+    ingested: int
+    refused_workers: Counter[str]
+    refused_early: Counter[tuple[str, str]]
+
 
 REQUEST_BUCKETS = (0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1, 2.5, 5, 10, 30, 60)
 LAG_BUCKETS = (0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1, 2.5, 5, 10, 30, 60, 300)
@@ -60,7 +76,7 @@ class Metrics:
         )
         self._watched = False
 
-    def watch(self, coordinator: Coordinator) -> None:
+    def watch(self, coordinator: Observed) -> None:
         if not self._watched:
             self.registry.register(_Figures(coordinator))
             self._watched = True
@@ -72,7 +88,7 @@ class Metrics:
 class _Figures(Collector):
     """The coordinator's current figures, read at each scrape."""
 
-    def __init__(self, coordinator: Coordinator):
+    def __init__(self, coordinator: Observed):
         self.c = coordinator
 
     def collect(self):

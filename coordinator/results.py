@@ -9,13 +9,13 @@ from pathlib import Path
 
 from islandgp.common.evaluator import Evaluator
 from islandgp.common.generation_report import BestProgram
-from islandgp.common.held_out import held_out_report
-from islandgp.common.learning import LearningRooms, grids_for
 from islandgp.common.program import parse
 from islandgp.common.ranking import rank_key
 from islandgp.common.settings import JobSpec
 from islandgp.coordinator.store import Store
 from islandgp.coordinator.verify import ClaimError, Verifier
+from islandgp.rooms.held_out import held_out_report
+from islandgp.rooms.learning import LearningRooms, grids_for
 
 _VERIFIER = Verifier()  # results computed here re-score with their own evaluators
 
@@ -83,7 +83,7 @@ def job_best(store: Store, job_id: str, spec: JobSpec, held_out: bool = False) -
     figures on the rooms it is shown on (its validation rooms, when it has them);
     `held_out` adds its score on the job's test rooms (scored here, never used to choose
     it) and its gain over the best initial program on each held-out set
-    (`islandgp.common.held_out`)."""
+    (`islandgp.rooms.held_out`)."""
     best = computed_best(store, job_id, spec)
     if best is None:
         return None

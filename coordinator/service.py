@@ -29,8 +29,6 @@ import zenoh
 
 from islandgp.common.codec import MAX_MESSAGE_BYTES
 from islandgp.common.errors import IslandGPError
-from islandgp.common.learning import grids_for
-from islandgp.common.roomsets import generated_area
 from islandgp.common.settings import JobSpec
 from islandgp.coordinator.config import CoordinatorSettings
 from islandgp.coordinator.gate import REFUSAL_LOG_EVERY, AssignmentInfo, Gate
@@ -39,6 +37,8 @@ from islandgp.coordinator.read_cache import ReadCache
 from islandgp.coordinator.results import job_best
 from islandgp.coordinator.scheduler import Scheduler, Workers
 from islandgp.coordinator.store import Store
+from islandgp.rooms.catalog import generated_area
+from islandgp.rooms.learning import check_generated_area, grids_for
 from islandgp.wire import keys
 from islandgp.wire.keys import island_key, worker_key, worker_state_key
 from islandgp.wire.messages import (
@@ -605,6 +605,10 @@ class Coordinator:
             raise SubmitRefused(
                 "limit", "spec", f"the job spec is over {limits.max_spec_bytes} bytes"
             )
+        try:
+            check_generated_area(spec)
+        except IslandGPError as exc:
+            raise SubmitRefused("limit", "rooms", str(exc)) from None
         for what, rooms in (
             ("rooms", spec.rooms),
             ("learning.validation", spec.learning.validation),

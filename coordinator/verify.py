@@ -21,9 +21,9 @@ from dataclasses import dataclass
 
 from islandgp.common.errors import IslandGPError
 from islandgp.common.evaluator import Evaluator
-from islandgp.common.learning import LearningRooms
 from islandgp.common.program import check_program, parse, to_text
 from islandgp.common.settings import JobSpec, RunSettings
+from islandgp.rooms.learning import LearningRooms
 
 TOLERANCE = 1e-9  # scores are computed the same way on both sides: equal but for rounding
 KEEP_RUNS = 16  # run settings whose rooms are kept (each holds its latest draws)

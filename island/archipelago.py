@@ -25,11 +25,9 @@ import zenoh
 
 from islandgp.common.errors import IslandsFailed
 from islandgp.common.generation_report import BestProgram, GenerationReport
-from islandgp.common.learning import grids_for
 from islandgp.common.ranking import best_of
 from islandgp.common.room import RoomGrid
 from islandgp.common.settings import JobSpec
-from islandgp.common.warm import compile_kernels
 from islandgp.island.draw_share import ENV as SHARED_DRAWS_ENV
 from islandgp.island.draw_share import new_folder
 from islandgp.island.job_folder import (
@@ -40,8 +38,10 @@ from islandgp.island.job_folder import (
     migrations,
     write_job_folder,
 )
+from islandgp.island.kernel_warmup import compile_kernels
 from islandgp.island.local_processes import free_ports, stop_processes
 from islandgp.island.run_folder import RunFolder
+from islandgp.rooms.learning import grids_for
 from islandgp.wire import keys
 from islandgp.wire.keys import island_key
 from islandgp.wire.messages import (

@@ -25,13 +25,13 @@ from islandgp.common.errors import SettingsError
 from islandgp.common.evaluator import Evaluator
 from islandgp.common.evolution import Evolution, IslandState, distinct_best
 from islandgp.common.generation_report import BestProgram, GenerationReport
-from islandgp.common.held_out import held_out_report
-from islandgp.common.learning import LearningRooms
 from islandgp.common.learning_protocol import StudyProtocolWarning, study_protocol_warning
 from islandgp.common.program import parse
 from islandgp.common.room import RoomGrid
 from islandgp.common.settings import RunSettings
 from islandgp.island.run_folder import RunFolder
+from islandgp.rooms.held_out import held_out_report
+from islandgp.rooms.learning import LearningRooms
 
 OnGeneration = Callable[[GenerationReport], None]
 
@@ -69,7 +69,8 @@ def evolve(
     words = study_protocol_warning(settings)
     if words is not None:
         warnings.warn(words, StudyProtocolWarning, stacklevel=2)
-    engine = Evolution(settings, grids)
+    learning = None if grids is not None else LearningRooms(settings)
+    engine = Evolution(settings, grids, learning=learning)
     folder = RunFolder(out) if out is not None else None
     if folder is not None:
         folder.path.mkdir(parents=True, exist_ok=True)
@@ -100,7 +101,7 @@ def resume(
         ) from None
     except (KeyError, ValueError, json.JSONDecodeError) as exc:
         raise SettingsError(f"{out}: unreadable run folder: {exc}") from None
-    engine = Evolution(settings)
+    engine = Evolution(settings, learning=LearningRooms(settings))
     state = engine.restore(blob)
     history = [h for h in history if h.generation <= state.generation]
     if [h.generation for h in history] != list(range(state.generation + 1)):
@@ -153,7 +154,7 @@ def _continue(
                 "generation": result.best.generation,
                 "interrupted": result.interrupted,
                 **held_out_scores(
-                    settings, best, result.best, engine.rooms, final_hall(engine, state)
+                    settings, best, result.best, _protocol(engine), final_hall(engine, state)
                 ),
             },
             pictures=pictures,
@@ -164,7 +165,14 @@ def _continue(
 
 def shown_grids(engine: Evolution) -> list[RoomGrid]:
     """Where a run's result is shown: its learning rooms, or its validation rooms."""
-    return engine.rooms.shown() if engine.rooms is not None else engine.grids
+    rooms = _protocol(engine)
+    return rooms.shown() if rooms is not None else engine.grids
+
+
+def _protocol(engine: Evolution) -> LearningRooms | None:
+    """The learning protocol's rooms of an engine (None: it learns on fixed rooms, or on
+    a source of its own)."""
+    return engine.rooms if isinstance(engine.rooms, LearningRooms) else None
 
 
 def held_out_scores(
@@ -176,7 +184,7 @@ def held_out_scores(
 ) -> dict:
     """The result's scores beside each other: learning, validation, the held-out test
     rooms (scored here, at the end, and never used to choose anything), and the gain
-    over the best initial program on each (`islandgp.common.held_out`)."""
+    over the best initial program on each (`islandgp.rooms.held_out`)."""
     return held_out_report(settings, program, best, rooms, candidates or [])
 
 
@@ -189,7 +197,8 @@ def final_hall(engine: Evolution, state: IslandState) -> list:
 
 def _title(engine: Evolution) -> str:
     s = engine.settings
-    if engine.rooms is not None and engine.rooms.resampled:
+    rooms = _protocol(engine)
+    if rooms is not None and rooms.resampled:
         where = f"{s.learning.draw} rooms drawn every {s.learning.resample} generation(s)"
     else:
         where = f"{len(engine.grids)} rooms"

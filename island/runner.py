@@ -34,6 +34,7 @@ from islandgp.common.migration import receivers, senders
 from islandgp.common.program import check_program, from_key
 from islandgp.common.room import RoomGrid
 from islandgp.common.settings import JobSpec, evaluation_hash
+from islandgp.rooms.learning import LearningRooms
 from islandgp.wire import keys
 from islandgp.wire.keys import island_key
 from islandgp.wire.messages import (
@@ -140,9 +141,13 @@ class IslandRunner:
         self.stop = stop or threading.Event()
         self.stopped_by: str | None = None  # the control action that stopped the island
         self.clock = clock
-        self.engine = evolution or Evolution(
-            spec.run_settings(island), grids, allow_paths=allow_paths, share=share
-        )
+        if evolution is None:
+            settings = spec.run_settings(island)
+            learning = (
+                None if grids is not None else LearningRooms(settings, allow_paths=allow_paths)
+            )
+            evolution = Evolution(settings, grids, learning=learning, share=share)
+        self.engine = evolution
         m = spec.migration
         self.accepts = senders(m.topology, island, spec.islands, m.k, spec.seed)
         self.sends_to = receivers(m.topology, island, spec.islands, m.k, spec.seed)

@@ -42,8 +42,8 @@ _EXPORTS = {
     "RoomGrid": "islandgp.common.room",
     "load_room": "islandgp.common.room",
     "build_grid": "islandgp.common.room",
-    "resolve_rooms": "islandgp.common.roomsets",
-    "grids_for": "islandgp.common.learning",
+    "resolve_rooms": "islandgp.rooms.catalog",
+    "grids_for": "islandgp.rooms.learning",
     # scoring and evolution
     "Evaluator": "islandgp.common.evaluator",
     "ProgramResult": "islandgp.common.evaluator",
@@ -101,9 +101,9 @@ def score(
     """Score programs (texts or opcode arrays) on rooms: one `ProgramResult` each, with
     the overall and per-room figures, in one compiled batch."""
     from islandgp.common.evaluator import Evaluator
-    from islandgp.common.learning import grids_for
     from islandgp.common.program import parse
     from islandgp.common.settings import RunSettings, WorldSettings
+    from islandgp.rooms.learning import grids_for
 
     settings = RunSettings(rooms=rooms, behaviour=behaviour, world=world or WorldSettings())
     arrays = [parse(p) if isinstance(p, str) else p for p in programs]
@@ -141,7 +141,6 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the lazy names, imported for re
     from islandgp.common.evaluator import Evaluator, ProgramResult, RoomResult
     from islandgp.common.evolution import Evolution
     from islandgp.common.generation_report import BestProgram, GenerationReport
-    from islandgp.common.learning import grids_for
     from islandgp.common.learning_protocol import (
         DEFAULT_COVERAGE_INITIAL,
         DEFAULT_INITIAL,
@@ -150,7 +149,6 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the lazy names, imported for re
     from islandgp.common.migration import replacements, selections, topologies
     from islandgp.common.program import parse, to_text
     from islandgp.common.room import Room, RoomGrid, build_grid, load_room
-    from islandgp.common.roomsets import resolve_rooms
     from islandgp.common.settings import (
         GPSettings,
         JobSpec,
@@ -163,3 +161,5 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the lazy names, imported for re
     from islandgp.island.archipelago import Archipelago, ArchipelagoResult
     from islandgp.island.population import EvolveResult, evolve, resume
     from islandgp.island.run_folder import RunFolder
+    from islandgp.rooms.catalog import resolve_rooms
+    from islandgp.rooms.learning import grids_for

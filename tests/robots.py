@@ -11,8 +11,8 @@ import numpy as np
 from islandgp.common import operators
 from islandgp.common.program import FUNCTION_SETS, terminals_for, to_text
 from islandgp.common.room import Room, load_room
-from islandgp.common.roomsets import rooms_dir
 from islandgp.common.settings import WorldSettings
+from islandgp.rooms.catalog import rooms_dir
 
 NOISE = {"sensor_relative": 0.05, "sensor_absolute": 0.01, "turn": 0.05, "step": 0.05}
 

@@ -15,7 +15,6 @@ from PIL import Image
 
 from islandgp.common.errors import RoomSetError
 from islandgp.common.room import build_grid
-from islandgp.common.roomsets import expand, resolve_rooms
 from islandgp.rooms import buildings
 from islandgp.rooms.buildings import (
     MIN_TARGETS,
@@ -25,6 +24,7 @@ from islandgp.rooms.buildings import (
     prepare,
     splits,
 )
+from islandgp.rooms.catalog import expand, resolve_rooms
 
 RES = 0.05  # metres per pixel
 

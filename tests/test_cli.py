@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from islandgp.common.roomsets import read_set
+from islandgp.rooms.catalog import read_set
 
 ISLANDGP = shutil.which("islandgp", path=str(Path(sys.executable).parent))
 
@@ -139,7 +139,7 @@ def test_eval_agrees_with_the_oracle():
     """The command's figures equal the plain-Python oracle's for a program on a room."""
     import oracle
 
-    from islandgp.common.roomsets import rooms_dir
+    from islandgp.rooms.catalog import rooms_dir
 
     text = "(IFLTE S00 S03 (PROGN2 MF TL) (IMEM2 MF TR MF))"
     proc = run("eval", "--program", text, "--rooms", "u-shape-02", "--json")

@@ -15,6 +15,7 @@ from islandgp.common.settings import JobSpec
 from islandgp.island import draw_share
 from islandgp.island.archipelago import Archipelago
 from islandgp.island.draw_share import SharedDraws, new_folder
+from islandgp.rooms.learning import LearningRooms
 
 LEARNING = {
     "resample": 1,
@@ -81,7 +82,11 @@ def test_engines_sharing_a_folder_score_as_one_alone(tmp_path):
     folder.mkdir(mode=0o700)
     s = job().run_settings(0)
     a, b = SharedDraws(folder), SharedDraws(folder)
-    engines = [Evolution(s, share=a), Evolution(s, share=b), Evolution(s)]
+    engines = [
+        Evolution(s, learning=LearningRooms(s), share=a),
+        Evolution(s, learning=LearningRooms(s), share=b),
+        Evolution(s, learning=LearningRooms(s)),
+    ]
     states = [e.init()[0] for e in engines]
     for _ in range(3):
         states = [e.step(st)[0] for e, st in zip(engines, states, strict=True)]

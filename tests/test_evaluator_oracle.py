@@ -25,8 +25,8 @@ from islandgp.common.evaluator import Evaluator
 from islandgp.common.evolution import Evolution
 from islandgp.common.program import FUNCTION_SETS, parse, to_text
 from islandgp.common.room import Room, build_grid
-from islandgp.common.roomsets import room_names, rooms_dir
 from islandgp.common.settings import GPSettings, RunSettings, WorldSettings
+from islandgp.rooms.catalog import room_names, rooms_dir
 
 VARIED_ROOMS = ["rect-01", "doors-04", "free-walls-07", "pillars-05"]
 NOJIT = os.environ.get("NUMBA_DISABLE_JIT") == "1"

@@ -9,8 +9,8 @@ from islandgp.common.codec import MessageError
 from islandgp.common.evolution import Evolution
 from islandgp.common.program import to_text
 from islandgp.common.room import build_grid
-from islandgp.common.roomsets import resolve_rooms
 from islandgp.common.settings import RunSettings
+from islandgp.rooms.catalog import resolve_rooms
 
 
 @pytest.fixture(scope="module")

@@ -51,8 +51,8 @@ def test_compile_fills_the_cache_and_a_run_then_compiles_nothing(tmp_path):
 
 
 def ready(cache: Path) -> bool:
-    """common.warm.cache_ready in a process whose numba cache is `cache`."""
-    code = "from islandgp.common.warm import cache_ready; print(cache_ready())"
+    """island.kernel_warmup.cache_ready in a process whose numba cache is `cache`."""
+    code = "from islandgp.island.kernel_warmup import cache_ready; print(cache_ready())"
     env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
     out = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True

@@ -15,8 +15,8 @@ import yaml
 from PIL import Image
 
 from islandgp.common.errors import RoomSetError
-from islandgp.common.roomsets import resolve_rooms
 from islandgp.experiments import floorplans
+from islandgp.rooms.catalog import resolve_rooms
 
 TOP = f"{floorplans.PACKAGE}-{floorplans.VERSION}"
 

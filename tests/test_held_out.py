@@ -12,12 +12,12 @@ from scipy.stats import spearmanr
 
 from islandgp.common.evaluator import Evaluator
 from islandgp.common.evolution import Evolution
-from islandgp.common.held_out import held_out_report, spearman
-from islandgp.common.learning import LearningRooms
 from islandgp.common.learning_protocol import DEFAULT_INITIAL
 from islandgp.common.program import parse
 from islandgp.common.settings import RunSettings
 from islandgp.island.population import evolve
+from islandgp.rooms.held_out import held_out_report, spearman
+from islandgp.rooms.learning import LearningRooms
 
 VALIDATION = "doors-01"  # an initial program other than the learning-best is best here
 TEST = "doors-02,free-walls-03,u-shape-01,pillars-01,rect-03"
@@ -45,7 +45,7 @@ def test_generation_0_validates_every_initial_program_so_the_result_is_never_bel
     """With a hall of fame of one, only the learning-best program used to be validated:
     an initial program better on the validation rooms could be lost."""
     settings = _settings()
-    engine = Evolution(settings)
+    engine = Evolution(settings, learning=LearningRooms(settings))
     state, report = engine.init()
     top = _scores(settings, VALIDATION, list(DEFAULT_INITIAL)).max()
     assert report.validation_score is not None and report.validation_score >= top
@@ -81,7 +81,7 @@ def test_the_result_reports_its_gain_over_the_best_initial_program_and_the_rank_
 def test_the_rank_correlation_is_spearmans_rho_over_the_programs_given():
     settings = _settings()
     rooms = LearningRooms(settings)
-    best = Evolution(settings).init()[0].result()
+    best = Evolution(settings, learning=LearningRooms(settings)).init()[0].result()
     programs = list(DEFAULT_INITIAL) + ["(PROGN2 MF TR)", "MF", "(IFLTE S00 S03 MF TL)"]
     doc = held_out_report(settings, parse(best.program), best, rooms, [parse(p) for p in programs])
     pool = list(dict.fromkeys([best.program, *programs]))

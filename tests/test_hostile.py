@@ -21,6 +21,7 @@ from islandgp.common.evolution import Evolution
 from islandgp.common.program import parse
 from islandgp.common.settings import JobSpec, WorldSettings
 from islandgp.coordinator.verify import ClaimError, Verifier
+from islandgp.rooms.learning import LearningRooms
 from islandgp.wire.keys import island_key, worker_assign_key, worker_key, worker_state_key
 from islandgp.wire.messages import (
     Assignment,
@@ -143,7 +144,9 @@ class LyingWorker:
 
 def true_score(spec: JobSpec, island: int, generation: int, program: str) -> tuple[float, int]:
     """What the island's own engine scores `program` at `generation`."""
-    ev = Evolution(spec.run_settings(island), allow_paths=False).evaluator_at(generation)
+    settings = spec.run_settings(island)
+    learning = LearningRooms(settings, allow_paths=False)
+    ev = Evolution(settings, learning=learning).evaluator_at(generation)
     scores, steps, _ = ev.fitness([parse(program)], generation=generation)
     return float(scores[0]), int(steps[0])
 
@@ -219,7 +222,8 @@ def test_the_coordinator_scores_honest_reports_as_the_island_did(protocol):
         {"islands": 2, "population": 24, "generations": 5, "seed": 3, **over}
     )
     verifier = Verifier()
-    engine = Evolution(spec.run_settings(1), allow_paths=False)
+    settings = spec.run_settings(1)
+    engine = Evolution(settings, learning=LearningRooms(settings, allow_paths=False))
     state, report = engine.init(spec.seed, 1)
     reports = [report]
     while state.generation < spec.generations:

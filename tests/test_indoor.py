@@ -11,7 +11,7 @@ import pytest
 
 from islandgp.common.errors import RoomError, RoomSetError
 from islandgp.common.room import build_grid
-from islandgp.common.roomsets import expand, resolve_rooms
+from islandgp.rooms.catalog import expand, resolve_rooms
 from islandgp.rooms.indoor import (
     CELL,
     HALF,

@@ -17,9 +17,9 @@ from islandgp.common.evolution import Evolution
 from islandgp.common.learning_protocol import DEFAULT_COVERAGE_INITIAL, DEFAULT_INITIAL
 from islandgp.common.program import parse, to_text, tree_depth
 from islandgp.common.room import build_grid
-from islandgp.common.roomsets import resolve_rooms
 from islandgp.common.settings import JobSpec, RunSettings, parse_settings
 from islandgp.experiments.followers import search, template
+from islandgp.rooms.catalog import resolve_rooms
 
 ISLANDGP = shutil.which("islandgp", path=str(Path(sys.executable).parent))
 FOLLOWER = "(IFLTE S00 (PROGN2 MF S00) (PROGN2 TR TR) (IFLTE S03 S04 S00 TL))"

@@ -89,8 +89,8 @@ def test_a_ring_island_is_sent_only_its_senders_batches():
     """With a ring topology an island subscribes to its sender's key alone, so Zenoh never
     delivers it the other islands' batches (the router's fan-out is one per batch, not
     N - 1); a fully connected island still hears every island."""
-    from islandgp.common.learning import grids_for
     from islandgp.island.runner import IslandRunner
+    from islandgp.rooms.learning import grids_for
 
     (port,) = free_ports(1)
     ep = f"tcp/127.0.0.1:{port}"

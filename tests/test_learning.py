@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from islandgp.common.evolution import Evolution, selection_order
-from islandgp.common.learning import LearningRooms, grids_for
-from islandgp.common.roomsets import resolve_rooms
 from islandgp.common.settings import JobSpec, RunSettings
+from islandgp.rooms.catalog import resolve_rooms
+from islandgp.rooms.learning import LearningRooms, grids_for
 
 ISLANDGP = shutil.which("islandgp", path=str(Path(sys.executable).parent))
 SMALL = {
@@ -117,7 +117,7 @@ def test_start_poses_are_valid_and_seeded():
 
 def test_every_program_of_a_generation_meets_the_same_rooms_elites_rescored():
     s = small(gp={"elitism": 2})
-    engine = Evolution(s)
+    engine = Evolution(s, learning=LearningRooms(s))
     state, _ = engine.init()
     state, _ = engine.step(state)  # generation 1: rooms of draw 0
     state2, _ = engine.step(state)  # generation 2: a new draw
@@ -174,7 +174,7 @@ def test_a_resampled_run_resumes_bit_identically(tmp_path):
 
 def test_parsimony_ranks_smaller_programs_first_on_equal_scores():
     s = small(gp={"parsimony": 0.5})
-    engine = Evolution(s)
+    engine = Evolution(s, learning=LearningRooms(s))
     state, _ = engine.init()
     order = selection_order(state, 0.5)
     sizes = np.array([p.shape[0] for p in state.population])

@@ -13,9 +13,9 @@ from islandgp.common.evaluator import Evaluator
 from islandgp.common.learning_protocol import DEFAULT_INITIAL
 from islandgp.common.program import parse
 from islandgp.common.room import build_grid
-from islandgp.common.roomsets import resolve_rooms
 from islandgp.coordinator.client import Client, ClientError
 from islandgp.coordinator.local import LocalService
+from islandgp.rooms.catalog import resolve_rooms
 
 
 def test_a_token_that_starts_with_a_dash_runs_a_job_and_stays_off_the_command_lines(tmp_path):

@@ -16,11 +16,11 @@ import numpy as np
 import pytest
 
 from islandgp.common.evolution import Evolution
-from islandgp.common.learning import grids_for
 from islandgp.common.migration import replacements, selections, senders, topologies
 from islandgp.common.program import parse, to_text
 from islandgp.common.settings import JobSpec
 from islandgp.island.runner import IslandRunner, IslandSummary, settings_hash
+from islandgp.rooms.learning import grids_for
 from islandgp.wire.keys import key
 from islandgp.wire.messages import MigrantBatch
 from islandgp.wire.session import ZenohSettings, open_session

@@ -11,9 +11,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-from islandgp.common.roomsets import resolve_rooms
 from islandgp.experiments.followers import template
 from islandgp.experiments.own_building import own_building, split
+from islandgp.rooms.catalog import resolve_rooms
 from islandgp.rooms.occupancy import write_room
 
 ISLANDGP = shutil.which("islandgp", path=str(Path(sys.executable).parent))

@@ -6,10 +6,10 @@ from __future__ import annotations
 from cluster import Cluster, small_job
 
 from islandgp.common.behaviours import behaviours
-from islandgp.common.learning import grids_for
 from islandgp.common.migration import senders, topologies
 from islandgp.common.registry import load_plugins
 from islandgp.common.settings import RunSettings
+from islandgp.rooms.learning import grids_for
 
 
 def test_the_installed_plugin_is_loaded_into_the_registries():

@@ -11,7 +11,7 @@ import pytest
 
 from islandgp.common.errors import RoomError, RoomSetError
 from islandgp.common.room import build_grid, load_room, parse_room
-from islandgp.common.roomsets import expand, read_set, resolve_rooms, room_names, rooms_dir
+from islandgp.rooms.catalog import expand, read_set, resolve_rooms, room_names, rooms_dir
 
 SQUARE = [[0, 0, 4, 0], [4, 0, 4, 4], [4, 4, 0, 4], [0, 4, 0, 0]]
 

@@ -344,7 +344,7 @@ def test_indexed_runs_equal_plain_runs(monkeypatch):
     and (for a sample) trajectories, bit for bit."""
     from test_evaluator_oracle import random_programs
 
-    from islandgp.common.roomsets import resolve_rooms
+    from islandgp.rooms.catalog import resolve_rooms
     from islandgp.rooms.indoor import indoor_room
 
     rooms = [indoor_room([22, k], size=(10, 20)) for k in range(2)]
@@ -535,7 +535,7 @@ def test_room_grid_equals_plain_loops_over_every_wall(item):
     """Wall distances, reachable cells and the open-room check of `build_grid`, which look
     only at the walls listed near each query, are bit for bit what loops over every wall
     give: rooms of 4 to 3,000 walls, diagonal walls, and a finer world."""
-    from islandgp.common.roomsets import resolve_rooms
+    from islandgp.rooms.catalog import resolve_rooms
 
     for room in resolve_rooms(item):
         for world in (WorldSettings(), WorldSettings(radius=0.1, cell_size=0.1, step_length=0.1)):
@@ -560,7 +560,7 @@ def test_room_grid_finds_the_same_first_open_ray_as_plain_loops():
     from dataclasses import replace
 
     from islandgp.common.errors import RoomError
-    from islandgp.common.roomsets import resolve_rooms
+    from islandgp.rooms.catalog import resolve_rooms
 
     rng = np.random.default_rng(7)
     refused = 0

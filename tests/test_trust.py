@@ -17,8 +17,8 @@ import pytest
 from cluster import Cluster, refused, small_job
 
 from islandgp.common.evolution import Evolution
-from islandgp.common.learning import grids_for
 from islandgp.common.settings import JobSpec
+from islandgp.rooms.learning import grids_for
 from islandgp.wire.keys import island_key, worker_assign_key, worker_key, worker_state_key
 from islandgp.wire.messages import (
     Assignment,

@@ -202,7 +202,7 @@ def _read_programs(
 
 def cmd_eval(args: argparse.Namespace) -> int:
     from islandgp.common.evaluator import Evaluator
-    from islandgp.common.learning import grids_for
+    from islandgp.rooms.learning import grids_for
 
     settings = _settings(args, args.rooms, program_and_world(args)[1] if args.run else None)
     grids = grids_for(settings)
@@ -245,8 +245,8 @@ def cmd_followers(args: argparse.Namespace) -> int:
 
 def cmd_render(args: argparse.Namespace) -> int:
     from islandgp.common.evaluator import Evaluator
-    from islandgp.common.learning import grids_for
     from islandgp.common.render import render_trace
+    from islandgp.rooms.learning import grids_for
 
     program, world = program_and_world(args)
     settings = _settings(args, one_room(args), world)
@@ -342,7 +342,7 @@ def _rooms_floorplans(args: argparse.Namespace) -> int:
 
 def _rooms_list(args: argparse.Namespace) -> int:
     from islandgp.common.room import load_room
-    from islandgp.common.roomsets import read_set, resolve_rooms, room_names, rooms_dir, set_names
+    from islandgp.rooms.catalog import read_set, resolve_rooms, room_names, rooms_dir, set_names
 
     base = rooms_dir()
     membership: dict[str, list[str]] = {}
@@ -370,7 +370,7 @@ def _rooms_list(args: argparse.Namespace) -> int:
 def _rooms_check(args: argparse.Namespace) -> int:
     from islandgp.common.behaviours import behaviour_names
     from islandgp.common.room import build_grid
-    from islandgp.common.roomsets import expand, resolve_item, room_names
+    from islandgp.rooms.catalog import expand, resolve_item, room_names
 
     ok = failures = 0
 
@@ -410,7 +410,7 @@ def _rooms_show(args: argparse.Namespace) -> int:
     from islandgp.common.behaviours import canonical_behaviour
     from islandgp.common.render import render_room
     from islandgp.common.room import build_grid
-    from islandgp.common.roomsets import resolve_rooms
+    from islandgp.rooms.catalog import resolve_rooms
 
     items = _room_items(args)
     if not items:

@@ -297,7 +297,7 @@ def cmd_coordinator(args: argparse.Namespace) -> int:
 
 
 def cmd_compile(args: argparse.Namespace) -> int:
-    from islandgp.common.warm import compile_kernels
+    from islandgp.island.kernel_warmup import compile_kernels
 
     say("compiling the evaluator's kernels into numba's cache, or loading them if done")
     seconds = compile_kernels()
@@ -318,7 +318,7 @@ def compile_first(spec=None, logged: bool = False) -> None:
     a process whose stderr is its log (a worker)."""
     import logging
 
-    from islandgp.common.warm import compile_kernels
+    from islandgp.island.kernel_warmup import compile_kernels
 
     tell = logging.getLogger("islandgp.cli").info if logged else say
     if spec is None:

@@ -6,7 +6,7 @@ import contextlib
 import sys
 from collections.abc import Iterator
 
-from islandgp.common.held_out import gain_lines
+from islandgp.rooms.held_out import gain_lines
 
 
 def scores_line(doc: dict) -> str:

@@ -104,8 +104,8 @@ def _program(text: str, flag: str = "--program"):
 
 def cmd_trace(args: argparse.Namespace) -> int:
     from islandgp.common.evaluator import Evaluator
-    from islandgp.common.learning import grids_for
     from islandgp.common.settings import RunSettings, parse_settings
+    from islandgp.rooms.learning import grids_for
 
     program, world = program_and_world(args)
     settings = parse_settings(

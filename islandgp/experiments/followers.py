@@ -26,9 +26,9 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 from islandgp.common.evaluator import Evaluator
-from islandgp.common.learning import grids_for
 from islandgp.common.program import parse
 from islandgp.common.settings import RunSettings, parse_settings
+from islandgp.rooms.learning import grids_for
 
 # floors of the default pool's two kinds, seeds used for nothing else
 SEARCH_ROOMS = (

@@ -27,10 +27,10 @@ import numpy as np
 
 from islandgp.common.behaviours import canonical_behaviour
 from islandgp.common.geometry import HEADINGS
-from islandgp.common.learning import with_start
 from islandgp.common.room import Room, build_grid
-from islandgp.common.roomsets import expand, resolve_item
 from islandgp.experiments.followers import search
+from islandgp.rooms.catalog import expand, resolve_item
+from islandgp.rooms.learning import with_start
 from islandgp.rooms.occupancy import write_room
 
 EVERY = 4  # every 4th room validates

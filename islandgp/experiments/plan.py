@@ -80,7 +80,7 @@ class Run:
 def plan(study: str, scale: str, repetitions: int | None, behaviour: str = "wall") -> list[Run]:
     """Every run of a study at a scale (deterministic: seeds come from the repetition),
     evolving `behaviour` (the study's is wall-following)."""
-    from islandgp.common.roomsets import read_set
+    from islandgp.rooms.catalog import read_set
 
     sc = SCALES[scale]
     reps = repetitions or sc["repetitions"]

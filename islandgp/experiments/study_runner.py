@@ -126,10 +126,10 @@ def robustness(spec_doc: dict, program: str, trials: int) -> list[dict]:
     NOISE_SEED (every controller meets the same noise). Per level: the mean trial score,
     the worst trial's, the spread (standard deviation) of the trial scores, the steps."""
     from islandgp.common.evaluator import Evaluator
-    from islandgp.common.learning import grids_for
     from islandgp.common.program import parse
     from islandgp.common.settings import JobSpec, WorldSettings
     from islandgp.experiments.plan import NOISE_LEVELS, NOISE_SEED, noise_world
+    from islandgp.rooms.learning import grids_for
 
     spec = JobSpec.model_validate(spec_doc)
     base = spec.world.model_dump(exclude={"robot", "trials", "sensor_count"})
@@ -164,8 +164,8 @@ def _unseen(run: Run, program: str) -> dict:
     from islandgp.common.evaluator import Evaluator
     from islandgp.common.program import parse
     from islandgp.common.room import build_grid
-    from islandgp.common.roomsets import read_set, resolve_rooms
     from islandgp.common.settings import JobSpec
+    from islandgp.rooms.catalog import read_set, resolve_rooms
 
     spec = JobSpec.model_validate(run.spec)
 
@@ -209,8 +209,8 @@ def _held_out_grids() -> tuple[list, list]:
     import tempfile
 
     from islandgp.common.room import build_grid
-    from islandgp.common.roomsets import resolve_rooms
     from islandgp.experiments.maps import noisy_maps
+    from islandgp.rooms.catalog import resolve_rooms
 
     indoor = [build_grid(r) for r in resolve_rooms(HELD_OUT_INDOOR)]
     with tempfile.TemporaryDirectory() as tmp:

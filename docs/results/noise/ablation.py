@@ -11,9 +11,9 @@ import sys
 from islandgp.common.evaluator import Evaluator
 from islandgp.common.program import parse
 from islandgp.common.room import build_grid
-from islandgp.common.roomsets import resolve_rooms
 from islandgp.common.settings import WorldSettings
 from islandgp.experiments.plan import NOISE_SEED
+from islandgp.rooms.catalog import resolve_rooms
 
 rooms = resolve_rooms("learning")
 runs = [json.load(open(f)) for f in sorted(glob.glob("docs/results/noise/runs/*.json"))]

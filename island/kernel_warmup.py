@@ -20,8 +20,8 @@ from islandgp.common import evaluator
 from islandgp.common.evaluator import Evaluator
 from islandgp.common.program import check_program, node_depths, parse, subtree_ends, tree_depth
 from islandgp.common.room import build_grid
-from islandgp.common.roomsets import resolve_rooms
 from islandgp.common.settings import WorldSettings
+from islandgp.rooms.catalog import resolve_rooms
 
 # a room of at most 9 walls (plain loops) and a generated floor (the wall index), and
 # programs that read, move, turn and use both memories

@@ -28,11 +28,11 @@ import numpy as np
 
 from islandgp.common.evaluator import Evaluator
 from islandgp.common.generation_report import BestProgram
-from islandgp.common.learning import LearningRooms
 from islandgp.common.program import key as program_key
 from islandgp.common.program import parse
 from islandgp.common.room import RoomGrid
 from islandgp.common.settings import RunSettings
+from islandgp.rooms.learning import LearningRooms
 
 MIN_RANKED = 3  # programs a rank correlation needs
 

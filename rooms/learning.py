@@ -28,15 +28,17 @@ import numpy as np
 from islandgp.common.errors import RoomSetError
 from islandgp.common.geometry import HEADINGS
 from islandgp.common.room import Room, RoomGrid, build_grid
-from islandgp.common.roomsets import (
+from islandgp.common.settings import RunSettings, evaluation_hash
+from islandgp.rooms.catalog import (
+    MAX_GENERATED_AREA,
     expand,
+    generated_area,
     is_generated,
     parse_gen,
     resolve_item,
     resolve_rooms,
     spec_items,
 )
-from islandgp.common.settings import RunSettings, evaluation_hash
 
 _DRAW = 0x647261  # purposes of the seed streams
 _STARTS = 0x737461
@@ -73,10 +75,29 @@ def check_pool(settings: RunSettings) -> None:
         expand(named)
 
 
+def check_generated_area(settings: RunSettings) -> None:
+    """The generated rooms a spec asks for (learning, validation, test) fit
+    MAX_GENERATED_AREA, checked from its `gen:` items before any room is built
+    (RoomSetError naming the total)."""
+    rooms, area = 0, 0.0
+    for what in (settings.rooms, settings.learning.validation, settings.learning.test):
+        try:
+            n, a = generated_area(what, settings.learning.draw)
+        except RoomSetError:
+            continue  # named where the rooms are resolved, with their own message
+        rooms, area = rooms + n, area + a
+    if area > MAX_GENERATED_AREA:
+        raise RoomSetError(
+            f"the rooms ask for {rooms} generated rooms of {area:,.0f} m2 of floor in all, "
+            f"over the limit of {MAX_GENERATED_AREA:,.0f} m2 (fewer or smaller rooms)"
+        )
+
+
 class LearningRooms:
     """The rooms of a run: learning rooms by generation, validation and test rooms."""
 
     def __init__(self, settings: RunSettings, *, allow_paths: bool = True):
+        check_generated_area(settings)
         self.settings = settings
         self.learning = settings.learning
         self.allow_paths = allow_paths
