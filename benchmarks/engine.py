@@ -86,9 +86,9 @@ ROOMS_PER_TIER = 8
 
 FIRST_CALL = """
 import time; t0 = time.perf_counter()
-from islandgp.common.room import build_grid
+from islandgp.common.world.room import build_grid
 from islandgp.rooms.catalog import resolve_rooms
-from islandgp.common.evaluator import Evaluator
+from islandgp.common.evaluate.evaluator import Evaluator
 from islandgp.common.program import parse
 grids = [build_grid(r) for r in resolve_rooms('learning')]
 t1 = time.perf_counter()
@@ -113,7 +113,7 @@ def first_call(cache_dir: str) -> tuple[float, float]:
 
 def evolved_population(grids, size: int, generations: int):
     """A realistic population: what evolution holds after a few generations."""
-    from islandgp.common.evolution import Evolution
+    from islandgp.common.gp.evolution import Evolution
     from islandgp.common.settings import RunSettings
 
     engine = Evolution(RunSettings(population=size, generations=generations, seed=1), grids)
@@ -220,10 +220,10 @@ def moved_share(ev, programs) -> float:
 
 def wall_scaling(console, evolved: list) -> None:
     """Print steps/s (one thread) against walls per room, as ratios to the ~10-wall tier."""
-    from islandgp.common.evaluator import Evaluator
+    from islandgp.common.evaluate.evaluator import Evaluator
     from islandgp.common.jit import set_threads
     from islandgp.common.program import parse
-    from islandgp.common.room import build_grid
+    from islandgp.common.world.room import build_grid
 
     groups = [("movers", [parse(t) for t in MOVERS]), ("evolved", evolved)]
     with tempfile.TemporaryDirectory() as folder, console.status("generating rooms..."):
@@ -297,10 +297,10 @@ ROBOT_CASES = [
 
 def robot_costs(console, grids, programs) -> None:
     """Steps/s and the time to score a program, per robot, over the noise-free figure."""
-    from islandgp.common.evaluator import Evaluator
+    from islandgp.common.evaluate.evaluator import Evaluator
     from islandgp.common.jit import set_threads
-    from islandgp.common.room import build_grid
-    from islandgp.common.settings import WorldSettings
+    from islandgp.common.world.room import build_grid
+    from islandgp.common.world.world_settings import WorldSettings
 
     console.print(
         f"robot costs, 1 thread, {len(programs)} programs x {len(grids)} rooms "
@@ -349,7 +349,7 @@ def main(argv: list[str] | None = None) -> int:
 
     args = sys.argv[1:] if argv is None else argv
     if "--scaling" in args:
-        from islandgp.common.room import build_grid
+        from islandgp.common.world.room import build_grid
         from islandgp.rooms.catalog import resolve_rooms
 
         console = Console(width=160)
@@ -359,7 +359,7 @@ def main(argv: list[str] | None = None) -> int:
         wall_scaling(console, best_distinct(engine, state, 12))
         return 0
     if "--robot" in args:
-        from islandgp.common.room import build_grid
+        from islandgp.common.world.room import build_grid
         from islandgp.rooms.catalog import resolve_rooms
 
         console = Console(width=160)
@@ -369,10 +369,10 @@ def main(argv: list[str] | None = None) -> int:
         robot_costs(console, grids, state.population)
         return 0
 
-    from islandgp.common.evaluator import Evaluator
+    from islandgp.common.evaluate.evaluator import Evaluator
     from islandgp.common.jit import set_threads
     from islandgp.common.program import to_text
-    from islandgp.common.room import build_grid
+    from islandgp.common.world.room import build_grid
     from islandgp.rooms.catalog import resolve_rooms
 
     console = Console(width=160)

@@ -16,12 +16,12 @@ import sys
 import time
 from pathlib import Path
 
-from islandgp.common.evaluator import Evaluator
-from islandgp.common.evolution import Evolution
+from islandgp.common.evaluate.evaluator import Evaluator
+from islandgp.common.gp.evolution import Evolution
 from islandgp.common.jit import set_threads
 from islandgp.common.program import parse
-from islandgp.common.room import build_grid
 from islandgp.common.settings import RunSettings
+from islandgp.common.world.room import build_grid
 from islandgp.rooms.catalog import resolve_rooms
 from islandgp.rooms.learning import LearningRooms
 

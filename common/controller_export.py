@@ -34,7 +34,6 @@ from pathlib import Path
 
 import numpy as np
 
-from islandgp.common import robot as exact
 from islandgp.common.program import (
     IFLTE,
     IMEM1,
@@ -50,7 +49,8 @@ from islandgp.common.program import (
     subtree_ends,
     to_text,
 )
-from islandgp.common.settings import WorldSettings
+from islandgp.common.world import robot as exact
+from islandgp.common.world.world_settings import WorldSettings
 
 LANGUAGES = ("python", "c")
 

@@ -22,8 +22,16 @@ from pathlib import Path
 
 import numba
 
-# every module of common/ that defines compiled functions (test_jit checks the list)
-KERNEL_MODULES = ("evaluator", "geometry", "program", "robot", "room", "spatial")
+# every module of common/ that defines compiled functions, as paths under common/
+# (test_kernel_cache checks the list)
+KERNEL_MODULES = (
+    "evaluate/evaluator",
+    "world/geometry",
+    "program",
+    "world/robot",
+    "world/room",
+    "world/spatial",
+)
 
 
 def sources_digest(folder: Path = Path(__file__).parent) -> str:

@@ -2,7 +2,7 @@
 
 islandgp has four families of swappable parts, each a `Registry`:
 
-- `islandgp.common.behaviours.behaviours`: a `Behaviour`, which cells of a room are
+- `islandgp.common.world.behaviours.behaviours`: a `Behaviour`, which cells of a room are
   targets (`@register("name")` on `fn(grid) -> mask`);
 - `islandgp.common.migration.topologies`: `fn(island, islands, k, seed)`, the islands
   whose emigrants `island` accepts;

@@ -16,8 +16,8 @@ import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection, PolyCollection  # noqa: E402
 from matplotlib.colors import to_rgba  # noqa: E402
 
-from islandgp.common.evaluator import Trace  # noqa: E402
-from islandgp.common.room import RoomGrid  # noqa: E402
+from islandgp.common.evaluate.evaluator import Trace  # noqa: E402
+from islandgp.common.world.room import RoomGrid  # noqa: E402
 
 
 def _draw_room(ax, grid: RoomGrid, targets: np.ndarray | None, visited: np.ndarray | None):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pydantic import Field, model_validator
 
-from islandgp.common.settings import FrozenModel
+from islandgp.common.frozen_model import FrozenModel
 from islandgp.wire.session import ZenohSettings, is_loopback_host
 
 WEAK_TOKENS = {"changeme", "token", "secret", "password", "islandgp"}

@@ -39,7 +39,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from islandgp.common.checkpoint import decode_checkpoint
+from islandgp.common.gp.checkpoint import decode_checkpoint
 from islandgp.common.settings import JobSpec, settings_document
 from islandgp.coordinator.store import Store
 from islandgp.coordinator.verify import ClaimError, Verifier

@@ -9,7 +9,7 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-from islandgp.common.generation_report import BestProgram
+from islandgp.common.gp.generation_report import BestProgram
 from islandgp.common.settings import JobSpec
 from islandgp.coordinator.results import evaluator_for, job_best
 from islandgp.coordinator.store import Store

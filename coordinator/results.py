@@ -7,8 +7,8 @@ import json
 import tempfile
 from pathlib import Path
 
-from islandgp.common.evaluator import Evaluator
-from islandgp.common.generation_report import BestProgram
+from islandgp.common.evaluate.evaluator import Evaluator
+from islandgp.common.gp.generation_report import BestProgram
 from islandgp.common.program import parse
 from islandgp.common.ranking import rank_key
 from islandgp.common.settings import JobSpec

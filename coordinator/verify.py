@@ -20,7 +20,7 @@ from collections import OrderedDict
 from dataclasses import dataclass
 
 from islandgp.common.errors import IslandGPError
-from islandgp.common.evaluator import Evaluator
+from islandgp.common.evaluate.evaluator import Evaluator
 from islandgp.common.program import check_program, parse, to_text
 from islandgp.common.settings import JobSpec, RunSettings
 from islandgp.rooms.learning import LearningRooms

@@ -24,10 +24,10 @@ from pathlib import Path
 import zenoh
 
 from islandgp.common.errors import IslandsFailed
-from islandgp.common.generation_report import BestProgram, GenerationReport
+from islandgp.common.gp.generation_report import BestProgram, GenerationReport
 from islandgp.common.ranking import best_of
-from islandgp.common.room import RoomGrid
 from islandgp.common.settings import JobSpec
+from islandgp.common.world.room import RoomGrid
 from islandgp.island.draw_share import ENV as SHARED_DRAWS_ENV
 from islandgp.island.draw_share import new_folder
 from islandgp.island.job_folder import (

@@ -55,7 +55,7 @@ def new_folder() -> Path:
 
 
 class SharedDraws:
-    """A `DrawShare` (islandgp.common.evolution) over a private folder."""
+    """A `DrawShare` (islandgp.common.gp.evolution) over a private folder."""
 
     def __init__(self, folder: str | Path):
         self.folder = check_folder(folder)

@@ -11,7 +11,7 @@ import json
 import threading
 from pathlib import Path
 
-from islandgp.common.evolution import DrawShare
+from islandgp.common.gp.evolution import DrawShare
 from islandgp.common.logs import island_context
 from islandgp.common.settings import JobSpec
 from islandgp.island.local_processes import stop_on_signals

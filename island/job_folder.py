@@ -20,11 +20,11 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
-from islandgp.common.evaluator import Evaluator
-from islandgp.common.generation_report import BestProgram, GenerationReport
+from islandgp.common.evaluate.evaluator import Evaluator
+from islandgp.common.gp.generation_report import BestProgram, GenerationReport
 from islandgp.common.program import parse
-from islandgp.common.room import RoomGrid
 from islandgp.common.settings import JobSpec
+from islandgp.common.world.room import RoomGrid
 from islandgp.island.population import held_out_scores
 from islandgp.island.run_folder import RunFolder
 from islandgp.wire.messages import GenerationMessage

@@ -16,11 +16,11 @@ from collections.abc import Callable
 
 import numba
 
-from islandgp.common import evaluator
-from islandgp.common.evaluator import Evaluator
+from islandgp.common.evaluate import evaluator
+from islandgp.common.evaluate.evaluator import Evaluator
 from islandgp.common.program import check_program, node_depths, parse, subtree_ends, tree_depth
-from islandgp.common.room import build_grid
-from islandgp.common.settings import WorldSettings
+from islandgp.common.world.room import build_grid
+from islandgp.common.world.world_settings import WorldSettings
 from islandgp.rooms.catalog import resolve_rooms
 
 # a room of at most 9 walls (plain loops) and a generated floor (the wall index), and

@@ -22,13 +22,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from islandgp.common.errors import SettingsError
-from islandgp.common.evaluator import Evaluator
-from islandgp.common.evolution import Evolution, IslandState, distinct_best
-from islandgp.common.generation_report import BestProgram, GenerationReport
+from islandgp.common.evaluate.evaluator import Evaluator
+from islandgp.common.gp.evolution import Evolution, IslandState, distinct_best
+from islandgp.common.gp.generation_report import BestProgram, GenerationReport
 from islandgp.common.learning_protocol import StudyProtocolWarning, study_protocol_warning
 from islandgp.common.program import parse
-from islandgp.common.room import RoomGrid
 from islandgp.common.settings import RunSettings
+from islandgp.common.world.room import RoomGrid
 from islandgp.island.run_folder import RunFolder
 from islandgp.rooms.held_out import held_out_report
 from islandgp.rooms.learning import LearningRooms

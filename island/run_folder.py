@@ -28,12 +28,12 @@ import numba
 import numpy
 from pydantic import BaseModel
 
-from islandgp.common.evaluator import Evaluator
-from islandgp.common.generation_report import HISTORY_FIELDS, BestProgram
+from islandgp.common.evaluate.evaluator import Evaluator
+from islandgp.common.gp.generation_report import HISTORY_FIELDS, BestProgram
 from islandgp.common.program import to_text
-from islandgp.common.room import RoomGrid
 from islandgp.common.settings import RunSettings
 from islandgp.common.version import __version__
+from islandgp.common.world.room import RoomGrid
 
 
 def software_versions() -> dict:

@@ -28,12 +28,12 @@ from dataclasses import dataclass, field
 import zenoh
 
 from islandgp.common.errors import ProgramError
-from islandgp.common.evolution import DrawShare, Evolution, IslandState
-from islandgp.common.generation_report import BestProgram, GenerationReport
+from islandgp.common.gp.evolution import DrawShare, Evolution, IslandState
+from islandgp.common.gp.generation_report import BestProgram, GenerationReport
 from islandgp.common.migration import receivers, senders
 from islandgp.common.program import check_program, from_key
-from islandgp.common.room import RoomGrid
 from islandgp.common.settings import JobSpec, evaluation_hash
+from islandgp.common.world.room import RoomGrid
 from islandgp.rooms.learning import LearningRooms
 from islandgp.wire import keys
 from islandgp.wire.keys import island_key

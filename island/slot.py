@@ -22,8 +22,8 @@ import threading
 from pydantic import Field
 
 from islandgp.common.errors import IslandGPError
+from islandgp.common.frozen_model import FrozenModel
 from islandgp.common.logs import configure_logging
-from islandgp.common.settings import FrozenModel
 from islandgp.island.local_processes import worker_prefix
 from islandgp.wire.session import ZenohSettings
 

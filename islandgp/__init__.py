@@ -38,21 +38,21 @@ _EXPORTS = {
     # programs and rooms
     "parse": "islandgp.common.program",
     "to_text": "islandgp.common.program",
-    "Room": "islandgp.common.room",
-    "RoomGrid": "islandgp.common.room",
-    "load_room": "islandgp.common.room",
-    "build_grid": "islandgp.common.room",
+    "Room": "islandgp.common.world.room",
+    "RoomGrid": "islandgp.common.world.room",
+    "load_room": "islandgp.common.world.room",
+    "build_grid": "islandgp.common.world.room",
     "resolve_rooms": "islandgp.rooms.catalog",
     "grids_for": "islandgp.rooms.learning",
     # scoring and evolution
-    "Evaluator": "islandgp.common.evaluator",
-    "ProgramResult": "islandgp.common.evaluator",
-    "RoomResult": "islandgp.common.evaluator",
-    "Evolution": "islandgp.common.evolution",
+    "Evaluator": "islandgp.common.evaluate.evaluator",
+    "ProgramResult": "islandgp.common.evaluate.evaluator",
+    "RoomResult": "islandgp.common.evaluate.evaluator",
+    "Evolution": "islandgp.common.gp.evolution",
     "search_followers": "islandgp.experiments.followers",
     "own_building": "islandgp.experiments.own_building",
-    "GenerationReport": "islandgp.common.generation_report",
-    "BestProgram": "islandgp.common.generation_report",
+    "GenerationReport": "islandgp.common.gp.generation_report",
+    "BestProgram": "islandgp.common.gp.generation_report",
     "evolve": "islandgp.island.population",
     "resume": "islandgp.island.population",
     "EvolveResult": "islandgp.island.population",
@@ -63,8 +63,8 @@ _EXPORTS = {
     "Client": "islandgp.coordinator.client",
     "LocalService": "islandgp.coordinator.local",
     # extension points (see islandgp.common.registry)
-    "behaviours": "islandgp.common.behaviours",
-    "register_behaviour": "islandgp.common.behaviours",
+    "behaviours": "islandgp.common.world.behaviours",
+    "register_behaviour": "islandgp.common.world.behaviours",
     "topologies": "islandgp.common.migration",
     "selections": "islandgp.common.migration",
     "replacements": "islandgp.common.migration",
@@ -100,9 +100,10 @@ def score(
 ) -> list[Any]:
     """Score programs (texts or opcode arrays) on rooms: one `ProgramResult` each, with
     the overall and per-room figures, in one compiled batch."""
-    from islandgp.common.evaluator import Evaluator
+    from islandgp.common.evaluate.evaluator import Evaluator
     from islandgp.common.program import parse
-    from islandgp.common.settings import RunSettings, WorldSettings
+    from islandgp.common.settings import RunSettings
+    from islandgp.common.world.world_settings import WorldSettings
     from islandgp.rooms.learning import grids_for
 
     settings = RunSettings(rooms=rooms, behaviour=behaviour, world=world or WorldSettings())
@@ -129,8 +130,6 @@ def run_archipelago(spec: Any, out: str, quiet: bool = True) -> Any:
 
 
 if TYPE_CHECKING:  # for type checkers and IDEs: the lazy names, imported for real
-    from islandgp.common.behaviours import behaviours
-    from islandgp.common.behaviours import register as register_behaviour
     from islandgp.common.errors import (
         IslandGPError,
         IslandsFailed,
@@ -138,9 +137,9 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the lazy names, imported for re
         RoomError,
         SettingsError,
     )
-    from islandgp.common.evaluator import Evaluator, ProgramResult, RoomResult
-    from islandgp.common.evolution import Evolution
-    from islandgp.common.generation_report import BestProgram, GenerationReport
+    from islandgp.common.evaluate.evaluator import Evaluator, ProgramResult, RoomResult
+    from islandgp.common.gp.evolution import Evolution
+    from islandgp.common.gp.generation_report import BestProgram, GenerationReport
     from islandgp.common.learning_protocol import (
         DEFAULT_COVERAGE_INITIAL,
         DEFAULT_INITIAL,
@@ -148,14 +147,11 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the lazy names, imported for re
     )
     from islandgp.common.migration import replacements, selections, topologies
     from islandgp.common.program import parse, to_text
-    from islandgp.common.room import Room, RoomGrid, build_grid, load_room
-    from islandgp.common.settings import (
-        GPSettings,
-        JobSpec,
-        MigrationSettings,
-        RunSettings,
-        WorldSettings,
-    )
+    from islandgp.common.settings import GPSettings, JobSpec, MigrationSettings, RunSettings
+    from islandgp.common.world.behaviours import behaviours
+    from islandgp.common.world.behaviours import register as register_behaviour
+    from islandgp.common.world.room import Room, RoomGrid, build_grid, load_room
+    from islandgp.common.world.world_settings import WorldSettings
     from islandgp.coordinator.client import Client
     from islandgp.coordinator.local import LocalService
     from islandgp.island.archipelago import Archipelago, ArchipelagoResult

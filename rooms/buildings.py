@@ -53,7 +53,7 @@ import numpy as np
 import yaml
 
 from islandgp.common.errors import RoomError, RoomSetError
-from islandgp.common.room import Room, build_grid, load_room
+from islandgp.common.world.room import Room, build_grid, load_room
 from islandgp.rooms.occupancy import (
     OccupancyMap,
     border_regions,

@@ -52,8 +52,8 @@ from importlib.resources.abc import Traversable
 from pathlib import Path
 
 from islandgp.common.errors import RoomError, RoomSetError
-from islandgp.common.room import Room, load_room, parse_room
-from islandgp.common.settings import WorldSettings
+from islandgp.common.world.room import Room, load_room, parse_room
+from islandgp.common.world.world_settings import WorldSettings
 from islandgp.rooms import generate
 from islandgp.rooms.buildings import SPLITS, building_rooms, cache_dir
 from islandgp.rooms.indoor import COUNTED, RANGED, IndoorParams, indoor_params, indoor_rooms

@@ -52,8 +52,8 @@ from pathlib import Path
 import numpy as np
 
 from islandgp.common.errors import RoomError
-from islandgp.common.room import build_grid, parse_room
-from islandgp.common.settings import WorldSettings
+from islandgp.common.world.room import build_grid, parse_room
+from islandgp.common.world.world_settings import WorldSettings
 
 SEED = 20240613
 ROOMS_DIR = Path(__file__).resolve().parent

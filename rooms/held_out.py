@@ -26,12 +26,12 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from islandgp.common.evaluator import Evaluator
-from islandgp.common.generation_report import BestProgram
+from islandgp.common.evaluate.evaluator import Evaluator
+from islandgp.common.gp.generation_report import BestProgram
 from islandgp.common.program import key as program_key
 from islandgp.common.program import parse
-from islandgp.common.room import RoomGrid
 from islandgp.common.settings import RunSettings
+from islandgp.common.world.room import RoomGrid
 from islandgp.rooms.learning import LearningRooms
 
 MIN_RANKED = 3  # programs a rank correlation needs

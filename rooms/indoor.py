@@ -65,7 +65,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from islandgp.common.errors import RoomError
-from islandgp.common.room import Room, build_grid
+from islandgp.common.world.room import Room, build_grid
 from islandgp.rooms.occupancy import boundary_walls, free_regions
 
 PIXEL = 0.05  # metres per raster pixel (an occupancy-grid pixel)

@@ -26,9 +26,9 @@ import json
 import numpy as np
 
 from islandgp.common.errors import RoomSetError
-from islandgp.common.geometry import HEADINGS
-from islandgp.common.room import Room, RoomGrid, build_grid
 from islandgp.common.settings import RunSettings, evaluation_hash
+from islandgp.common.world.geometry import HEADINGS
+from islandgp.common.world.room import Room, RoomGrid, build_grid
 from islandgp.rooms.catalog import (
     MAX_GENERATED_AREA,
     expand,

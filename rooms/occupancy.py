@@ -47,9 +47,9 @@ from pathlib import Path
 import numpy as np
 
 from islandgp.common.errors import RoomError
-from islandgp.common.geometry import DIRECTIONS, HEADINGS, min_wall_distance
-from islandgp.common.room import Room, build_grid, read_text
-from islandgp.common.settings import WorldSettings
+from islandgp.common.world.geometry import DIRECTIONS, HEADINGS, min_wall_distance
+from islandgp.common.world.room import Room, build_grid, read_text
+from islandgp.common.world.world_settings import WorldSettings
 from islandgp.rooms.generate import room_text
 
 YAML_KEYS = ("image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh")

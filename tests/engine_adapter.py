@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from islandgp.common.evaluator import Evaluator
+from islandgp.common.evaluate.evaluator import Evaluator
 from islandgp.common.program import parse
-from islandgp.common.room import build_grid, parse_room
-from islandgp.common.settings import WorldSettings
+from islandgp.common.world.room import build_grid, parse_room
+from islandgp.common.world.world_settings import WorldSettings
 
 
 def _world(world: dict) -> WorldSettings:

@@ -8,10 +8,10 @@ import json
 
 import numpy as np
 
-from islandgp.common import operators
+from islandgp.common.gp import operators
 from islandgp.common.program import FUNCTION_SETS, terminals_for, to_text
-from islandgp.common.room import Room, load_room
-from islandgp.common.settings import WorldSettings
+from islandgp.common.world.room import Room, load_room
+from islandgp.common.world.world_settings import WorldSettings
 from islandgp.rooms.catalog import rooms_dir
 
 NOISE = {"sensor_relative": 0.05, "sensor_absolute": 0.01, "turn": 0.05, "step": 0.05}

@@ -14,7 +14,7 @@ import pytest
 from PIL import Image
 
 from islandgp.common.errors import RoomSetError
-from islandgp.common.room import build_grid
+from islandgp.common.world.room import build_grid
 from islandgp.rooms import buildings
 from islandgp.rooms.buildings import (
     MIN_TARGETS,

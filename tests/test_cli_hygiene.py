@@ -252,7 +252,7 @@ def test_import_map_takes_the_heading_in_degrees_as_the_cli_does(tmp_path):
     writes (as do 90.0, 450 and -270), and a heading off the robot's 12 is one line with
     the CLI's words."""
     from islandgp.common.errors import RoomError
-    from islandgp.common.room import load_room
+    from islandgp.common.world.room import load_room
     from islandgp.rooms.occupancy import import_map
 
     out = tmp_path / "room.json"

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from islandgp.common.errors import SettingsError
-from islandgp.common.evolution import Evolution
+from islandgp.common.gp.evolution import Evolution
 from islandgp.common.settings import JobSpec
 from islandgp.island import draw_share
 from islandgp.island.archipelago import Archipelago

@@ -64,10 +64,10 @@ def test_engine_sensor_readings_in_square_room():
     the IMEM1 cell of direction 6 is (0, 3), just short of the wall x = 0."""
     import numpy as np
 
-    from islandgp.common.evaluator import _sense, pack_rooms
-    from islandgp.common.geometry import C
-    from islandgp.common.room import build_grid, parse_room
-    from islandgp.common.settings import WorldSettings
+    from islandgp.common.evaluate.evaluator import _sense, pack_rooms
+    from islandgp.common.world.geometry import C
+    from islandgp.common.world.room import build_grid, parse_room
+    from islandgp.common.world.world_settings import WorldSettings
 
     grid = build_grid(parse_room(spec.square()))
     packed = pack_rooms([grid], "wall", WorldSettings())

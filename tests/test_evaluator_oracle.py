@@ -20,12 +20,13 @@ import numpy as np
 import oracle
 import pytest
 
-from islandgp.common import operators
-from islandgp.common.evaluator import Evaluator
-from islandgp.common.evolution import Evolution
+from islandgp.common.evaluate.evaluator import Evaluator
+from islandgp.common.gp import operators
+from islandgp.common.gp.evolution import Evolution
 from islandgp.common.program import FUNCTION_SETS, parse, to_text
-from islandgp.common.room import Room, build_grid
-from islandgp.common.settings import GPSettings, RunSettings, WorldSettings
+from islandgp.common.settings import GPSettings, RunSettings
+from islandgp.common.world.room import Room, build_grid
+from islandgp.common.world.world_settings import WorldSettings
 from islandgp.rooms.catalog import room_names, rooms_dir
 
 VARIED_ROOMS = ["rect-01", "doors-04", "free-walls-07", "pillars-05"]
@@ -121,7 +122,7 @@ def compare(texts: list[str], names_per_program: list[list[str]], behaviour: str
 
 
 def oracle_room_to_engine(name):
-    from islandgp.common.room import load_room
+    from islandgp.common.world.room import load_room
 
     return load_room(rooms_dir() / f"{name}.json")
 

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from islandgp.common.codec import MessageError
-from islandgp.common.evolution import Evolution
+from islandgp.common.gp.evolution import Evolution
 from islandgp.common.program import to_text
-from islandgp.common.room import build_grid
 from islandgp.common.settings import RunSettings
+from islandgp.common.world.room import build_grid
 from islandgp.rooms.catalog import resolve_rooms
 
 
@@ -122,7 +122,7 @@ def test_checkpoint_resume_is_bit_identical(grids):
 def test_checkpoint_from_before_point_mutation_still_restores(grids):
     """A checkpoint whose settings predate the point-mutation fields (written without
     them) restores while point mutation is off, and is refused by a run with it on."""
-    from islandgp.common.checkpoint import encode_checkpoint
+    from islandgp.common.gp.checkpoint import encode_checkpoint
 
     settings = small()
     engine = Evolution(settings, grids)

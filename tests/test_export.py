@@ -17,10 +17,10 @@ import pytest
 from robots import bundled, generated_room, programs_for, world_of
 
 from islandgp.common.controller_export import c_controller, export_controller, python_controller
-from islandgp.common.evaluator import Evaluator
+from islandgp.common.evaluate.evaluator import Evaluator
 from islandgp.common.program import NAMES, parse
-from islandgp.common.room import build_grid
-from islandgp.common.settings import WorldSettings
+from islandgp.common.world.room import build_grid
+from islandgp.common.world.world_settings import WorldSettings
 
 ISLANDGP = str(Path(sys.executable).parent / "islandgp")
 CC = shutil.which("cc")

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from scipy.stats import spearmanr
 
-from islandgp.common.evaluator import Evaluator
-from islandgp.common.evolution import Evolution
+from islandgp.common.evaluate.evaluator import Evaluator
+from islandgp.common.gp.evolution import Evolution
 from islandgp.common.learning_protocol import DEFAULT_INITIAL
 from islandgp.common.program import parse
 from islandgp.common.settings import RunSettings

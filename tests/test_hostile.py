@@ -16,10 +16,11 @@ import zenoh
 from cluster import TOKEN, Cluster, refused, small_job
 from robots import world_of
 
-from islandgp.common.checkpoint import decode_checkpoint
-from islandgp.common.evolution import Evolution
+from islandgp.common.gp.checkpoint import decode_checkpoint
+from islandgp.common.gp.evolution import Evolution
 from islandgp.common.program import parse
-from islandgp.common.settings import JobSpec, WorldSettings
+from islandgp.common.settings import JobSpec
+from islandgp.common.world.world_settings import WorldSettings
 from islandgp.coordinator.verify import ClaimError, Verifier
 from islandgp.rooms.learning import LearningRooms
 from islandgp.wire.keys import island_key, worker_assign_key, worker_key, worker_state_key

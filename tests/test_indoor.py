@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from islandgp.common.errors import RoomError, RoomSetError
-from islandgp.common.room import build_grid
+from islandgp.common.world.room import build_grid
 from islandgp.rooms.catalog import expand, resolve_rooms
 from islandgp.rooms.indoor import (
     CELL,
@@ -327,9 +327,9 @@ def test_generated_floor_agrees_with_the_oracle():
     compiled evaluator and the plain-Python oracle agree on a generated floor."""
     import oracle
 
-    from islandgp.common.evaluator import Evaluator
+    from islandgp.common.evaluate.evaluator import Evaluator
     from islandgp.common.program import parse
-    from islandgp.common.settings import WorldSettings
+    from islandgp.common.world.world_settings import WorldSettings
 
     room = indoor_room(11, size=(7, 9), diagonals=1)
     programs = [

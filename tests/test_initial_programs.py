@@ -12,12 +12,12 @@ from pathlib import Path
 import pytest
 
 from islandgp.common.errors import SettingsError
-from islandgp.common.evaluator import Evaluator
-from islandgp.common.evolution import Evolution
+from islandgp.common.evaluate.evaluator import Evaluator
+from islandgp.common.gp.evolution import Evolution
 from islandgp.common.learning_protocol import DEFAULT_COVERAGE_INITIAL, DEFAULT_INITIAL
 from islandgp.common.program import parse, to_text, tree_depth
-from islandgp.common.room import build_grid
 from islandgp.common.settings import JobSpec, RunSettings, parse_settings
+from islandgp.common.world.room import build_grid
 from islandgp.experiments.followers import search, template
 from islandgp.rooms.catalog import resolve_rooms
 

@@ -62,7 +62,7 @@ def test_fully_connected_islands_hear_every_other_and_migrants_enter(tmp_path):
     for d in range(3):
         sources = {r["source"] for r in rows if r["destination"] == d}
         assert sources == {0, 1, 2} - {d}
-    from islandgp.common.checkpoint import decode_checkpoint
+    from islandgp.common.gp.checkpoint import decode_checkpoint
 
     checked = 0
     for r in rows:

@@ -28,12 +28,17 @@ def compiled_here(path: Path) -> bool:
 
 
 def test_every_module_with_compiled_functions_is_in_the_digest():
-    found = {p.stem for p in COMMON.glob("*.py") if p.stem != "jit" and compiled_here(p)}
+    found = {
+        p.relative_to(COMMON).with_suffix("").as_posix()
+        for p in COMMON.rglob("*.py")
+        if p.stem != "jit" and compiled_here(p)
+    }
     assert found == set(jit.KERNEL_MODULES), found ^ set(jit.KERNEL_MODULES)
 
 
 def test_a_change_to_any_kernel_module_is_a_new_cache_folder(tmp_path):
     for name in jit.KERNEL_MODULES:
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(COMMON / f"{name}.py", tmp_path / f"{name}.py")
     before = jit.sources_digest(tmp_path)
     assert before == jit.sources_digest(COMMON)

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from islandgp.common.evolution import Evolution, selection_order
+from islandgp.common.gp.evolution import Evolution, selection_order
 from islandgp.common.settings import JobSpec, RunSettings
 from islandgp.rooms.catalog import resolve_rooms
 from islandgp.rooms.learning import LearningRooms, grids_for
@@ -260,7 +260,7 @@ def test_rooms_import_writes_a_room_file(tmp_path):
 
 
 def test_lexicase_picks_specialists_and_never_a_generalist_beaten_on_every_case():
-    from islandgp.common.operators import lexicase_epsilons, sel_lexicase
+    from islandgp.common.gp.operators import lexicase_epsilons, sel_lexicase
 
     # a is best in room 0, b in room 1; c is second in both (the best mean of the three),
     # d is worst everywhere; the rest of the population ties low so that epsilon is 0

@@ -9,10 +9,10 @@ from pathlib import Path
 import pytest
 from cluster import small_job
 
-from islandgp.common.evaluator import Evaluator
+from islandgp.common.evaluate.evaluator import Evaluator
 from islandgp.common.learning_protocol import DEFAULT_INITIAL
 from islandgp.common.program import parse
-from islandgp.common.room import build_grid
+from islandgp.common.world.room import build_grid
 from islandgp.coordinator.client import Client, ClientError
 from islandgp.coordinator.local import LocalService
 from islandgp.rooms.catalog import resolve_rooms

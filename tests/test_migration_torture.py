@@ -15,7 +15,7 @@ import time
 import numpy as np
 import pytest
 
-from islandgp.common.evolution import Evolution
+from islandgp.common.gp.evolution import Evolution
 from islandgp.common.migration import replacements, selections, senders, topologies
 from islandgp.common.program import parse, to_text
 from islandgp.common.settings import JobSpec

@@ -13,10 +13,10 @@ import yaml
 from PIL import Image
 
 from islandgp.common.errors import RoomError
-from islandgp.common.evaluator import Evaluator
+from islandgp.common.evaluate.evaluator import Evaluator
 from islandgp.common.program import parse
-from islandgp.common.room import build_grid, load_room
-from islandgp.common.settings import WorldSettings
+from islandgp.common.world.room import build_grid, load_room
+from islandgp.common.world.world_settings import WorldSettings
 from islandgp.rooms.indoor import PAD, indoor_plan
 from islandgp.rooms.occupancy import import_map, write_room
 

@@ -12,12 +12,8 @@ from pydantic import Field
 
 from islandgp.cli.model_flags import flag_fields, section_flags, spec_sections
 from islandgp.cli.options import resolve_env, scope_env
-from islandgp.common.settings import (
-    GPSettings,
-    LearningSettings,
-    MigrationSettings,
-    WorldSettings,
-)
+from islandgp.common.settings import GPSettings, LearningSettings, MigrationSettings
+from islandgp.common.world.world_settings import WorldSettings
 
 
 class ScratchGP(GPSettings):
@@ -112,7 +108,8 @@ def test_a_setting_added_later_keeps_the_ids_of_specs_without_it():
     """The one rule of identity: a field named in its model's `HASHED_WHEN_SET` is left
     out of job ids, score hashes and checkpoints while it holds its default, so adding
     it changes no id written before; set, it is hashed like any other."""
-    from islandgp.common.settings import identity_document, settings_document
+    from islandgp.common.frozen_model import identity_document
+    from islandgp.common.settings import settings_document
 
     class Later(ScratchGP):
         HASHED_WHEN_SET = {

@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from strategies import function_sets, rng_from, seeds
 
-from islandgp.common import operators
+from islandgp.common.gp import operators
 from islandgp.common.program import (
     ARITY,
     FUNCTION_SETS,

@@ -5,10 +5,10 @@ from __future__ import annotations
 
 from cluster import Cluster, small_job
 
-from islandgp.common.behaviours import behaviours
 from islandgp.common.migration import senders, topologies
 from islandgp.common.registry import load_plugins
 from islandgp.common.settings import RunSettings
+from islandgp.common.world.behaviours import behaviours
 from islandgp.rooms.learning import grids_for
 
 

@@ -23,19 +23,14 @@ from robots import (
     world_of,
 )
 
-from islandgp.common import robot as exact
 from islandgp.common.errors import ProgramError, SettingsError
-from islandgp.common.evaluator import Evaluator
+from islandgp.common.evaluate.evaluator import Evaluator
 from islandgp.common.jit import set_threads
 from islandgp.common.program import parse
-from islandgp.common.room import build_grid
-from islandgp.common.settings import (
-    JobSpec,
-    RunSettings,
-    WorldSettings,
-    evaluation_hash,
-    parse_settings,
-)
+from islandgp.common.settings import JobSpec, RunSettings, evaluation_hash, parse_settings
+from islandgp.common.world import robot as exact
+from islandgp.common.world.room import build_grid
+from islandgp.common.world.world_settings import WorldSettings
 
 NOJIT = os.environ.get("NUMBA_DISABLE_JIT") == "1"
 SEED, GENERATION = 7, 3
@@ -243,7 +238,7 @@ def test_noise_free_trials_are_one_run_counted_k_times():
 def test_evolution_with_noise_is_seeded_and_resumes_exactly():
     """A noisy evolution runs the same twice; restored from a checkpoint it continues
     identically; each generation meets its own noise (the elite is scored again)."""
-    from islandgp.common.evolution import Evolution
+    from islandgp.common.gp.evolution import Evolution
 
     world = world_of("noisy", 80)
     settings = RunSettings(

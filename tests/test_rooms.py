@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from islandgp.common.errors import RoomError, RoomSetError
-from islandgp.common.room import build_grid, load_room, parse_room
+from islandgp.common.world.room import build_grid, load_room, parse_room
 from islandgp.rooms.catalog import expand, read_set, resolve_rooms, room_names, rooms_dir
 
 SQUARE = [[0, 0, 4, 0], [4, 0, 4, 4], [4, 4, 0, 4], [0, 4, 0, 0]]
@@ -90,7 +90,7 @@ def test_world_errors(data, fault):
 
 def test_room_without_targets_is_refused(monkeypatch):
     """A room with no targets for the behaviour asked for is an error naming the room."""
-    from islandgp.common import behaviours
+    from islandgp.common.world import behaviours
 
     behaviours.behaviours.register(
         "nothing", behaviours.Behaviour("nothing", lambda g: g.reachable & False, "none")
@@ -105,9 +105,9 @@ def test_room_without_targets_is_refused(monkeypatch):
 
 def test_a_new_behaviour_is_one_function_and_a_registry_entry(monkeypatch):
     """Registering a behaviour function is enough for the evaluator to score it."""
-    from islandgp.common import behaviours
-    from islandgp.common.evaluator import Evaluator
+    from islandgp.common.evaluate.evaluator import Evaluator
     from islandgp.common.program import parse
+    from islandgp.common.world import behaviours
 
     @behaviours.register("east-goal")
     def east_goal(grid):
@@ -136,7 +136,7 @@ def test_grids_are_kept_for_the_next_caller_by_room_content_and_world():
     another name, start or world builds a fresh one."""
     import dataclasses
 
-    from islandgp.common.settings import WorldSettings
+    from islandgp.common.world.world_settings import WorldSettings
 
     a = parse_room(room(), "square")
     grid = build_grid(a)

@@ -1,4 +1,4 @@
-"""The wall index (common/spatial.py) gives exactly what the plain loops over every wall give.
+"""The wall index (common/world/spatial.py) gives exactly what the plain loops over every wall give.
 
 Readings (`spatial.sense` against `evaluator._readings_plain`) and blocked-move decisions
 (`_blocked_indexed` against `_blocked`) are compared point by point, bit for bit, in
@@ -19,8 +19,7 @@ import numpy as np
 import oracle
 import pytest
 
-from islandgp.common import spatial
-from islandgp.common.evaluator import (
+from islandgp.common.evaluate.evaluator import (
     ALL_DIRECTIONS,
     Evaluator,
     _blocked,
@@ -28,18 +27,19 @@ from islandgp.common.evaluator import (
     _readings_plain,
     wall_arrays,
 )
-from islandgp.common.geometry import (
+from islandgp.common.jit import jit
+from islandgp.common.program import parse
+from islandgp.common.world import spatial
+from islandgp.common.world.geometry import (
     DIRECTIONS,
     HEADINGS,
     min_wall_distance,
     ray_wall,
     segment_wall_distance,
 )
-from islandgp.common.jit import jit
-from islandgp.common.program import parse
-from islandgp.common.room import _link_clear, build_grid, parse_room
-from islandgp.common.settings import WorldSettings
-from islandgp.common.spatial import build_index, sense
+from islandgp.common.world.room import _link_clear, build_grid, parse_room
+from islandgp.common.world.spatial import build_index, sense
+from islandgp.common.world.world_settings import WorldSettings
 
 NOHIT = 100.0
 RADIUS = 0.2
@@ -431,7 +431,7 @@ def test_indexed_kernel_logic_matches_the_oracle(monkeypatch):
             assert got == (want["visited"], want["steps"], want["nodes"]), text
 
 
-# --- the room grid's build (common/room.py) queries the same cell lists -----------------
+# --- the room grid's build (common/world/room.py) queries the same cell lists -----------------
 
 
 @jit

@@ -16,7 +16,7 @@ import msgpack
 import pytest
 from cluster import Cluster, refused, small_job
 
-from islandgp.common.evolution import Evolution
+from islandgp.common.gp.evolution import Evolution
 from islandgp.common.settings import JobSpec
 from islandgp.rooms.learning import grids_for
 from islandgp.wire.keys import island_key, worker_assign_key, worker_key, worker_state_key

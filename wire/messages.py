@@ -12,7 +12,7 @@ from typing import Any, ClassVar, Literal, Self
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from islandgp.common.codec import MAX_MESSAGE_BYTES, MessageError, decode, encode
-from islandgp.common.generation_report import GenerationReport
+from islandgp.common.gp.generation_report import GenerationReport
 from islandgp.wire.status import ISLAND_REPORTED, IslandStatus, WorkerState
 
 __all__ = [

@@ -24,7 +24,7 @@ import zenoh
 from pydantic import Field, field_validator, model_validator
 
 from islandgp.common.errors import IslandGPError, SettingsError
-from islandgp.common.settings import FrozenModel
+from islandgp.common.frozen_model import FrozenModel
 
 
 class ZenohError(IslandGPError, ConnectionError):

@@ -201,7 +201,7 @@ def _read_programs(
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
-    from islandgp.common.evaluator import Evaluator
+    from islandgp.common.evaluate.evaluator import Evaluator
     from islandgp.rooms.learning import grids_for
 
     settings = _settings(args, args.rooms, program_and_world(args)[1] if args.run else None)
@@ -244,7 +244,7 @@ def cmd_followers(args: argparse.Namespace) -> int:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    from islandgp.common.evaluator import Evaluator
+    from islandgp.common.evaluate.evaluator import Evaluator
     from islandgp.common.render import render_trace
     from islandgp.rooms.learning import grids_for
 
@@ -286,7 +286,7 @@ def start_pose(text: str) -> tuple[float, float, float]:
 
 
 def _rooms_import(args: argparse.Namespace) -> int:
-    from islandgp.common.room import build_grid
+    from islandgp.common.world.room import build_grid
     from islandgp.rooms.occupancy import import_map, write_room
 
     room = import_map(
@@ -341,7 +341,7 @@ def _rooms_floorplans(args: argparse.Namespace) -> int:
 
 
 def _rooms_list(args: argparse.Namespace) -> int:
-    from islandgp.common.room import load_room
+    from islandgp.common.world.room import load_room
     from islandgp.rooms.catalog import read_set, resolve_rooms, room_names, rooms_dir, set_names
 
     base = rooms_dir()
@@ -368,8 +368,8 @@ def _rooms_list(args: argparse.Namespace) -> int:
 
 
 def _rooms_check(args: argparse.Namespace) -> int:
-    from islandgp.common.behaviours import behaviour_names
-    from islandgp.common.room import build_grid
+    from islandgp.common.world.behaviours import behaviour_names
+    from islandgp.common.world.room import build_grid
     from islandgp.rooms.catalog import expand, resolve_item, room_names
 
     ok = failures = 0
@@ -407,9 +407,9 @@ def _rooms_check(args: argparse.Namespace) -> int:
 
 
 def _rooms_show(args: argparse.Namespace) -> int:
-    from islandgp.common.behaviours import canonical_behaviour
     from islandgp.common.render import render_room
-    from islandgp.common.room import build_grid
+    from islandgp.common.world.behaviours import canonical_behaviour
+    from islandgp.common.world.room import build_grid
     from islandgp.rooms.catalog import resolve_rooms
 
     items = _room_items(args)

@@ -18,9 +18,9 @@ from islandgp.common.settings import (
     LearningSettings,
     MigrationSettings,
     RunSettings,
-    WorldSettings,
     parse_settings,
 )
+from islandgp.common.world.world_settings import WorldSettings
 from islandgp.experiments.own_building import own_building
 
 # Every GP, learning, world and migration setting is a flag made from its model's Field

@@ -70,7 +70,8 @@ def one_room(args: argparse.Namespace) -> str:
 def program_and_world(args: argparse.Namespace) -> tuple:
     """The program of --program or --run, and the world: the run's, then --world and the
     world flags on top."""
-    from islandgp.common.settings import WorldSettings, parse_settings
+    from islandgp.common.settings import parse_settings
+    from islandgp.common.world.world_settings import WorldSettings
 
     if getattr(args, "run", None):
         program, world_doc = _from_run(args.run)
@@ -103,7 +104,7 @@ def _program(text: str, flag: str = "--program"):
 
 
 def cmd_trace(args: argparse.Namespace) -> int:
-    from islandgp.common.evaluator import Evaluator
+    from islandgp.common.evaluate.evaluator import Evaluator
     from islandgp.common.settings import RunSettings, parse_settings
     from islandgp.rooms.learning import grids_for
 
@@ -141,7 +142,8 @@ def cmd_trace(args: argparse.Namespace) -> int:
 
 
 def _from_run(path: str):
-    from islandgp.common.settings import WorldSettings, parse_settings
+    from islandgp.common.settings import parse_settings
+    from islandgp.common.world.world_settings import WorldSettings
     from islandgp.island.run_folder import RunFolder
 
     folder = RunFolder(path)

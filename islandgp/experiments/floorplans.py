@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from islandgp.common.errors import RoomError
-from islandgp.common.room import Room, build_grid
+from islandgp.common.world.room import Room, build_grid
 from islandgp.rooms.buildings import (  # noqa: F401 (the package's reader, re-exported)
     MAPS,
     METADATA,

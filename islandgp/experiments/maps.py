@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw
 
-from islandgp.common.room import Room
+from islandgp.common.world.room import Room
 from islandgp.rooms.indoor import indoor_rooms
 from islandgp.rooms.occupancy import import_map
 

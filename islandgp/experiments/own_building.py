@@ -25,9 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
-from islandgp.common.behaviours import canonical_behaviour
-from islandgp.common.geometry import HEADINGS
-from islandgp.common.room import Room, build_grid
+from islandgp.common.world.behaviours import canonical_behaviour
+from islandgp.common.world.geometry import HEADINGS
+from islandgp.common.world.room import Room, build_grid
 from islandgp.experiments.followers import search
 from islandgp.rooms.catalog import expand, resolve_item
 from islandgp.rooms.learning import with_start

@@ -125,9 +125,10 @@ def robustness(spec_doc: dict, program: str, trials: int) -> list[dict]:
     level of NOISE_LEVELS, over `trials` trials per room, all with the noise of
     NOISE_SEED (every controller meets the same noise). Per level: the mean trial score,
     the worst trial's, the spread (standard deviation) of the trial scores, the steps."""
-    from islandgp.common.evaluator import Evaluator
+    from islandgp.common.evaluate.evaluator import Evaluator
     from islandgp.common.program import parse
-    from islandgp.common.settings import JobSpec, WorldSettings
+    from islandgp.common.settings import JobSpec
+    from islandgp.common.world.world_settings import WorldSettings
     from islandgp.experiments.plan import NOISE_LEVELS, NOISE_SEED, noise_world
     from islandgp.rooms.learning import grids_for
 
@@ -161,10 +162,10 @@ def _unseen(run: Run, program: str) -> dict:
     measure), and on every pool room it did not learn on (a steadier measure: one drawn
     room says as much about the room as about the program). The drawn room is one of
     those, so one compiled batch over them gives both."""
-    from islandgp.common.evaluator import Evaluator
+    from islandgp.common.evaluate.evaluator import Evaluator
     from islandgp.common.program import parse
-    from islandgp.common.room import build_grid
     from islandgp.common.settings import JobSpec
+    from islandgp.common.world.room import build_grid
     from islandgp.rooms.catalog import read_set, resolve_rooms
 
     spec = JobSpec.model_validate(run.spec)
@@ -208,7 +209,7 @@ HELD_OUT_MAPS = (12, 9001)  # noisy occupancy maps: count, seed (islandgp.experi
 def _held_out_grids() -> tuple[list, list]:
     import tempfile
 
-    from islandgp.common.room import build_grid
+    from islandgp.common.world.room import build_grid
     from islandgp.experiments.maps import noisy_maps
     from islandgp.rooms.catalog import resolve_rooms
 
@@ -221,7 +222,7 @@ def _held_out_grids() -> tuple[list, list]:
 def held_out(spec, program) -> dict:
     """Scores (the run's behaviour) on realistic rooms no run learns on or is picked on: generated
     indoor layouts, and the same kind of floors as rough imported occupancy maps."""
-    from islandgp.common.evaluator import Evaluator
+    from islandgp.common.evaluate.evaluator import Evaluator
 
     if spec.world != type(spec.world)():
         return {}

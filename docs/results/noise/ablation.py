@@ -8,10 +8,10 @@ import glob
 import json
 import sys
 
-from islandgp.common.evaluator import Evaluator
+from islandgp.common.evaluate.evaluator import Evaluator
 from islandgp.common.program import parse
-from islandgp.common.room import build_grid
-from islandgp.common.settings import WorldSettings
+from islandgp.common.world.room import build_grid
+from islandgp.common.world.world_settings import WorldSettings
 from islandgp.experiments.plan import NOISE_SEED
 from islandgp.rooms.catalog import resolve_rooms
 

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from islandgp.common.behaviours import register
 from islandgp.common.migration import topologies
+from islandgp.common.world.behaviours import register
 
 
 @register("corners")

@@ -21,7 +21,7 @@ from islandgp.common.registry import Registry
 
 
 class RoomCells(Protocol):
-    """What a behaviour reads of a room's grid (`islandgp.common.room.RoomGrid` has
+    """What a behaviour reads of a room's grid (`islandgp.common.world.room.RoomGrid` has
     these and more: `centre_x`, `centre_y`, `blocked`, ...). Typed here by shape so
     that behaviours sit below the room that asks them for targets."""
 

@@ -21,8 +21,8 @@ import math
 import numba
 import numpy as np
 
-from islandgp.common.geometry import DIRECTIONS
 from islandgp.common.jit import jit
+from islandgp.common.world.geometry import DIRECTIONS
 
 RAD = 0.017453292519943295  # the float64 nearest pi / 180
 SQRT_HALF = 0.7071067811865476  # the float64 nearest sqrt(1/2)

@@ -28,16 +28,16 @@ from typing import Protocol, TypeVar
 
 import numpy as np
 
-from islandgp.common import operators
-from islandgp.common.checkpoint import decode_checkpoint, encode_checkpoint
 from islandgp.common.codec import MessageError
-from islandgp.common.evaluator import Evaluator, PackedRooms, pack_rooms
-from islandgp.common.generation_report import BestProgram, GenerationReport
+from islandgp.common.evaluate.evaluator import Evaluator, PackedRooms, pack_rooms
+from islandgp.common.gp import operators
+from islandgp.common.gp.checkpoint import decode_checkpoint, encode_checkpoint
+from islandgp.common.gp.generation_report import BestProgram, GenerationReport
 from islandgp.common.migration import migration_rng, replacements, selections
 from islandgp.common.program import check_program, parse, terminals_for, to_text
 from islandgp.common.ranking import rank_order
-from islandgp.common.room import RoomGrid
 from islandgp.common.settings import RunSettings, evaluation_hash, settings_document
+from islandgp.common.world.room import RoomGrid
 
 
 def distinct_best(state: IslandState, count: int) -> list[int]:

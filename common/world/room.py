@@ -18,9 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
-from islandgp.common.behaviours import get_behaviour
 from islandgp.common.errors import RoomError
-from islandgp.common.geometry import (
+from islandgp.common.jit import jit
+from islandgp.common.world.behaviours import get_behaviour
+from islandgp.common.world.geometry import (
     DIRECTIONS,
     HEADINGS,
     min_wall_distance,
@@ -28,9 +29,8 @@ from islandgp.common.geometry import (
     ray_wall,
     segment_wall_distance,
 )
-from islandgp.common.jit import jit
-from islandgp.common.settings import WorldSettings
-from islandgp.common.spatial import cell_range, segments, wall_cells
+from islandgp.common.world.spatial import cell_range, segments, wall_cells
+from islandgp.common.world.world_settings import WorldSettings
 
 ROOM_KEYS = {"name", "walls", "start"}
 MAX_COORDINATE = 1e6  # metres: a room a thousand kilometres across is a mistake

@@ -13,7 +13,7 @@ recomputed only when the position changes (re-marking or re-visiting from the sa
 position changes nothing). Rays are cast only when a node needs a reading (sensors, SS,
 IMEM1, the wall memory, a motor whose value is used), and then every direction that the
 program can read; the wall memory is kept only by programs that have IMEM1. Rooms with
-more than a few walls carry a wall index (common/spatial.py) built by `pack_rooms`: a
+more than a few walls carry a wall index (common/world/spatial.py) built by `pack_rooms`: a
 ray tests only a short list of candidate walls and a blocked-move test only the walls of
 nearby cells, with the same per-wall formulas, so a step costs nearly the same with 10
 walls or 1000. The plain-Python oracle in tests/ checks all of this.
@@ -30,7 +30,6 @@ from typing import NamedTuple
 
 import numpy as np
 
-from islandgp.common.geometry import DIRECTIONS, HEADINGS, point_wall_distance
 from islandgp.common.jit import jit, parallel_jit, prange
 from islandgp.common.program import (
     IFLTE,
@@ -49,7 +48,8 @@ from islandgp.common.program import (
     to_text,
 )
 from islandgp.common.program import key as program_key
-from islandgp.common.robot import (
+from islandgp.common.world.geometry import DIRECTIONS, HEADINGS, point_wall_distance
+from islandgp.common.world.robot import (
     CH_SLIP,
     CH_STEP,
     CH_TURN,
@@ -59,9 +59,9 @@ from islandgp.common.robot import (
     norm_angle,
     normal,
 )
-from islandgp.common.room import RoomGrid
-from islandgp.common.settings import WorldSettings
-from islandgp.common.spatial import build_index, cell_range, segments, sense
+from islandgp.common.world.room import RoomGrid
+from islandgp.common.world.spatial import build_index, cell_range, segments, sense
+from islandgp.common.world.world_settings import WorldSettings
 
 # One batch at a time per process: a batch already uses every core, and numba's
 # workqueue threading layer (the fallback when no OpenMP or TBB is found) must not be
@@ -91,7 +91,7 @@ class RoomArrays(NamedTuple):
     sh: int
     ntargets: int
     seg: np.ndarray  # (W, 4) ax, ay, ex, ey with e = b - a, as the spec computes it
-    # the wall index (common/spatial.py, WallIndex): grid corner, cell side, cells and
+    # the wall index (common/world/spatial.py, WallIndex): grid corner, cell side, cells and
     # margin; per-cell walls (blocked tests), per direction and cell the ray candidates
     # (lstart/lwall/llo) and nearly parallel walls (hstart/hwall). One cell: no index.
     ix0: float
@@ -436,7 +436,7 @@ def _run_room(code, ends, root, room, world, visit_out, record_visits, path, rec
     for i in range(root, root + n):
         memory = memory or code[i] == IMEM1
 
-    # the wall index (common/spatial.py); a one-cell grid means the plain loops
+    # the wall index (common/world/spatial.py); a one-cell grid means the plain loops
     indexed = room.inx * room.iny > 1
     seg = room.seg
     grid = (room.ix0, room.iy0, room.icell, room.inx, room.iny, room.itol)

@@ -65,8 +65,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from islandgp.common.geometry import DIRECTIONS, HEADINGS
 from islandgp.common.jit import jit
+from islandgp.common.world.geometry import DIRECTIONS, HEADINGS
 
 COND = 1e-4  # a (wall, direction) pair with 0 < |den| < COND |e| is always tested
 BRUTE_WALLS = 9  # rooms with at most this many walls use the plain loops (faster for them)
