@@ -25,7 +25,9 @@ import numba
 # every module of common/ that defines compiled functions, as paths under common/
 # (test_kernel_cache checks the list)
 KERNEL_MODULES = (
-    "evaluate/evaluator",
+    "evaluate/kernel_steps",
+    "evaluate/spec_robot_kernel",
+    "evaluate/any_robot_kernel",
     "world/geometry",
     "program",
     "world/robot",

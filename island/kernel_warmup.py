@@ -16,8 +16,9 @@ from collections.abc import Callable
 
 import numba
 
-from islandgp.common.evaluate import evaluator
+from islandgp.common.evaluate.any_robot_kernel import _evaluate_batch_robot
 from islandgp.common.evaluate.evaluator import Evaluator
+from islandgp.common.evaluate.spec_robot_kernel import _evaluate_batch
 from islandgp.common.program import check_program, node_depths, parse, subtree_ends, tree_depth
 from islandgp.common.world.room import build_grid
 from islandgp.common.world.world_settings import WorldSettings
@@ -39,7 +40,7 @@ def cache_ready(world=None) -> bool:
     index; False when that cannot be read."""
     try:
         general = world is not None and not world.default_robot
-        kernel = evaluator._evaluate_batch_robot if general else evaluator._evaluate_batch
+        kernel = _evaluate_batch_robot if general else _evaluate_batch
         index = kernel._cache._cache_file._load_index()  # {} when the source changed
         magic = kernel.targetctx.codegen().magic_tuple()
         return any(key[1] == magic for key in index)

@@ -46,8 +46,8 @@ _EXPORTS = {
     "grids_for": "islandgp.rooms.learning",
     # scoring and evolution
     "Evaluator": "islandgp.common.evaluate.evaluator",
-    "ProgramResult": "islandgp.common.evaluate.evaluator",
-    "RoomResult": "islandgp.common.evaluate.evaluator",
+    "ProgramResult": "islandgp.common.evaluate.results",
+    "RoomResult": "islandgp.common.evaluate.results",
     "Evolution": "islandgp.common.gp.evolution",
     "search_followers": "islandgp.experiments.followers",
     "own_building": "islandgp.experiments.own_building",
@@ -137,7 +137,8 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the lazy names, imported for re
         RoomError,
         SettingsError,
     )
-    from islandgp.common.evaluate.evaluator import Evaluator, ProgramResult, RoomResult
+    from islandgp.common.evaluate.evaluator import Evaluator
+    from islandgp.common.evaluate.results import ProgramResult, RoomResult
     from islandgp.common.gp.evolution import Evolution
     from islandgp.common.gp.generation_report import BestProgram, GenerationReport
     from islandgp.common.learning_protocol import (

@@ -64,7 +64,8 @@ def test_engine_sensor_readings_in_square_room():
     the IMEM1 cell of direction 6 is (0, 3), just short of the wall x = 0."""
     import numpy as np
 
-    from islandgp.common.evaluate.evaluator import _sense, pack_rooms
+    from islandgp.common.evaluate.packing import pack_rooms
+    from islandgp.common.evaluate.spec_robot_kernel import _sense
     from islandgp.common.world.geometry import C
     from islandgp.common.world.room import build_grid, parse_room
     from islandgp.common.world.world_settings import WorldSettings

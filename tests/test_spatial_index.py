@@ -19,14 +19,10 @@ import numpy as np
 import oracle
 import pytest
 
-from islandgp.common.evaluate.evaluator import (
-    ALL_DIRECTIONS,
-    Evaluator,
-    _blocked,
-    _blocked_indexed,
-    _readings_plain,
-    wall_arrays,
-)
+from islandgp.common.evaluate.evaluator import Evaluator
+from islandgp.common.evaluate.kernel_steps import ALL_DIRECTIONS, _blocked, _blocked_indexed
+from islandgp.common.evaluate.packing import wall_arrays
+from islandgp.common.evaluate.spec_robot_kernel import _readings_plain
 from islandgp.common.jit import jit
 from islandgp.common.program import parse
 from islandgp.common.world import spatial

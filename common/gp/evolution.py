@@ -29,7 +29,8 @@ from typing import Protocol, TypeVar
 import numpy as np
 
 from islandgp.common.codec import MessageError
-from islandgp.common.evaluate.evaluator import Evaluator, PackedRooms, pack_rooms
+from islandgp.common.evaluate.evaluator import Evaluator
+from islandgp.common.evaluate.packing import PackedRooms, pack_rooms
 from islandgp.common.gp import operators
 from islandgp.common.gp.checkpoint import decode_checkpoint, encode_checkpoint
 from islandgp.common.gp.generation_report import BestProgram, GenerationReport
