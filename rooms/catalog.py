@@ -56,7 +56,8 @@ from islandgp.common.world.room import Room, load_room, parse_room
 from islandgp.common.world.world_settings import WorldSettings
 from islandgp.rooms import generate
 from islandgp.rooms.buildings import SPLITS, building_rooms, cache_dir
-from islandgp.rooms.indoor import COUNTED, RANGED, IndoorParams, indoor_params, indoor_rooms
+from islandgp.rooms.indoor import indoor_rooms
+from islandgp.rooms.indoor_params import COUNTED, RANGED, IndoorParams, indoor_params
 
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$")
 

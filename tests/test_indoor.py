@@ -12,15 +12,8 @@ import pytest
 from islandgp.common.errors import RoomError, RoomSetError
 from islandgp.common.world.room import build_grid
 from islandgp.rooms.catalog import expand, resolve_rooms
-from islandgp.rooms.indoor import (
-    CELL,
-    HALF,
-    MIN_REACHABLE,
-    PAD,
-    indoor_plan,
-    indoor_room,
-    indoor_rooms,
-)
+from islandgp.rooms.indoor import MIN_REACHABLE, indoor_plan, indoor_room, indoor_rooms
+from islandgp.rooms.indoor_raster import CELL, HALF, PAD
 
 R, G = 0.2, 0.5  # the world's robot radius and cell size
 

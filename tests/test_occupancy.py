@@ -17,7 +17,8 @@ from islandgp.common.evaluate.evaluator import Evaluator
 from islandgp.common.program import parse
 from islandgp.common.world.room import build_grid, load_room
 from islandgp.common.world.world_settings import WorldSettings
-from islandgp.rooms.indoor import PAD, indoor_plan
+from islandgp.rooms.indoor import indoor_plan
+from islandgp.rooms.indoor_raster import PAD
 from islandgp.rooms.occupancy import import_map, write_room
 
 FREE, OCCUPIED, UNKNOWN = 254, 0, 205  # the grey values map_saver writes
