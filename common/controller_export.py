@@ -18,7 +18,7 @@ the readings and poses it is given, on the world's grid of cells laid from (xmin
 program: the engine ends the room there).
 
 Fed the readings and poses of an `islandgp trace`, the controller returns exactly the
-trace's actions (tests/test_export.py), noise-free and noisy: the arithmetic is the
+trace's actions (tests/common/test_export.py), noise-free and noisy: the arithmetic is the
 engine's, operation by operation (directions as docs/robot-world.md writes them, no
 libm sine). One caveat: the controller knows a wall only by its reading, so a reading of
 the maximum counts as no wall; the engine agrees except for a noise-free robot without a

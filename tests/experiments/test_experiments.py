@@ -241,7 +241,7 @@ def test_report_shows_unseen_room_counts_and_tests_only_like_measures(tmp_path):
     on that measure, though they are on every other."""
     from islandgp.experiments.study_report import write_report
 
-    folder = Path(__file__).parent.parent / "docs" / "results" / "generalisation-paper"
+    folder = Path(__file__).parents[2] / "docs" / "results" / "generalisation-paper"
     runs = plan("generalisation", "paper", 10)
     results = [json.loads((folder / "runs" / f"{r.key}.json").read_text()) for r in runs]
     report = write_report("generalisation", "paper", results, tmp_path).read_text()

@@ -1,6 +1,6 @@
 """The compiled evaluator gives exactly the oracle's score, steps, visited set and node count.
 
-The oracle (tests/oracle.py) is a plain-Python reading of the spec that shares no code
+The oracle (tests/support/oracle.py) is a plain-Python reading of the spec that shares no code
 with common/. `make test` checks 200+ programs (all function sets, depths 2..6, and
 evolved ones) on 4 varied rooms per behaviour, and programs of every function set on
 rooms of several hundred walls (where the kernel reads through its wall index); `make

@@ -13,7 +13,7 @@ from cluster import Cluster, small_job
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 DRIVER = shutil.which("chromedriver")
-ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
+ARTIFACTS = Path(__file__).resolve().parents[2] / "test-artifacts"
 LIBRARY = "/static/vendor/dygraphs/dygraph.min.js"
 
 if not (CHROMIUM and DRIVER):

@@ -134,7 +134,7 @@ def test_the_compose_certificate_script_makes_what_zenoh_accepts(tmp_path):
     hosts given, keeps the keys private, and a second run keeps the certificates."""
     from pathlib import Path
 
-    script = Path(__file__).resolve().parent.parent / "deploy" / "compose" / "make-certs.sh"
+    script = Path(__file__).resolve().parents[2] / "deploy" / "compose" / "make-certs.sh"
     out = tmp_path / "tls"
     subprocess.run([str(script), str(out), "10.0.0.5", "main.lan"], check=True, timeout=120)
     text = subprocess.run(

@@ -20,7 +20,7 @@ kernel has no `netem`, so the multi-host test puts one of these on each host's u
 In-process: `LossyProxy(target, listen=("127.0.0.1", 0), delay=0.025, loss=0.01)`. As a
 process of its own (how the multi-host test runs one inside each network namespace):
 
-    python tests/lossy_proxy.py --listen 10.231.7.11:7447 --target 10.231.7.2:7447 \
+    python tests/support/lossy_proxy.py --listen 10.231.7.11:7447 --target 10.231.7.2:7447 \
         --delay 0.025 --loss 0.01 --seed 3 --stats proxy.json
 
 `--listen unix:PATH` listens on a Unix socket instead (a file, reachable from every

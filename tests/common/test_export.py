@@ -257,7 +257,7 @@ def test_what_a_controller_needs_depends_on_its_memory_functions():
             assert got == want, (text, grid.room.name)
 
 
-TEMPLATES = Path(__file__).resolve().parent.parent / "common" / "controller_templates"
+TEMPLATES = Path(__file__).resolve().parents[2] / "common" / "controller_templates"
 
 
 def test_the_controller_templates_are_code_as_they_stand():

@@ -10,7 +10,7 @@ on the same clock as every process on this machine.
 In-process: `with Tap(settings, "islandgp/*/migrants/*") as tap: ... tap.lines`. As a
 process of its own (how the multi-host test puts it inside a host's network namespace):
 
-    ISLANDGP_PASSWORD=... python tests/zenoh_tap.py --connect tcp/10.231.7.13:7447 \
+    ISLANDGP_PASSWORD=... python tests/support/zenoh_tap.py --connect tcp/10.231.7.13:7447 \
         --user worker --key 'islandgp/*/migrants/*' --out tap.jsonl
 
 SIGTERM ends it (the file is complete then).

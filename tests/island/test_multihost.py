@@ -43,8 +43,8 @@ from islandgp.island.local_processes import stop_processes
 
 pytestmark = pytest.mark.slow
 
-TESTS = Path(__file__).resolve().parent
-ARTIFACTS = TESTS.parent / "test-artifacts"
+TESTS = Path(__file__).resolve().parents[1] / "support"  # the proxies and the tap
+ARTIFACTS = Path(__file__).resolve().parents[2] / "test-artifacts"
 HOSTS = 3
 WORKERS_PER_HOST = 3  # 9 slots for 6 islands: the other hosts can take a cut host's
 ISLANDS = 6
