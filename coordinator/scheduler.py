@@ -34,7 +34,14 @@ from islandgp.wire.status import (
     JobStatus,
     WorkerState,
 )
-from islandgp.wire.trust import TrustError, new_id, new_secret, open_signed_by_worker, seal_for
+from islandgp.wire.trust import (
+    TrustError,
+    new_id,
+    new_secret,
+    open_signed_by_worker,
+    seal_assignment,
+    seal_for,
+)
 
 if TYPE_CHECKING:
     import zenoh
@@ -100,9 +107,13 @@ class Scheduler:
         store: Store,
         workers: Workers,
         cancel_island: Callable[[str, int, str, bytes], None],
+        assignment_key: bytes | None = None,
     ):
-        """`cancel_island(job, island, assignment, secret)` tells one island to stop."""
+        """`cancel_island(job, island, assignment, secret)` tells one island to stop;
+        `assignment_key`: the workers' enrolment key, which proves each assignment (None:
+        Zenoh authenticates every session)."""
         self.settings = settings
+        self.assignment_key = assignment_key
         self.store = store
         self.workers = workers
         self.cancel_island = cancel_island
@@ -388,7 +399,9 @@ class Scheduler:
         """The worker's signed answer accepts this very assignment."""
         assert self.session is not None
         for r in self.session.get(
-            worker_assign_key(worker), payload=a.encode(), timeout=self.settings.assign_timeout
+            worker_assign_key(worker),
+            payload=seal_assignment(a.encode(), self.assignment_key),
+            timeout=self.settings.assign_timeout,
         ):
             if r.ok is None:
                 continue

@@ -181,11 +181,18 @@ class Coordinator:
         self.workers = Workers()
         self.workers.keys.update(store.worker_keys())
         self.workers.suspects.update(store.suspects())
-        self.scheduler = Scheduler(settings, store, self.workers, self._control_island)
+        self.enrol_key = enrolment_key(settings)  # None: Zenoh authentication enrols
+        # assignments are proven with the enrolment key, or where Zenoh enrols, with the
+        # key the token gives (for workers that hold it; see wire.trust)
+        proof = self.enrol_key
+        if proof is None and settings.token is not None:
+            proof = enrol_key_from_token(settings.token)
+        self.scheduler = Scheduler(
+            settings, store, self.workers, self._control_island, assignment_key=proof
+        )
         self.gate = Gate(store, self._stop_superseded, self._liar, on_late=self._late)
         self.liars: set[str] = set()  # assignments whose claims failed (acted on once)
         self.refused_workers: Counter[str] = Counter()  # worker messages without proof
-        self.enrol_key = enrolment_key(settings)  # None: Zenoh authentication enrols
         self.worker_seq: OrderedDict[str, int] = OrderedDict()  # last seq accepted, by worker
         self.refusals_logged: dict[str, float] = {}
         self.stopped: dict[str, float] = {}

@@ -22,7 +22,7 @@ import queue
 import signal
 import threading
 import time
-from collections import OrderedDict
+from collections import Counter, OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -48,16 +48,20 @@ from islandgp.wire.messages import (
 from islandgp.wire.session import ZenohSettings, open_session
 from islandgp.wire.status import WorkerState
 from islandgp.wire.trust import (
+    ENROL_ENV,
     Credentials,
     Envelope,
+    TrustError,
     WorkerIdentity,
     enrol_key_from_env,
     enrolment_proof,
+    open_assignment,
 )
 
 log = logging.getLogger(__name__)
 
 KEEP_HISTORIES = 32  # islands whose history a worker keeps for backfills
+SEEN_ASSIGNMENTS = 1024  # assignment ids a worker remembers, to refuse a replayed one
 HEARTBEAT = 5.0  # seconds between repeats of the worker's state (a restarted coordinator
 # learns of idle workers within this)
 
@@ -114,6 +118,9 @@ class Worker:
         self.enrolment = (
             enrolment_proof(key, self.id, self.identity.public_key) if key is not None else b""
         )
+        self.enrol_key = key  # ... which also proves the coordinator's assignments
+        self.assignments_seen: OrderedDict[str, None] = OrderedDict()  # ids, the latest
+        self.refused_assignments: Counter[str] = Counter()  # without the proof, by reason
         self.slot = slot or Slot()
         self.threads = self.slot.threads
         self.on_ready = on_ready
@@ -152,13 +159,22 @@ class Worker:
         with query:
             try:
                 payload = query.payload.to_bytes() if query.payload is not None else b""
-                a = Assignment.decode(payload)
+                a = Assignment.decode(open_assignment(payload, self.enrol_key))
+            except TrustError as exc:
+                self._refuse_assignment(query, exc.reason, f"not from the coordinator: {exc}")
+                return
             except MessageError as exc:
                 query.reply_err(f"bad assignment: {exc}".encode())
                 return
             if a.worker != self.id:
                 self._reply(query, a, False, "assignment for another worker")
                 return
+            if a.assignment in self.assignments_seen:
+                self._refuse_assignment(query, "replayed", "an assignment it was given before")
+                return
+            self.assignments_seen[a.assignment] = None
+            while len(self.assignments_seen) > SEEN_ASSIGNMENTS:
+                self.assignments_seen.popitem(last=False)
             if self.busy.is_set() or self.stop.is_set():
                 self._reply(query, a, False, "busy")
                 return
@@ -169,6 +185,19 @@ class Worker:
                 return
             self.busy.set()
             self._reply(query, a, True)
+
+    def _refuse_assignment(self, query, reason: str, words: str) -> None:
+        """Refuse an assignment the coordinator did not send (or sent before), saying why
+        to the sender and, once per reason, in the log."""
+        self.refused_assignments[reason] += 1
+        if self.refused_assignments[reason] == 1:
+            log.warning(
+                "refused an assignment %s (reason %s; is %s the coordinator's?)",
+                words,
+                reason,
+                ENROL_ENV,
+            )
+        query.reply_err(f"refused assignment: {words}".encode())
 
     def _on_history(self, query) -> None:
         with query:

@@ -11,6 +11,13 @@ job's results carries a proof checked by its receiver:
   the same assignment secret, so only the coordinator can stop an island.
 - **Migrant batches** are signed with the *job key*, a secret of the job that every
   assignment of it carries (sealed the same way): only the job's islands can send them.
+- **Assignments** from the coordinator to a worker are proven with HMAC under the
+  workers' *enrolment key* (`ISLANDGP_ENROL_KEY`, which the operator gives the
+  coordinator and the workers it starts), so a worker runs only islands its operator's
+  coordinator gave it, and each assignment once. Where Zenoh authenticates every
+  session the coordinator still proves them with the key its API token gives, for
+  workers that hold it; a worker without a key relies on the router to keep strangers
+  out.
 - **Workers** sign their state and their answers to assignments with an Ed25519 key;
   a worker's id ends with the fingerprint of its public key, so nobody can speak for a
   worker id without its private key.
@@ -37,6 +44,7 @@ from islandgp.wire.messages import Message
 SECRET_BYTES = 32
 FINGERPRINT_CHARS = 16
 JOB_SIGNER = "job"  # the signer of migrant batches
+COORDINATOR_SIGNER = "coordinator"  # the signer of assignments
 CREDENTIALS_ENV = "ISLANDGP_CREDENTIALS"  # a local island's credentials (see Credentials)
 
 
@@ -140,6 +148,24 @@ def open_signed_by_worker(blob: bytes, public_key: bytes) -> Envelope:
     except (nacl.exceptions.BadSignatureError, ValueError, TypeError):
         raise TrustError("bad_proof", f"the signature of {env.signer!r} does not verify") from None
     return env
+
+
+def seal_assignment(body: bytes, enrol_key: bytes | None) -> bytes:
+    """An assignment as the coordinator sends it: proven with HMAC under the workers'
+    enrolment key (as it is where there is none)."""
+    return body if enrol_key is None else seal_hmac(enrol_key, COORDINATOR_SIGNER, body)
+
+
+def open_assignment(blob: bytes, enrol_key: bytes | None) -> bytes:
+    """The body of an assignment a worker holding `enrol_key` may run; TrustError when
+    the coordinator's proof is missing or wrong. A worker without a key cannot check a
+    proof (Zenoh authenticates its sessions): it takes the body, proven or plain."""
+    if enrol_key is None:
+        try:
+            return _envelope(blob, None).body
+        except MessageError:
+            return blob
+    return open_hmac(blob, {COORDINATOR_SIGNER: enrol_key}).body
 
 
 def seal_for(public_key: bytes, secret: bytes) -> bytes:

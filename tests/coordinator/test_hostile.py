@@ -31,7 +31,14 @@ from islandgp.wire.messages import (
 )
 from islandgp.wire.session import ZenohSettings, open_session
 from islandgp.wire.status import WorkerState
-from islandgp.wire.trust import Credentials, Envelope, WorkerIdentity, enrolment_proof
+from islandgp.wire.trust import (
+    Credentials,
+    Envelope,
+    WorkerIdentity,
+    enrolment_proof,
+    open_assignment,
+    seal_assignment,
+)
 
 LIE = "(PROGN2 MF MF)"
 
@@ -52,9 +59,10 @@ class LyingWorker:
         started holds it (empty: an anonymous worker)."""
         self.session = session
         self.me = WorkerIdentity("w-liar")
+        self.enrol_key = bytes.fromhex(enrol_key) if enrol_key else None
         self.enrolment = (
-            enrolment_proof(bytes.fromhex(enrol_key), self.me.id, self.me.public_key)
-            if enrol_key
+            enrolment_proof(self.enrol_key, self.me.id, self.me.public_key)
+            if self.enrol_key
             else b""
         )
         self.got: list[Assignment] = []
@@ -80,7 +88,7 @@ class LyingWorker:
 
     def _accept(self, query) -> None:
         with query:
-            a = Assignment.decode(query.payload.to_bytes())
+            a = Assignment.decode(open_assignment(query.payload.to_bytes(), self.enrol_key))
             self.got.append(a)
             reply = AssignmentReply(assignment=a.assignment, worker=self.me.id, accepted=True)
             query.reply(str(query.key_expr), self.me.sign(reply.encode()))
@@ -616,6 +624,55 @@ def test_an_anonymous_worker_gets_no_island(tmp_path, token):
         assert refused(c).get(("worker-state", "not_enrolled"), 0) >= 1
         log = (tmp_path / "coordinator.log").read_text()
         assert "not_enrolled" in log and "ISLANDGP_ENROL_KEY" in log
+    finally:
+        c.close()
+
+
+def _assign(session, worker: str, payload: bytes) -> list[str]:
+    """Send an assignment to a worker; its answers: "accepted", "refused: <reason>", or
+    the text of an error reply."""
+    answers = []
+    for r in session.get(worker_assign_key(worker), payload=payload, timeout=10):
+        if r.ok is not None:
+            reply = AssignmentReply.decode(Envelope.decode(r.ok.payload.to_bytes()).body)
+            answers.append("accepted" if reply.accepted else f"refused: {reply.reason}")
+        else:
+            answers.append(r.err.payload.to_bytes().decode())
+    return answers
+
+
+def test_a_worker_runs_only_assignments_its_coordinator_proved_once(tmp_path):
+    """An assignment once carried no proof of who sent it: any session on the router
+    could make an idle worker run any spec it liked, as often as it liked. A worker now
+    refuses an assignment that is not proven with its enrolment key (none, or another
+    key), and one it was given before; the one proven with the key it accepts."""
+    c = Cluster(tmp_path, token=TOKEN)
+    try:
+        c.start_coordinator()
+        c.start_workers(1)
+        c.wait_workers(1)
+        (wid,) = [w["id"] for w in c.get("/api/v1/workers", headers=c.headers()).json()["data"]]
+        key = bytes.fromhex(c.enrol_key())
+        a = Assignment(
+            job="j-forged",
+            island=0,
+            spec=JobSpec.model_validate(small_job(islands=1, generations=1)).model_dump_json(),
+            worker=wid,
+            assignment="a-forged",
+            sealed_secret=b"x" * 48,
+            sealed_job_key=b"x" * 48,
+        )
+        with open_session(ZenohSettings(mode="client", connect=[c.router])) as s:
+            plain = _assign(s, wid, a.encode())
+            other_key = _assign(s, wid, seal_assignment(a.encode(), b"k" * 32))
+            proven = _assign(s, wid, seal_assignment(a.encode(), key))
+            again = _assign(s, wid, seal_assignment(a.encode(), key))
+        assert len(plain) == 1 and "refused assignment: not from the coordinator" in plain[0]
+        assert len(other_key) == 1 and "bad_proof" in other_key[0], other_key
+        assert proven == ["accepted"], proven
+        assert again == ["refused assignment: an assignment it was given before"], again
+        log = (tmp_path / "worker-0.log").read_text()
+        assert "refused an assignment not from the coordinator" in log, log
     finally:
         c.close()
 

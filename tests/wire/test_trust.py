@@ -36,6 +36,7 @@ from islandgp.wire.trust import (
     Envelope,
     TrustError,
     WorkerIdentity,
+    open_assignment,
     open_hmac,
     seal_for,
     seal_hmac,
@@ -119,7 +120,7 @@ class FakeWorker:
 
     def _accept(self, query) -> None:
         with query:
-            a = Assignment.decode(query.payload.to_bytes())
+            a = Assignment.decode(open_assignment(query.payload.to_bytes(), None))
             self.got.append(a)
             reply = AssignmentReply(assignment=a.assignment, worker=self.me.id, accepted=True)
             query.reply(str(query.key_expr), self.me.sign(reply.encode()))
@@ -127,7 +128,7 @@ class FakeWorker:
     def _claim(self, query) -> None:
         """Answer every other worker's assignments 'accepted' (it cannot sign as them)."""
         with query:
-            a = Assignment.decode(query.payload.to_bytes())
+            a = Assignment.decode(open_assignment(query.payload.to_bytes(), None))
             reply = AssignmentReply(assignment=a.assignment, worker=a.worker, accepted=True)
             query.reply(str(query.key_expr), self.me.sign(reply.encode()))
 
