@@ -107,6 +107,11 @@ class JobPublic(BaseModel):
         description="why a queued job waits, e.g. 'needs 5 slots, 3 free on 2 workers "
         "(4 busy)' (workers: hosts, each of one or more slots); None once it is placed",
     )
+    warnings: list[str] = Field(
+        default_factory=list,
+        description="in the answer to a submit: what the spec chose without saying so, "
+        "e.g. that naming rooms and no learning settings runs the study's protocol",
+    )
 
     @computed_field(description="created_at " + ISO)  # type: ignore[prop-decorator]
     @property

@@ -29,6 +29,7 @@ import zenoh
 
 from islandgp.common.codec import MAX_MESSAGE_BYTES
 from islandgp.common.errors import IslandGPError
+from islandgp.common.learning_protocol import study_protocol_warning
 from islandgp.common.settings import JobSpec
 from islandgp.coordinator.config import CoordinatorSettings
 from islandgp.coordinator.gate import REFUSAL_LOG_EVERY, AssignmentInfo, Gate
@@ -591,6 +592,13 @@ class Coordinator:
             self.store.lose_island(a.job, a.island, a.worker, "claimed a score it did not earn")
         self._control_island(a.job, a.island, a.aid, a.secret, "stop")
         self.wake.set()
+
+    @staticmethod
+    def spec_warnings(spec: JobSpec) -> list[str]:
+        """What a spec chose without saying so (the answer to its submit says it): rooms
+        named and no learning settings run the study's protocol."""
+        words = study_protocol_warning(spec)
+        return [words] if words is not None else []
 
     def submit(self, spec: JobSpec) -> str:
         """Store a job (validated by the caller) and wake the scheduler; its id. Checks

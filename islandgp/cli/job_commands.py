@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -71,6 +72,8 @@ def cmd_submit(args: argparse.Namespace) -> int:
     spec = load_job_file(path)
     with Client(args.url, args.token) as client:
         job = client.submit(spec)
+    for words in job.get("warnings", []):
+        print(f"islandgp: warning: {words}", file=sys.stderr)
     print(json.dumps(job) if args.json else job["id"])
     return 0
 

@@ -117,6 +117,47 @@ def test_example_spec_is_accepted_and_defaults_filled(api):
     assert len(page["data"]) == 1 and page["count"] >= 1
 
 
+def test_a_spec_naming_rooms_and_no_learning_is_told_it_runs_the_study_protocol(tmp_path):
+    """Issue 25's "nothing warned that the protocol had changed", over REST: a job that
+    names rooms and no learning settings runs the study's protocol (those rooms every
+    generation, nothing held out); the answer to its submit says so in `warnings`, and
+    `islandgp submit` prints it on stderr. A spec that says which protocol it means
+    (learning given, or no rooms named) gets no warning."""
+    from cluster import ISLANDGP
+
+    c = Cluster(tmp_path, token=TOKEN)
+    try:
+        c.start_coordinator()
+        study = small_job(islands=1)
+        chosen = small_job(islands=1, learning={"resample": 0})
+        r = c.post("/api/v1/jobs", study)
+        assert r.status_code == 201, r.text
+        (words,) = r.json()["warnings"]
+        assert "the study's protocol" in words and 'learning={"resample": 0}' in words
+        assert c.post("/api/v1/jobs", chosen).json()["warnings"] == []
+        assert c.post("/api/v1/jobs", {"islands": 1}).json()["warnings"] == []
+        job = r.json()["id"]
+        assert (
+            "warnings" not in c.get(f"/api/v1/jobs/{job}").json()
+            or not (c.get(f"/api/v1/jobs/{job}").json()["warnings"])
+        )
+        path = tmp_path / "job.json"
+        path.write_text(json.dumps(study))
+        env = {**os.environ, "ISLANDGP_TOKEN": TOKEN, "ISLANDGP_URL": c.url}
+        proc = subprocess.run(
+            [ISLANDGP, "submit", "--config", str(path)],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=120,
+        )
+        assert proc.returncode == 0, proc.stderr
+        assert proc.stderr.startswith("islandgp: warning: rooms=") and "study's" in proc.stderr
+        assert proc.stdout.strip().startswith("j")
+    finally:
+        c.close()
+
+
 def test_writes_need_the_token(api):
     """Submit and cancel need the bearer token: missing gives 401, wrong gives 403."""
     assert api.post("/api/v1/jobs", small_job(), auth=False).status_code == 401

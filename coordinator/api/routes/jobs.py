@@ -116,7 +116,8 @@ def submit_job(spec: JobCreate, coordinator: CoordinatorDep) -> JobPublic:
             status.HTTP_422_UNPROCESSABLE_CONTENT,
             [{"loc": ["body", exc.field], "type": kind, "msg": str(exc)}],
         ) from None
-    return _public(coordinator, coordinator.store.job(job_id))
+    doc = _public(coordinator, coordinator.store.job(job_id))
+    return doc.model_copy(update={"warnings": coordinator.spec_warnings(spec)})
 
 
 @router.get("", response_model=JobsPublic, dependencies=[Depends(require_reader)])
