@@ -16,7 +16,7 @@ import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection, PolyCollection  # noqa: E402
 from matplotlib.colors import to_rgba  # noqa: E402
 
-from islandgp.common.evaluate.results import Trace  # noqa: E402
+from islandgp.common.evaluate.program_results import Trace  # noqa: E402
 from islandgp.common.world.room import RoomGrid  # noqa: E402
 
 

@@ -46,8 +46,8 @@ _EXPORTS = {
     "grids_for": "islandgp.rooms.learning",
     # scoring and evolution
     "Evaluator": "islandgp.common.evaluate.evaluator",
-    "ProgramResult": "islandgp.common.evaluate.results",
-    "RoomResult": "islandgp.common.evaluate.results",
+    "ProgramResult": "islandgp.common.evaluate.program_results",
+    "RoomResult": "islandgp.common.evaluate.program_results",
     "Evolution": "islandgp.common.gp.evolution",
     "search_followers": "islandgp.experiments.followers",
     "own_building": "islandgp.experiments.own_building",
@@ -138,7 +138,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the lazy names, imported for re
         SettingsError,
     )
     from islandgp.common.evaluate.evaluator import Evaluator
-    from islandgp.common.evaluate.results import ProgramResult, RoomResult
+    from islandgp.common.evaluate.program_results import ProgramResult, RoomResult
     from islandgp.common.gp.evolution import Evolution
     from islandgp.common.gp.generation_report import BestProgram, GenerationReport
     from islandgp.common.learning_protocol import (

@@ -124,3 +124,26 @@ def test_the_python_api_block_runs_from_a_fresh_venv_outside_the_checkout(wheel,
     assert "best of 3 islands:" in out and "island 1 generation 3" in out
     assert (work / "runs" / "api-demo" / "best.json").is_file()
     assert (work / "runs" / "api-islands" / "migrations.jsonl").is_file()
+
+
+PARTS = ("common", "rooms", "wire", "island", "coordinator", "dashboards", "islandgp")
+MAX_LINES = 800
+
+
+def test_no_two_modules_share_a_name_and_none_is_over_800_lines():
+    """Issue 28's house rules, over the package's folders and the tests: a reader never
+    meets two modules of one name (two `results.py`, `settings.py`, ...), and no module
+    is over 800 lines."""
+    seen: dict[str, list[str]] = {}
+    long = []
+    for part in (*PARTS, "tests"):
+        for path in (ROOT / part).rglob("*.py"):
+            rel = path.relative_to(ROOT).as_posix()
+            if path.is_symlink() or "egg-info" in rel or rel.startswith("tests/plugin/"):
+                continue
+            if path.name not in ("__init__.py", "__main__.py", "conftest.py"):
+                seen.setdefault(path.name, []).append(rel)
+            if len(path.read_text().splitlines()) > MAX_LINES:
+                long.append(rel)
+    assert {n: p for n, p in seen.items() if len(p) > 1} == {}
+    assert long == []

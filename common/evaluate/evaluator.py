@@ -2,7 +2,7 @@
 
 Three layers, as in stumpy/pynndescent:
 - `Evaluator` (plain Python, here) validates, packs rooms and programs into flat arrays
-  (`packing`), keeps the fitness cache, and unpacks results (`results`);
+  (`packing`), keeps the fitness cache, and unpacks results (`program_results`);
 - `_evaluate_batch` and `_evaluate_batch_robot` (compiled, parallel) spread (program,
   room) pairs over the cores;
 - `_run_room` (`spec_robot_kernel`, the spec's robot) and `_run_robot`
@@ -27,7 +27,7 @@ from islandgp.common.evaluate.packing import (
     robot_arrays,
     world_constants,
 )
-from islandgp.common.evaluate.results import BatchResult, ProgramResult, RoomResult, Trace
+from islandgp.common.evaluate.program_results import BatchResult, ProgramResult, RoomResult, Trace
 from islandgp.common.evaluate.spec_robot_kernel import _evaluate_batch, _run_room
 from islandgp.common.program import check_program, to_text
 from islandgp.common.program import key as program_key
