@@ -169,12 +169,14 @@ class Worker:
             if a.worker != self.id:
                 self._reply(query, a, False, "assignment for another worker")
                 return
-            if a.assignment in self.assignments_seen:
+            with self.lock:  # queries may arrive on several of Zenoh's threads
+                replayed = a.assignment in self.assignments_seen
+                self.assignments_seen[a.assignment] = None
+                while len(self.assignments_seen) > SEEN_ASSIGNMENTS:
+                    self.assignments_seen.popitem(last=False)
+            if replayed:
                 self._refuse_assignment(query, "replayed", "an assignment it was given before")
                 return
-            self.assignments_seen[a.assignment] = None
-            while len(self.assignments_seen) > SEEN_ASSIGNMENTS:
-                self.assignments_seen.popitem(last=False)
             if self.busy.is_set() or self.stop.is_set():
                 self._reply(query, a, False, "busy")
                 return
@@ -189,14 +191,12 @@ class Worker:
     def _refuse_assignment(self, query, reason: str, words: str) -> None:
         """Refuse an assignment the coordinator did not send (or sent before), saying why
         to the sender and, once per reason, in the log."""
-        self.refused_assignments[reason] += 1
-        if self.refused_assignments[reason] == 1:
-            log.warning(
-                "refused an assignment %s (reason %s; is %s the coordinator's?)",
-                words,
-                reason,
-                ENROL_ENV,
-            )
+        with self.lock:
+            self.refused_assignments[reason] += 1
+            first = self.refused_assignments[reason] == 1
+        if first:
+            hint = "" if reason == "replayed" else f"; is {ENROL_ENV} the coordinator's?"
+            log.warning("refused an assignment %s (reason %s%s)", words, reason, hint)
         query.reply_err(f"refused assignment: {words}".encode())
 
     def _on_history(self, query) -> None:

@@ -111,6 +111,9 @@ MIN_REACHABLE_UNLINKED = 0.4  # linked < 1 or rough > 0: cut-off rooms count as 
 MAX_ATTEMPTS = 60
 
 
+# --- one room -------------------------------------------------------------------------------
+
+
 @dataclass(frozen=True, eq=False)
 class IndoorPlan:
     """A generated room and how it was drawn (for tests, pictures and reports)."""

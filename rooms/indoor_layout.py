@@ -29,6 +29,8 @@ from islandgp.rooms.indoor_raster import (
     uniform_px,
 )
 
+# --- splitting the footprint into spaces ----------------------------------------------------
+
 
 @dataclass
 class SplitPlan:
@@ -82,6 +84,9 @@ def split_spaces(
     for a, b in ((lo, at), (at + t, lo + length)):
         sub = (a, y0, b, y1) if axis == "x" else (x0, a, x1, b)
         split_spaces(rng, sub, plan, out, depth + 1, across)
+
+
+# --- the outline: solid parts of the footprint ---------------------------------------------
 
 
 def outline_cuts(rng, fp: Rect, shape: str) -> list[Rect]:
@@ -159,6 +164,9 @@ def touches_every_side(spaces: list[Space], fp: Rect) -> bool:
         and any(r[2] == fp[2] for r in live)
         and any(r[3] == fp[3] for r in live)
     )
+
+
+# --- doors, merges and alcoves ----------------------------------------------------------------
 
 
 @dataclass(frozen=True)

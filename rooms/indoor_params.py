@@ -14,6 +14,9 @@ from islandgp.rooms.indoor_raster import PER_M, PIXEL
 SOURCE = "gen:indoor"
 
 
+# --- parameters --------------------------------------------------------------------------
+
+
 @dataclass(frozen=True)
 class IndoorParams:
     """What a caller may choose; everything else is drawn per room."""
@@ -94,6 +97,9 @@ def indoor_params(**params) -> IndoorParams:
                 raise RoomError(SOURCE, f"{key} must be a number in {lo}..{hi}, got {value!r}")
             values[key] = float(value)
     return IndoorParams(**values)  # type: ignore[arg-type]  # each key has its own kind
+
+
+# --- styles ----------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
