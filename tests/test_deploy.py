@@ -653,6 +653,7 @@ def test_the_batch_script_refuses_what_cannot_run(tmp_path):
     assert not list((tmp_path / "submit").iterdir())
 
 
+@pytest.mark.slow  # a long end-to-end run: make verify (CI runs it too)
 @pytest.mark.skipif(ISLANDGP is None, reason="the islandgp command is not installed")
 def test_the_batch_script_runs_a_job_to_its_results(tmp_path):
     """On a 1-node allocation (shim srun and scontrol, real processes), the script starts

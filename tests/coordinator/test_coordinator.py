@@ -419,6 +419,7 @@ def test_killed_worker_island_is_reassigned_with_no_gaps(tmp_path):
         c.close()
 
 
+@pytest.mark.slow  # a long end-to-end run: make verify (CI runs it too)
 def test_coordinator_sigkill_and_restart_loses_nothing(tmp_path):
     """SIGKILL of the coordinator mid-job, then a restart on the same file: the job is
     still there and finishes with every generation report of every island."""

@@ -68,6 +68,7 @@ def test_smoke_experiment_report_has_every_row_and_figure(study, tmp_path):
     assert settings["study"] == study and settings["software"]["islandgp"]
 
 
+@pytest.mark.slow  # a long end-to-end run: make verify (CI runs it too)
 def test_experiment_through_a_coordinator_spreads_runs_over_its_workers(tmp_path):
     """With --coordinator every run is a job submitted over REST (here with closed reads,
     so every call carries the token), the runs spread over the workers, and the report
@@ -120,6 +121,7 @@ def test_experiment_through_a_coordinator_spreads_runs_over_its_workers(tmp_path
         c.close()
 
 
+@pytest.mark.slow  # a long end-to-end run: make verify (CI runs it too)
 def test_an_interrupted_experiment_resumes_without_redoing_runs(tmp_path):
     """Finished runs are kept; a second invocation runs only what is missing."""
     out = tmp_path / "memory"

@@ -269,6 +269,7 @@ def hostile_payloads(job: str, source: int) -> dict[str, tuple[str, bytes]]:
     }
 
 
+@pytest.mark.slow  # a long end-to-end run: make verify (CI runs it too)
 def test_hostile_batches_are_dropped_and_counted(tmp_path):
     """Batches without the job key's proof are refused (`auth`); batches that carry it
     (an island of the job gone wrong) are still checked: garbage bytes, a wrong version,

@@ -198,6 +198,7 @@ def test_three_slots_run_a_three_island_job_at_once(tmp_path):
         c.close()
 
 
+@pytest.mark.slow  # a long end-to-end run: make verify (CI runs it too)
 def test_a_job_too_big_waits_with_its_reason_until_a_worker_comes(tmp_path):
     """A 4-island job with 3 free slots stays queued and says why, in the API, in
     `islandgp jobs` and in `islandgp watch` (logged once); it starts when another worker

@@ -338,6 +338,7 @@ def test_a_worker_that_comes_back_cannot_overwrite_a_finished_job(tmp_path):
         c.close()
 
 
+@pytest.mark.slow  # a long end-to-end run: make verify (CI runs it too)
 def test_cancel_right_after_submit_always_wins(tmp_path):
     """Submit a 1-island job and cancel it at once, 30 times (as the issue reproduced it):
     every cancel answers 200 and every job ends cancelled, never run to its end (jobs of
