@@ -20,7 +20,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests" / "support"))
 
 from cluster import Cluster, small_job  # noqa: E402
 
@@ -29,6 +29,9 @@ from islandgp.wire.messages import GenerationMessage  # noqa: E402
 
 TARGET_INGEST = 5000
 TARGET_P99_MS = 50
+# generations of the job the load runs beside: the coordinator's default limit, so the job
+# outlives the benchmark; the reports sent over Zenoh claim generations below it
+LONG_JOB = 100_000
 
 
 PROGRAM = "(PROGN2 MF (IFLTE S00 S03 TL TR))"
@@ -106,6 +109,22 @@ def signed(job: str, secrets: list[bytes], island: int, gen: int) -> bytes:
     return seal_hmac(secrets[island], f"{job}-a{island}", report(job, island, gen).encode())
 
 
+def fill_store(db: Path, n: int) -> int:
+    """A store holding one running job of 10 islands with `n` generation reports, each
+    from its island's assignment; returns the number stored."""
+    store = Store(db)
+    running_job(store, "jbig", 10, 99_999)
+    stored = 0
+    for start in range(0, n, 20_000):
+        rows = [
+            {**report("jbig", i % 10, i // 10).model_dump(), "assignment": f"jbig-a{i % 10}"}
+            for i in range(start, min(n, start + 20_000))
+        ]
+        stored += store.ingest(rows, [], [])
+    store.close()
+    return stored
+
+
 def ingest_in_process(tmp: Path, n: int) -> float:
     """Reports through the coordinator's whole ingest path: the gate (proof, ownership,
     range), decoding, and SQLite in batched transactions."""
@@ -119,7 +138,11 @@ def ingest_in_process(tmp: Path, n: int) -> float:
     t0 = time.perf_counter()
     for k in range(0, n, 2000):  # the ingest thread's batch size
         coord.ingest(blobs[k : k + 2000])
-    return n / (time.perf_counter() - t0)
+    rate = n / (time.perf_counter() - t0)
+    stored = store.read("SELECT COUNT(*) AS n FROM generations WHERE job = 'jb'")[0]["n"]
+    if stored != n:
+        raise RuntimeError(f"the coordinator stored {stored} of {n} reports: it refused some")
+    return rate
 
 
 def ingest_over_zenoh(c: Cluster, job: str, n: int) -> float:
@@ -143,7 +166,7 @@ def ingest_over_zenoh(c: Cluster, job: str, n: int) -> float:
     def blob(i: int) -> bytes:
         island = islands[i % len(islands)]
         aid, secret = keys[island].split(":")
-        body = report(job, island, 500_000 + i // len(islands)).encode()
+        body = report(job, island, LONG_JOB // 2 + i // len(islands)).encode()
         return seal_hmac(bytes.fromhex(secret), aid, body)
 
     with open_session(ZenohSettings(mode="client", connect=[c.router])) as s:
@@ -270,7 +293,7 @@ def main() -> int:
 
             c.start_workers(2, env={**_os.environ, "NUMBA_NUM_THREADS": "1"}, nice=10)
             c.wait_workers(2)
-            job = c.submit(small_job(islands=2, generations=1_000_000, population=100, rooms=ROOMS))
+            job = c.submit(small_job(islands=2, generations=LONG_JOB, population=100, rooms=ROOMS))
             c.wait_job(job, states=("running",))
             with console.status("50 concurrent clients for 10 s while a job runs..."):
                 wrk = load_wrk(c.url, job, 50, 10)
@@ -302,15 +325,7 @@ def main() -> int:
         if skip_memory:
             return 0
         with console.status("filling a store with 1,000,000 reports..."):
-            store = Store(tmp / "big.db")
-            running_job(store, "jbig", 10, 99_999)
-            for start in range(0, 1_000_000, 20_000):
-                rows = [
-                    report("jbig", i % 10, i // 10).model_dump()
-                    for i in range(start, start + 20_000)
-                ]
-                store.ingest(rows, [], [])
-            store.close()
+            fill_store(tmp / "big.db", 1_000_000)
         big = Cluster(tmp / "big")
         (tmp / "big").mkdir()
         big.db = tmp / "big.db"

@@ -45,7 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests" / "support"))
 
 from cluster import ISLANDGP, Cluster, small_job  # noqa: E402
 from zenoh_tap import Tap  # noqa: E402
