@@ -86,6 +86,10 @@ class IslandSummary:
 
 KEEP_PER_SENDER = 4  # a sync sender is at most one migration point ahead
 RESEND_EVERY = 2.0  # seconds between repeats of a sync island's batch while it waits
+# sync: seconds a point still waits for the batch of a neighbour whose presence token
+# went. A finishing island sends its last batch and then ends its token, and the end can
+# arrive first: the batch is checked (proof, decoding) before it is kept
+GONE_GRACE = 5.0
 
 
 @dataclass
@@ -161,6 +165,7 @@ class IslandRunner:
         self.sync_timeouts = 0
         self.awaited = set(self.accepts)  # sync: the senders each point still waits for
         self.gone: set[int] = set()  # sync: neighbours whose presence token went
+        self.gone_since: dict[int, float] = {}  # and when this island saw it go
         self.history: list[GenerationMessage] = []
         self.on_publish = on_publish  # called with (kind, encoded message) for each publish
         self.credentials = credentials
@@ -410,14 +415,21 @@ class IslandRunner:
             deadline = time.monotonic() + self.spec.migration.sync_timeout
             again = time.monotonic() + RESEND_EVERY
             while True:
-                # a neighbour whose token went: what it sent before it went has arrived
-                self.awaited -= self._vanished() & self.awaited
                 have = {b.source for b in inbox.pending if b.generation == generation}
                 # a neighbour already past this point (a later batch came: it went on
                 # while this island was down) sent this point's batch before this island
                 # could hear it; it will not come
                 have |= {j for j, g in inbox.last_generation.items() if g > generation}
+                # a neighbour whose token went: what it sent before it went is waited
+                # for GONE_GRACE seconds more, then the neighbour no longer
+                gone, now = self._vanished() & self.awaited, time.monotonic()
+                self.awaited -= {
+                    j
+                    for j in gone - have
+                    if now - self.gone_since.get(j, float("-inf")) >= GONE_GRACE
+                }
                 if self.awaited <= have or self.stop.is_set():
+                    self.awaited -= gone  # it sends nothing after this point
                     break
                 if time.monotonic() > deadline:
                     # a neighbour that missed a whole wait is lost: later points go on
@@ -455,8 +467,10 @@ class IslandRunner:
                 continue
             if sample.kind == zenoh.SampleKind.DELETE:
                 self.gone.add(i)
+                self.gone_since[i] = time.monotonic()
             elif i in self.gone:  # back (restarted from its checkpoint): wait for it again
                 self.gone.discard(i)
+                self.gone_since.pop(i, None)
                 if i in self.accepts:
                     self.awaited.add(i)
         return self.gone

@@ -182,3 +182,43 @@ def test_immigrant_scores_are_never_trusted(session, grids):
         found[name] = float(state.scores[idx[0]])
     assert found["other"] == true_scores["other"] != 99.5
     assert found["same"] == true_scores["same"] != 99.5
+
+
+class SlowChecker(IslandRunner):
+    """An island whose batch check takes a second, as on a loaded machine: its Zenoh
+    thread hands it a neighbour's batch well after the neighbour's token has ended."""
+
+    def _on_batch(self, sample) -> None:
+        time.sleep(1.0)
+        super()._on_batch(sample)
+
+
+def test_a_sync_island_applies_the_last_batch_of_a_neighbour_that_finished(session, grids):
+    """The last migration point is the last generation: a neighbour sends its batch and
+    ends its token at once. The end arrives first; the batch still counts."""
+    spec = JobSpec(
+        rooms="rect-01",
+        islands=2,
+        population=16,
+        generations=2,
+        seed=3,
+        migration={"mode": "sync", "interval": 2, "fraction": 0.2, "sync_timeout": 30},
+    )
+    job = "torture-slow-check"
+    runners = [
+        SlowChecker(spec, 0, session, job, grids),
+        IslandRunner(spec, 1, session, job, grids),
+    ]
+    results: dict[int, object] = {}
+    threads = [
+        threading.Thread(target=lambda r=r: results.update({r.island: r.run()})) for r in runners
+    ]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=120)
+    slow = results[0]
+    assert isinstance(slow, IslandSummary) and slow.state == "finished"
+    applied = [a for h in runners[0].history for a in h.applied]
+    assert [(a.source, a.applied_generation) for a in applied] == [(1, 2)]
+    assert runners[0].sync_timeouts == 0
