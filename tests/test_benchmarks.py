@@ -20,7 +20,8 @@ def test_every_benchmark_imports_with_its_helpers():
     assert out.returncode == 0, out.stderr
 
 
-def test_coordinator_benchmark_stores_its_reports(tmp_path):
+def test_coordinator_benchmark_stores_its_reports(tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(ROOT))  # benchmarks/ is a folder of the checkout
     from benchmarks.coordinator import fill_store, ingest_in_process
     from islandgp.coordinator.store import Store
 
