@@ -131,8 +131,10 @@ def _continue(
         if on_generation is not None:
             on_generation(report)
         if folder is not None and checkpoint_every and state.generation % checkpoint_every == 0:
-            folder.write_checkpoint(engine.checkpoint(state))
+            # history first: a checkpoint is never on disk without the history that
+            # covers it, whenever the run is killed (resume drops what is ahead)
             folder.write_history(history)
+            folder.write_checkpoint(engine.checkpoint(state))
     result = EvolveResult(
         best=state.result(),
         history=history,
@@ -142,8 +144,8 @@ def _continue(
         interrupted=state.generation < settings.generations,
     )
     if folder is not None:
-        folder.write_checkpoint(engine.checkpoint(state))
         folder.write_history(history)
+        folder.write_checkpoint(engine.checkpoint(state))
         folder.write_convergence(history, _title(engine))
         best = parse(result.best.program)
         result.pictures = folder.write_best(
