@@ -422,11 +422,11 @@ class IslandRunner:
                 have |= {j for j, g in inbox.last_generation.items() if g > generation}
                 # a neighbour whose token went: what it sent before it went is waited
                 # for GONE_GRACE seconds more, then the neighbour no longer
-                gone, now = self._vanished() & self.awaited, time.monotonic()
+                gone, at = self._vanished() & self.awaited, time.monotonic()
                 self.awaited -= {
                     j
                     for j in gone - have
-                    if now - self.gone_since.get(j, float("-inf")) >= GONE_GRACE
+                    if at - self.gone_since.get(j, float("-inf")) >= GONE_GRACE
                 }
                 if self.awaited <= have or self.stop.is_set():
                     self.awaited -= gone  # it sends nothing after this point
