@@ -105,23 +105,26 @@ def render_trace(trace: Trace, grid: RoomGrid, out: str | Path, title: str | Non
     return _save(fig, out)
 
 
-def render_convergence(history: Sequence[dict], out: str | Path, title: str = "") -> Path:
+def render_convergence(
+    history: Sequence[dict], out: str | Path, title: str = "", picked: str = "validation"
+) -> Path:
     """convergence_figure, saved to `out`."""
-    return _save(convergence_figure(history, title), out)
+    return _save(convergence_figure(history, title, picked), out)
 
 
-def convergence_figure(history: Sequence[dict], title: str = ""):
+def convergence_figure(history: Sequence[dict], title: str = "", picked: str = "validation"):
     """Best and mean score on the learning rooms and, when the run has validation rooms,
-    the validation score of the generation's best and of the champion (the best on them
-    so far: the run's result); and the best program's steps, over generations."""
+    the `picked` score of the generation's best and of the champion (the best by it so
+    far: the run's result; "pick" where `learning.pick_with` adds rooms to the
+    validation rooms); and the best program's steps, over generations."""
     gens = [h["generation"] for h in history]
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
     a1.plot(gens, [h["best_score"] for h in history], label="best score (learning rooms)")
     a1.plot(gens, [h["mean_score"] for h in history], label="mean score (learning rooms)")
     a1.plot(gens, [h["median_score"] for h in history], label="median score", alpha=0.6)
     for field, label, style in (
-        ("validation_score", "validation score of the generation's best", ":"),
-        ("champion_score", "champion's validation score (the result)", "-"),
+        ("validation_score", f"{picked} score of the generation's best", ":"),
+        ("champion_score", f"champion's {picked} score (the result)", "-"),
     ):
         points = [(g, h.get(field)) for g, h in zip(gens, history, strict=True)]
         points = [(g, v) for g, v in points if v is not None and v == v]

@@ -158,6 +158,8 @@ class GPSettings(FrozenModel):
 class LearningSettings(FrozenModel):
     """How the rooms a population learns on are chosen (`islandgp.rooms.learning`)."""
 
+    HASHED_WHEN_SET = {"pick_with": None}
+
     resample: int = Field(
         0,
         ge=0,
@@ -179,6 +181,12 @@ class LearningSettings(FrozenModel):
     )
     test: str | list[Annotated[str, Field(max_length=1000)]] | None = Field(
         None, description="held-out rooms scored at the end only, never used to choose"
+    )
+    pick_with: str | list[Annotated[str, Field(max_length=1000)]] | None = Field(
+        None,
+        description="rooms scored beside the validation rooms when the champion is picked: "
+        "its pick score is the mean of its scores on the two (for example real:learning; "
+        "none by default)",
     )
 
 
@@ -330,7 +338,11 @@ def settings_document(settings: BaseModel | dict) -> dict:
     (`FrozenModel.HASHED_WHEN_SET`): how checkpoints record and compare settings, so
     that those written before a later field still match."""
     doc = settings.model_dump(mode="json") if isinstance(settings, BaseModel) else dict(settings)
-    for section, model in (("gp", GPSettings), ("world", WorldSettings)):
+    for section, model in (
+        ("gp", GPSettings),
+        ("world", WorldSettings),
+        ("learning", LearningSettings),
+    ):
         if isinstance(doc.get(section), dict):
             doc[section] = identity_document(model, doc[section])
     return doc
@@ -519,8 +531,11 @@ class JobSpec(RunSettings):
         data = self.model_dump(mode="json")
         data["world"] = self.world.identity()
         data["gp"] = self.gp.identity()
+        data["learning"] = self.learning.identity()
         for o, dumped in zip(self.overrides, data.get("overrides", []), strict=True):
             if o.gp is not None:
                 dumped["gp"] = o.gp.identity()
+            if o.learning is not None:
+                dumped["learning"] = o.learning.identity()
         blob = json.dumps(data, sort_keys=True)
         return "j" + hashlib.sha256(blob.encode()).hexdigest()[:12]

@@ -628,6 +628,7 @@ class Coordinator:
             ("rooms", spec.rooms),
             ("learning.validation", spec.learning.validation),
             ("learning.test", spec.learning.test),
+            ("learning.pick_with", spec.learning.pick_with),
         ):
             try:
                 planned, _ = generated_area(rooms, spec.learning.draw)

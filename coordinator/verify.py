@@ -4,7 +4,9 @@ An island's report names its best program (and, with validation rooms, its champ
 with a score and a step count. Before the gate admits a report, the coordinator runs
 those programs itself, on the rooms the island's own engine scores them on (generation
 g's learning draw of the island's settings, or the validation rooms, with the same
-noise seed and generation), and the figures must be the ones claimed. A checkpoint's
+noise seed and generation; with `learning.pick_with`, a champion's score is the mean of
+its scores on the validation and the pick_with rooms, as the island's pick computes it),
+and the figures must be the ones claimed. A checkpoint's
 champion is checked the same way, since a resume carries it on. A program costs
 milliseconds; a best that stays the best is scored once (the evaluators' caches).
 
@@ -82,13 +84,20 @@ class Verifier:
 
     def _evaluator(self, spec: JobSpec, island: int, what: str, generation: int) -> Evaluator:
         """The evaluator of the island's learning rooms at `generation` (`what` =
-        "learning"), or of its validation rooms ("validation")."""
+        "learning"), of its validation rooms ("validation") or of the rooms scored beside
+        them in the pick ("pick_with")."""
         run_key, run = self._run(spec, island)
         k = f"draw {run.rooms.draw_index(generation)}" if what == "learning" else what
         key = (run_key, k)  # (the caller holds the lock)
         if key not in self._evaluators:
             s = run.settings
-            grids = run.rooms.at(generation) if what == "learning" else run.rooms.validation
+            grids = (
+                run.rooms.at(generation)
+                if what == "learning"
+                else run.rooms.pick_with
+                if what == "pick_with"
+                else run.rooms.validation
+            )
             self._evaluators[key] = (
                 Evaluator(grids, s.behaviour, s.world, cache_size=4096, seed=s.seed)
                 if grids
@@ -128,6 +137,10 @@ class Verifier:
         with self._lock:
             ev = self._evaluator(spec, island, what, generation)
             scores, steps, _ = ev.fitness([code], generation=generation)
+            if what == "validation" and run.rooms.pick_with:
+                # the island's pick score (`Evolution.pick_scores`), the same arithmetic
+                beside = self._evaluator(spec, island, "pick_with", generation)
+                scores = (scores + beside.fitness([code], generation=generation)[0]) / 2.0
             self._figures[memo] = out = (float(scores[0]), int(steps[0]))
             while len(self._figures) > KEEP_FIGURES:
                 self._figures.popitem(last=False)

@@ -164,7 +164,7 @@ def write_job_folder(
     folder.write_file("islands.json", json.dumps({"job": job, "islands": islands}, indent=2))
     if history:
         folder.write_convergence(
-            history, f"{spec.behaviour}, {spec.islands} islands x {spec.population}"
+            history, f"{spec.behaviour}, {spec.islands} islands x {spec.population}", spec
         )
         render_islands(
             {i: island_history(reports, i) for i in range(spec.islands)},

@@ -146,7 +146,7 @@ def _continue(
     if folder is not None:
         folder.write_history(history)
         folder.write_checkpoint(engine.checkpoint(state))
-        folder.write_convergence(history, _title(engine))
+        folder.write_convergence(history, _title(engine), settings)
         best = parse(result.best.program)
         result.pictures = folder.write_best(
             Evaluator(shown_grids(engine), settings.behaviour, settings.world, seed=settings.seed),

@@ -98,10 +98,15 @@ class RunFolder:
     def write_checkpoint(self, blob: bytes, name: str = "checkpoint.bin") -> Path:
         return self.write_file(name, blob)
 
-    def write_convergence(self, history: Sequence[BaseModel | dict], title: str) -> Path:
+    def write_convergence(
+        self, history: Sequence[BaseModel | dict], title: str, settings: RunSettings
+    ) -> Path:
+        """convergence.png; the champion's score is named a pick score where
+        `learning.pick_with` adds rooms to the validation rooms."""
         from islandgp.common.render import render_convergence  # noqa: PLC0415 (matplotlib: only when drawing)
 
-        return render_convergence(_rows(history), self.path / "convergence.png", title)
+        picked = "pick" if settings.learning.pick_with else "validation"
+        return render_convergence(_rows(history), self.path / "convergence.png", title, picked)
 
     def write_best(
         self,

@@ -9,7 +9,9 @@ learn on: what evolution added, and whether the pick can be trusted.
   programs (`gp.initial`), each scored alone, the best taken with hindsight on that
   set: the strictest program to beat.
 - `gain`: the result's score minus that, on each set. On the validation rooms it is
-  never below 0, since generation 0's hall of fame holds every initial program.
+  never below 0, since generation 0's hall of fame holds every initial program, unless
+  `learning.pick_with` adds rooms to the pick (`pick_score`: the mean of the two scores,
+  which is never below the initial programs' own).
 - `spearman`: the rank correlation between the validation and the held-out (test)
   scores over the hall of fame (the result, the initial programs and the `candidates`
   the caller gives: the final generation's best distinct programs, or the islands'
@@ -79,6 +81,8 @@ def held_out_report(
     sets: dict[str, list[RoomGrid]] = {}
     if best.validated:
         out["validation_score"] = best.score
+        if settings.learning.pick_with:
+            out["pick_score"] = best.score  # the mean with the pick_with rooms' score
         if rooms.validation:
             sets["validation"] = rooms.validation
     if rooms.test:
@@ -86,13 +90,15 @@ def held_out_report(
     initial = [parse(t) for t in settings.gp.initial]
     pool = _distinct([program, *initial, *candidates])
     scored = {name: _scores(settings, grids, pool) for name, grids in sets.items()}
+    if "validation" in scored:
+        out["validation_score"] = float(scored["validation"][0])
     if "test" in scored:
         out["test_score"] = float(scored["test"][0])
         out["test_rooms"] = len(sets["test"])
     if initial:
         keys = {program_key(p) for p in initial}
         mine = [k for k, p in enumerate(pool) if program_key(p) in keys]
-        result = {"validation": best.score, "test": out.get("test_score")}
+        result = {"validation": out.get("validation_score"), "test": out.get("test_score")}
         out["initial"] = {name: float(s[mine].max()) for name, s in scored.items()}
         out["gain"] = {
             name: float(result[name]) - top  # type: ignore[arg-type]

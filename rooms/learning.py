@@ -80,7 +80,8 @@ def check_generated_area(settings: RunSettings) -> None:
     MAX_GENERATED_AREA, checked from its `gen:` items before any room is built
     (RoomSetError naming the total)."""
     rooms, area = 0, 0.0
-    for what in (settings.rooms, settings.learning.validation, settings.learning.test):
+    lr = settings.learning
+    for what in (settings.rooms, lr.validation, lr.test, lr.pick_with):
         try:
             n, a = generated_area(what, settings.learning.draw)
         except RoomSetError:
@@ -104,6 +105,16 @@ class LearningRooms:
         self.validation = self._fixed(self.learning.validation)
         self.test = self._fixed(self.learning.test)
         self._held_out = {g.room.digest for g in (self.validation or []) + (self.test or [])}
+        # rooms scored beside the validation rooms when the champion is picked; a pick
+        # never looks at the test rooms
+        self.pick_with = self._fixed(self.learning.pick_with)
+        tested = {g.room.digest for g in self.test or []}
+        for g in self.pick_with or []:
+            if g.room.digest in tested:
+                raise RoomSetError(
+                    f"learning.pick_with holds {g.room.name!r}, a room of learning.test: "
+                    "nothing may pick on the test rooms"
+                )
         self._pool: list[Room] | None = None
         self._draws: dict[int, list[RoomGrid]] = {}  # the latest draws (a run moves on)
 
@@ -153,7 +164,7 @@ class LearningRooms:
         blob = json.dumps(
             {
                 "rooms": s.rooms,
-                "learning": self.learning.model_dump(mode="json"),
+                "learning": self.learning.identity(),
                 "seed": s.seed,
                 "behaviour": s.behaviour,
                 "world": s.world.identity(),

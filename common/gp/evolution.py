@@ -71,7 +71,7 @@ class Champion:
     """The best program on the validation rooms so far, and where it came from."""
 
     program: np.ndarray = field(repr=False)
-    score: float  # on the validation rooms
+    score: float  # its pick score: on the validation rooms (see `Evolution.pick_scores`)
     steps: int
     learning_score: float  # on the learning rooms of its generation
     generation: int
@@ -143,6 +143,7 @@ class LearningSource(Protocol):
     (`islandgp.rooms.learning.LearningRooms`), resolved above the engine and passed in."""
 
     validation: list[RoomGrid] | None
+    pick_with: list[RoomGrid] | None  # scored beside the validation rooms in the pick
 
     def draw_index(self, generation: int) -> int:
         """Which draw of rooms generation `generation` learns on."""
@@ -195,6 +196,12 @@ class Evolution:
         self.validator = (
             Evaluator(valid, settings.behaviour, settings.world, seed=settings.seed)
             if valid
+            else None
+        )
+        beside = self.rooms.pick_with if self.rooms is not None and valid else None
+        self.pick_with = (
+            Evaluator(beside, settings.behaviour, settings.world, seed=settings.seed)
+            if beside
             else None
         )
         # the robot's terminals (None: the spec's robot, the operators' default)
@@ -327,7 +334,7 @@ class Evolution:
                 if key not in seen:
                     seen.add(key)
                     chosen.append(i)
-        vs, vsteps, _ = self.validator.fitness(
+        vs, vsteps = self.pick_scores(
             [state.population[i] for i in chosen], generation=state.generation
         )
         j = int(rank_order(vs, vsteps)[0])
@@ -339,6 +346,19 @@ class Evolution:
             learning_score=float(state.scores[i]),
             generation=state.generation,
         )
+
+    def pick_scores(
+        self, programs: list[np.ndarray], generation: int = 0
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(pick scores, validation steps) of `programs`: their scores on the validation
+        rooms or, with `learning.pick_with`, the mean of those and their scores on the
+        pick_with rooms (each the share of its rooms' targets, in percent)."""
+        assert self.validator is not None
+        vs, vsteps, _ = self.validator.fitness(programs, generation=generation)
+        if self.pick_with is not None:
+            ws, _, _ = self.pick_with.fitness(programs, generation=generation)
+            vs = (vs + ws) / 2.0
+        return vs, vsteps
 
     def _report(
         self, state: IslandState, counts: dict, seconds: float, found: Champion | None = None

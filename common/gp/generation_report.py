@@ -27,7 +27,8 @@ class GenerationReport(BaseModel):
     seconds: float
     best_program: str
     # with validation rooms: the best of this generation's hall of fame on them, and the
-    # champion (the best on them so far: the run's result)
+    # champion (the best on them so far: the run's result); their scores are pick scores:
+    # the validation score, or with `learning.pick_with` its mean with the score there
     validation_score: float | None = None
     validation_steps: int | None = None
     champion_score: float | None = None
@@ -48,7 +49,7 @@ class BestProgram(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
 
     program: str
-    score: float  # on the validation rooms when the run has them (else the learning rooms)
+    score: float  # its pick score when the run has validation rooms (else on the learning rooms)
     steps: int
     island: int = 0
     generation: int = 0

@@ -458,7 +458,8 @@ async function loadBest() {
     state.best = best;
     $("best-text").textContent = best.program;
     const where = best.validated ? "validation score " : "score ";
-    let figures = where + best.score.toFixed(2) + ", " + best.steps + " steps, island " + best.island;
+    let figures = where + (best.validation_score ?? best.score).toFixed(2) + ", " + best.steps + " steps, island " + best.island;
+    if (best.pick_score != null) figures += ", pick score " + best.pick_score.toFixed(2);
     if (best.learning_score != null) figures += ", learning " + best.learning_score.toFixed(2);
     if (best.test_score != null) figures += ", held-out " + best.test_score.toFixed(2);
     if (best.gain) {

@@ -175,6 +175,10 @@ def watch_job(job_id: str, url: str, token: str | None) -> int:
                 )
                 for i in job["islands"]
             }
+            # the champion's score: its pick score where learning.pick_with adds rooms
+            picked = (
+                "pick" if (job["spec"].get("learning") or {}).get("pick_with") else "validation"
+            )
             if job["status"] not in JOB_TERMINAL:
                 for ev in client.events(job_id):
                     data = ev.data
@@ -185,7 +189,7 @@ def watch_job(job_id: str, url: str, token: str | None) -> int:
                             completed=data["generation"],
                             best=data["best_score"],
                             steps=data["best_steps"],
-                            validation=f"validation {champion:6.2f}  " if champion else "",
+                            validation=f"{picked} {champion:6.2f}  " if champion else "",
                         )
                     elif ev.event == "island" and data.get("island") in tasks:
                         progress.update(tasks[data["island"]], state=data["state"])

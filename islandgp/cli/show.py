@@ -22,6 +22,8 @@ def scores_line(doc: dict) -> str:
         parts.append(f"validation rooms {validation:.1f}%")
     if doc.get("test_score") is not None:
         parts.append(f"held-out rooms ({doc['test_rooms']}) {doc['test_score']:.1f}%")
+    if doc.get("pick_score") is not None:
+        parts.append(f"picked on {doc['pick_score']:.1f}% (validation and learning.pick_with)")
     line = "targets visited: " + (", ".join(parts) or f"{doc['score']:.1f}%")
     return "\n".join([line, *gain_lines(doc)])
 

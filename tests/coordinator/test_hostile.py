@@ -213,6 +213,17 @@ PROTOCOLS = {
         "world": {"budget": 150},
     },
     "a noisy robot, two trials": {"rooms": ["rect-01"], "world": world_of("noisy-odd", 200)},
+    "picked on validation and pick_with rooms": {
+        "rooms": "gen:indoor?size=5-8",
+        "learning": {
+            "resample": 1,
+            "draw": 2,
+            "validation": "gen:indoor?count=2&seed=5&size=5-7",
+            "pick_with": "gen:indoor?count=3&seed=9&size=5-7",
+            "hall_of_fame": 4,
+        },
+        "world": {"budget": 150},
+    },
 }
 
 

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from scipy.stats import spearmanr
 
+from islandgp.common.errors import RoomSetError
 from islandgp.common.evaluate.evaluator import Evaluator
 from islandgp.common.gp.evolution import Evolution
 from islandgp.common.learning_protocol import DEFAULT_INITIAL
@@ -23,13 +24,13 @@ VALIDATION = "doors-01"  # an initial program other than the learning-best is be
 TEST = "doors-02,free-walls-03,u-shape-01,pillars-01,rect-03"
 
 
-def _settings(**more) -> RunSettings:
+def _settings(learning: dict | None = None, **more) -> RunSettings:
     return RunSettings(
         rooms="learning",
         population=24,
         generations=3,
         seed=5,
-        learning={"validation": VALIDATION, "test": TEST, "hall_of_fame": 1},
+        learning={"validation": VALIDATION, "test": TEST, "hall_of_fame": 1, **(learning or {})},
         gp={"initial": list(DEFAULT_INITIAL)},
         **more,
     )
@@ -103,3 +104,39 @@ def test_a_run_without_initial_programs_or_held_out_rooms_reports_no_gain(tmp_pa
     evolve(settings, out=tmp_path / "run", pictures=False)
     doc = json.loads((tmp_path / "run" / "best.json").read_text())
     assert "gain" not in doc and "initial" not in doc and "spearman" not in doc
+
+
+PICK_WITH = "l-shape-01,pillars-02,rect-05"  # rooms scored beside the validation rooms
+
+
+def test_with_pick_with_the_champion_is_the_best_by_the_mean_of_its_two_scores(tmp_path):
+    """`learning.pick_with`: each generation's hall of fame is ranked by the mean of its
+    validation score and its score on the pick_with rooms; the champion's score is that
+    mean, recomputed here from each set alone, and best.json keeps the validation score
+    apart from the pick score."""
+    settings = _settings(learning={"pick_with": PICK_WITH})
+    engine = Evolution(settings, learning=LearningRooms(settings))
+    state, report = engine.init()
+    pool = list(DEFAULT_INITIAL)
+    mean = (_scores(settings, VALIDATION, pool) + _scores(settings, PICK_WITH, pool)) / 2
+    assert state.champion is not None and state.champion.score >= mean.max()
+    for _ in range(settings.generations):
+        state, report = engine.step(state)
+        text = report.champion_program
+        (v,) = _scores(settings, VALIDATION, [text])
+        (w,) = _scores(settings, PICK_WITH, [text])
+        assert report.champion_score == pytest.approx((v + w) / 2)
+        assert v != w  # so a pick on either set alone would claim another score
+    result = evolve(settings, out=tmp_path / "run", pictures=False)
+    doc = json.loads((tmp_path / "run" / "best.json").read_text())
+    (v,) = _scores(settings, VALIDATION, [result.best.program])
+    (w,) = _scores(settings, PICK_WITH, [result.best.program])
+    assert doc["validation_score"] == pytest.approx(v)
+    assert doc["pick_score"] == pytest.approx((v + w) / 2)
+    assert doc["gain"]["validation"] == pytest.approx(v - doc["initial"]["validation"])
+
+
+def test_pick_with_may_not_hold_a_test_room():
+    settings = _settings(learning={"pick_with": "rect-03"})
+    with pytest.raises(RoomSetError, match="learning.pick_with holds 'rect-03', a room of"):
+        LearningRooms(settings)
