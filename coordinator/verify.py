@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 from islandgp.common.errors import IslandGPError
 from islandgp.common.evaluate.evaluator import Evaluator
+from islandgp.common.gp.evolution import pick_score
 from islandgp.common.program import check_program, parse, to_text
 from islandgp.common.settings import JobSpec, RunSettings
 from islandgp.rooms.learning import LearningRooms
@@ -140,7 +141,7 @@ class Verifier:
             if what == "validation" and run.rooms.pick_with:
                 # the island's pick score (`Evolution.pick_scores`), the same arithmetic
                 beside = self._evaluator(spec, island, "pick_with", generation)
-                scores = (scores + beside.fitness([code], generation=generation)[0]) / 2.0
+                scores = pick_score(scores, beside.fitness([code], generation=generation)[0])
             self._figures[memo] = out = (float(scores[0]), int(steps[0]))
             while len(self._figures) > KEEP_FIGURES:
                 self._figures.popitem(last=False)

@@ -166,6 +166,12 @@ class LearningSource(Protocol):
         ...
 
 
+def pick_score(validation: np.ndarray, beside: np.ndarray) -> np.ndarray:
+    """Pick scores with `learning.pick_with`: the mean of the validation scores and the
+    scores on the pick_with rooms (the one arithmetic of the island and the verifier)."""
+    return (validation + beside) / 2.0
+
+
 class Evolution:
     """A population's evolution with fixed settings.
 
@@ -356,8 +362,7 @@ class Evolution:
         assert self.validator is not None
         vs, vsteps, _ = self.validator.fitness(programs, generation=generation)
         if self.pick_with is not None:
-            ws, _, _ = self.pick_with.fitness(programs, generation=generation)
-            vs = (vs + ws) / 2.0
+            vs = pick_score(vs, self.pick_with.fitness(programs, generation=generation)[0])
         return vs, vsteps
 
     def _report(
