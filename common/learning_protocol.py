@@ -36,6 +36,12 @@ DEFAULT_LEARNING = {
     "test": "real:test",
 }
 
+# ... and, for the behaviours where it was chosen, the default protocol's parent
+# selection: epsilon-lexicase over the learning floors beat tournament selection on the
+# validation split by the rule of docs/results/real-buildings.md ("Epsilon-lexicase
+# under the default"), for wall following only.
+DEFAULT_SELECTION_BY_BEHAVIOUR = {"wall": "lexicase"}
+
 # The default protocol's initial programs for the wall behaviour: eight wall followers
 # of 11-17 nodes, the best of a small template searched on floors of the learning pool
 # (`islandgp followers`; docs/results/followers.md).

@@ -27,6 +27,7 @@ from islandgp.common.learning_protocol import (
     DEFAULT_INITIAL_BY_BEHAVIOUR,
     DEFAULT_LEARNING,
     DEFAULT_POOL,
+    DEFAULT_SELECTION_BY_BEHAVIOUR,
 )
 from islandgp.common.program import check_program, check_sensors_text, parse, to_text
 from islandgp.common.world.behaviours import behaviour_names, canonical_behaviour
@@ -190,6 +191,15 @@ class LearningSettings(FrozenModel):
     )
 
 
+def default_selection(behaviour: object) -> str | None:
+    """The default protocol's `gp.selection` for `behaviour` where it has its own
+    (DEFAULT_SELECTION_BY_BEHAVIOUR); else None, the field's default."""
+    try:
+        return DEFAULT_SELECTION_BY_BEHAVIOUR.get(canonical_behaviour(behaviour))  # type: ignore[arg-type]
+    except (KeyError, TypeError, AttributeError):
+        return None  # the spec's own error is reported where it is validated
+
+
 def default_initial(behaviour: object, gp: dict, world: object) -> list[str]:
     """The default protocol's `gp.initial` when a spec names none: the behaviour's
     followers (DEFAULT_INITIAL for the wall, DEFAULT_COVERAGE_INITIAL for coverage) that
@@ -260,16 +270,13 @@ class RunSettings(FrozenModel):
             if isinstance(given, dict):
                 data = {**data, "learning": {**DEFAULT_LEARNING, **given}}
             gp = data.get("gp") or {}
+            behaviour = data.get("behaviour", "wall")
             if isinstance(gp, dict) and "initial" not in gp:
-                data = {
-                    **data,
-                    "gp": {
-                        **gp,
-                        "initial": default_initial(
-                            data.get("behaviour", "wall"), gp, data.get("world")
-                        ),
-                    },
-                }
+                gp = {**gp, "initial": default_initial(behaviour, gp, data.get("world"))}
+                data = {**data, "gp": gp}
+            if isinstance(gp, dict) and "selection" not in gp:
+                if selection := default_selection(behaviour):
+                    data = {**data, "gp": {**gp, "selection": selection}}
         return data
 
     @field_validator("behaviour")
