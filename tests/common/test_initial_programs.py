@@ -249,3 +249,14 @@ def test_a_default_protocol_run_folder_resumes_with_its_followers(tmp_path):
         whole.best.score,
         whole.best.steps,
     )
+
+
+def test_the_default_protocol_selects_wall_parents_by_lexicase():
+    """Lexicase is the default protocol's parent selection for wall following only,
+    where its rule was run (docs/results/real-buildings.md); coverage, named rooms and
+    a spec that names its selection keep theirs."""
+    assert RunSettings().gp.selection == "lexicase"
+    assert JobSpec(learning={"draw": 4}).gp.selection == "lexicase"
+    assert RunSettings(behaviour="coverage").gp.selection == "tournament"
+    assert RunSettings(rooms="learning").gp.selection == "tournament"
+    assert RunSettings(gp={"selection": "tournament"}).gp.selection == "tournament"
