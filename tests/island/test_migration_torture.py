@@ -43,8 +43,15 @@ def grids():
     return grids_for(JobSpec(rooms="rect-01"))
 
 
-def run_threads(spec: JobSpec, session, grids, job: str) -> list[IslandRunner]:
-    runners = [IslandRunner(spec, i, session, job, grids) for i in range(spec.islands)]
+def run_threads(
+    spec: JobSpec, session, grids, job: str, kinds: dict[int, type[IslandRunner]] | None = None
+) -> list[IslandRunner]:
+    """Run the job's islands as threads (island i of `kinds[i]`, else IslandRunner) and
+    check that every one finished."""
+    kinds = kinds or {}
+    runners = [
+        kinds.get(i, IslandRunner)(spec, i, session, job, grids) for i in range(spec.islands)
+    ]
     results: dict[int, object] = {}
 
     def go(r: IslandRunner):
@@ -204,21 +211,7 @@ def test_a_sync_island_applies_the_last_batch_of_a_neighbour_that_finished(sessi
         seed=3,
         migration={"mode": "sync", "interval": 2, "fraction": 0.2, "sync_timeout": 30},
     )
-    job = "torture-slow-check"
-    runners = [
-        SlowChecker(spec, 0, session, job, grids),
-        IslandRunner(spec, 1, session, job, grids),
-    ]
-    results: dict[int, object] = {}
-    threads = [
-        threading.Thread(target=lambda r=r: results.update({r.island: r.run()})) for r in runners
-    ]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join(timeout=120)
-    slow = results[0]
-    assert isinstance(slow, IslandSummary) and slow.state == "finished"
+    runners = run_threads(spec, session, grids, "torture-slow-check", {0: SlowChecker})
     applied = [a for h in runners[0].history for a in h.applied]
     assert [(a.source, a.applied_generation) for a in applied] == [(1, 2)]
     assert runners[0].sync_timeouts == 0
