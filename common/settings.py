@@ -159,7 +159,7 @@ class GPSettings(FrozenModel):
 class LearningSettings(FrozenModel):
     """How the rooms a population learns on are chosen (`islandgp.rooms.learning`)."""
 
-    HASHED_WHEN_SET = {"pick_with": None}
+    HASHED_WHEN_SET = {"pick_with": None, "validation_starts": None}
 
     resample: int = Field(
         0,
@@ -176,6 +176,13 @@ class LearningSettings(FrozenModel):
         None,
         description="held-out rooms that pick the run's result: each generation's hall of "
         "fame is scored on them and the best so far (the champion) is reported",
+    )
+    validation_starts: int = Field(
+        1,
+        ge=1,
+        le=16,
+        description="start poses per validation room: its own and validation_starts - 1 "
+        "more, fixed for the run (the pick's score is the mean over all of them)",
     )
     hall_of_fame: int = Field(
         10, ge=1, le=1000, description="programs per generation scored on the validation rooms"

@@ -10,8 +10,11 @@
   drawn among its reachable cell centres (a random heading each).
 - `validation`: held-out rooms that pick the run's result: each generation the
   `hall_of_fame` best distinct programs are scored on them, and the best so far (the
-  *champion*) is what the run reports. `test`: rooms scored only at the end, never used
-  to choose anything. Rooms of either are never drawn for learning.
+  *champion*) is what the run reports. `validation_starts`: each validation room is
+  run from its own start and `validation_starts - 1` more poses, drawn as for
+  `starts` from a stream of their own (fixed for the run, as the rooms are). `test`:
+  rooms scored only at the end, never used to choose anything. Rooms of either are never
+  drawn for learning.
 
 Everything is seeded from (job seed, draw index), not from the island: every island,
 resume and rerun of a job draws the same rooms.
@@ -42,6 +45,7 @@ from islandgp.rooms.catalog import (
 
 _DRAW = 0x647261  # purposes of the seed streams
 _STARTS = 0x737461
+_VALIDATION_STARTS = 0x767374
 
 
 def _stream(settings: RunSettings, purpose: int, *more: int) -> np.random.Generator:
@@ -102,9 +106,20 @@ class LearningRooms:
         self.settings = settings
         self.learning = settings.learning
         self.allow_paths = allow_paths
-        self.validation = self._fixed(self.learning.validation)
+        validation = self._fixed(self.learning.validation)
         self.test = self._fixed(self.learning.test)
-        self._held_out = {g.room.digest for g in (self.validation or []) + (self.test or [])}
+        self._held_out = {g.room.digest for g in (validation or []) + (self.test or [])}
+        self.validation = (
+            [
+                pose
+                for k, g in enumerate(validation)
+                for pose in self._more_poses(
+                    g, self.learning.validation_starts, _VALIDATION_STARTS, k
+                )
+            ]
+            if validation is not None
+            else None
+        )
         # rooms scored beside the validation rooms when the champion is picked; a pick
         # never looks at the test rooms
         self.pick_with = self._fixed(self.learning.pick_with)
@@ -234,12 +249,17 @@ class LearningRooms:
         return [r for r in rooms if r.digest not in self._held_out]
 
     def _poses(self, grid: RoomGrid, k: int, q: int) -> list[RoomGrid]:
-        """The room from its own start, and `starts - 1` more poses."""
+        """The learning room from its own start, and `starts - 1` more poses."""
+        return self._more_poses(grid, self.learning.starts, _STARTS, k, q)
+
+    def _more_poses(self, grid: RoomGrid, starts: int, purpose: int, *at: int) -> list[RoomGrid]:
+        """The room from its own start, and `starts - 1` more poses: reachable cell
+        centres and headings drawn from the stream (seed, purpose, *at)."""
         out = [grid]
-        if self.learning.starts > 1:
-            rng = _stream(self.settings, _STARTS, k, q)
+        if starts > 1:
+            rng = _stream(self.settings, purpose, *at)
             cells = np.flatnonzero(grid.reachable)
-            for s in range(1, self.learning.starts):
+            for s in range(1, starts):
                 c = int(cells[rng.integers(len(cells))])
                 out.append(
                     with_start(

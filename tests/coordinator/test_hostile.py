@@ -224,6 +224,17 @@ PROTOCOLS = {
         },
         "world": {"budget": 150},
     },
+    "validated from several starts": {
+        "rooms": "gen:indoor?size=5-8",
+        "learning": {
+            "resample": 1,
+            "draw": 2,
+            "validation": "gen:indoor?count=2&seed=5&size=5-7",
+            "validation_starts": 3,
+            "hall_of_fame": 4,
+        },
+        "world": {"budget": 150},
+    },
 }
 
 

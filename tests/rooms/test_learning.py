@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from islandgp.common.gp.evolution import Evolution, selection_order
+from islandgp.common.program import parse
 from islandgp.common.settings import JobSpec, RunSettings
 from islandgp.rooms.catalog import resolve_rooms
 from islandgp.rooms.learning import LearningRooms, grids_for
@@ -113,6 +114,41 @@ def test_start_poses_are_valid_and_seeded():
         i, j = g.cell_of(g.room.start_x, g.room.start_y)
         assert g.reachable[j * g.ncols + i]
     assert digests(LearningRooms(s).at(0)) == digests(grids)
+
+
+def test_validation_start_poses_are_fixed_seeded_and_the_pick_is_their_mean(tmp_path):
+    from islandgp.common.evaluate.evaluator import Evaluator
+    from islandgp.island.population import evolve
+
+    s = small(learning={**SMALL, "validation_starts": 3})
+    one = LearningRooms(small()).validation
+    three = LearningRooms(s).validation
+    assert [g.room.name for g in three] == [
+        f"{g.room.name}{at}" for g in one for at in ("", "@1", "@2")
+    ]
+    assert digests(three[::3]) == digests(one) and len(set(digests(three))) == 6
+    for g in three:
+        i, j = g.cell_of(g.room.start_x, g.room.start_y)
+        assert g.reachable[j * g.ncols + i]
+    assert digests(LearningRooms(s).validation) == digests(three)  # fixed for the run
+    other = LearningRooms(s.model_copy(update={"seed": 4})).validation
+    assert digests(other[::3]) == digests(one) and digests(other) != digests(three)
+    # the learning poses are another stream: the same room's poses differ
+    assert digests(LearningRooms(small(learning={**SMALL, "starts": 3})).at(0)[1:3]) != digests(
+        three[1:3]
+    )
+    result = evolve(s, out=tmp_path / "run")
+    doc = json.loads((tmp_path / "run" / "best.json").read_text())
+    ev = Evaluator(three, s.behaviour, s.world, seed=s.seed)
+    assert doc["validation_score"] == pytest.approx(ev.fitness([parse(result.best.program)])[0][0])
+    assert len(doc["rooms"]) == 6
+    # a setting at its default leaves the run's identity as it was
+    assert (
+        small().identity()
+        == RunSettings.model_validate(
+            {**small().model_dump(mode="json"), "learning": {**SMALL, "validation_starts": 1}}
+        ).identity()
+    )
 
 
 def test_every_program_of_a_generation_meets_the_same_rooms_elites_rescored():
