@@ -197,6 +197,12 @@ class LearningSettings(FrozenModel):
         "none by default)",
     )
 
+    @property
+    def champion_score_name(self) -> str:
+        """What the champion's score is called: "pick" where `pick_with` adds rooms to
+        the validation rooms (its score is then the mean of the two), else "validation"."""
+        return "pick" if self.pick_with else "validation"
+
 
 def default_selection(behaviour: object) -> str | None:
     """The default protocol's `gp.selection` for `behaviour` where it has its own

@@ -92,13 +92,8 @@ class Verifier:
         key = (run_key, k)  # (the caller holds the lock)
         if key not in self._evaluators:
             s = run.settings
-            grids = (
-                run.rooms.at(generation)
-                if what == "learning"
-                else run.rooms.pick_with
-                if what == "pick_with"
-                else run.rooms.validation
-            )
+            fixed = {"validation": run.rooms.validation, "pick_with": run.rooms.pick_with}
+            grids = run.rooms.at(generation) if what == "learning" else fixed[what]
             self._evaluators[key] = (
                 Evaluator(grids, s.behaviour, s.world, cache_size=4096, seed=s.seed)
                 if grids

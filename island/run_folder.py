@@ -105,8 +105,12 @@ class RunFolder:
         `learning.pick_with` adds rooms to the validation rooms."""
         from islandgp.common.render import render_convergence  # noqa: PLC0415 (matplotlib: only when drawing)
 
-        picked = "pick" if settings.learning.pick_with else "validation"
-        return render_convergence(_rows(history), self.path / "convergence.png", title, picked)
+        return render_convergence(
+            _rows(history),
+            self.path / "convergence.png",
+            title,
+            settings.learning.champion_score_name,
+        )
 
     def write_best(
         self,

@@ -13,6 +13,7 @@ from islandgp.cli.connect import add_config_arg, load_job_file
 from islandgp.cli.options import SHARED, add, choice, count
 from islandgp.cli.show import best_lines, waiting
 from islandgp.common.errors import SettingsError
+from islandgp.common.settings import LearningSettings
 from islandgp.coordinator.client import Client
 from islandgp.wire.status import JOB_TERMINAL, JobStatus
 
@@ -175,10 +176,9 @@ def watch_job(job_id: str, url: str, token: str | None) -> int:
                 )
                 for i in job["islands"]
             }
-            # the champion's score: its pick score where learning.pick_with adds rooms
-            picked = (
-                "pick" if (job["spec"].get("learning") or {}).get("pick_with") else "validation"
-            )
+            picked = LearningSettings.model_validate(
+                job["spec"].get("learning") or {}
+            ).champion_score_name
             if job["status"] not in JOB_TERMINAL:
                 for ev in client.events(job_id):
                     data = ev.data
