@@ -296,7 +296,8 @@ def test_the_default_world_is_the_spec_and_hashes_as_before():
     # added since; while off (empty), not hashed
     for later in ("point_mutation_rate", "point_node_rate", "initial"):
         doc["gp"].pop(later)
-    doc["learning"].pop("pick_with")
+    for later in ("pick_with", "validation_starts"):
+        doc["learning"].pop(later)
     want = "j" + hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:12]
     assert spec.job_id() == want
 
