@@ -90,15 +90,16 @@ class GPSettings(FrozenModel):
         "tournament",
         description="parent selection: tournament (of `tournament` programs, by score with "
         "parsimony) or lexicase (epsilon-lexicase: each learning room and start a case, "
-        "taken in random order, keeping the programs within the case's median absolute "
-        "deviation of its best)",
+        "less parsimony, taken in random order, keeping the programs within the case's "
+        "median absolute deviation of its best)",
     )
     parsimony: float = Field(
         0.0,
         ge=0,
         le=10,
         description="bloat control: selection ranks programs by score minus this many "
-        "points per node (then size, then steps); elites and results keep the plain order",
+        "points per node (then size, then steps); under lexicase each room's case loses "
+        "as many points per node; elites and results keep the plain order",
     )
     initial: tuple[Annotated[str, Field(max_length=20_000)], ...] = Field(
         (),

@@ -274,7 +274,11 @@ class Evolution:
         rank[selection_order(state, gp.parsimony)] = np.arange(n)
         pop = state.population
         if gp.selection == "lexicase":
-            cases = self.evaluator_at(state.generation).cases(pop, generation=state.generation)
+            cases = lexicase_cases(
+                self.evaluator_at(state.generation).cases(pop, generation=state.generation),
+                pop,
+                gp.parsimony,
+            )
 
             def select(count: int) -> np.ndarray:
                 return operators.sel_lexicase(rng, cases, count)
@@ -532,6 +536,15 @@ def selection_order(state: IslandState, parsimony: float) -> np.ndarray:
         return rank_order(state.scores, state.steps)
     sizes = np.fromiter((p.shape[0] for p in state.population), dtype=np.int64)
     return np.lexsort((state.steps, sizes, -(state.scores - parsimony * sizes)))
+
+
+def lexicase_cases(shares: np.ndarray, population: list, parsimony: float) -> np.ndarray:
+    """The cases lexicase selection sees: each program's share of each learning room's
+    targets, less `parsimony` points (hundredths of a share) per node of the program."""
+    if parsimony == 0:
+        return shares
+    sizes = np.fromiter((p.shape[0] for p in population), dtype=np.int64)
+    return shares - (parsimony / 100) * sizes[:, None]
 
 
 def _checked_indexes(policy: str, indexes: object, k: int, n: int) -> np.ndarray:

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from islandgp.common.gp.evolution import Evolution, selection_order
+from islandgp.common.gp.evolution import Evolution, lexicase_cases, selection_order
 from islandgp.common.program import parse
 from islandgp.common.settings import JobSpec, RunSettings
 from islandgp.rooms.catalog import resolve_rooms
@@ -217,6 +217,33 @@ def test_parsimony_ranks_smaller_programs_first_on_equal_scores():
     adjusted = state.scores - 0.5 * sizes
     assert list(adjusted[order]) == sorted(adjusted, reverse=True)
     assert list(selection_order(state, 0.0)) == list(np.lexsort((state.steps, -state.scores)))
+
+
+def test_lexicase_takes_parsimony_off_every_case():
+    from islandgp.common.gp.operators import sel_lexicase
+
+    # programs 0 and 1 visit the same share of both rooms; 0 has 3 nodes, 1 has 30
+    shares = np.array([[0.5, 0.5], [0.5, 0.5]] + [[0.0, 0.0]] * 4)
+    population = [np.zeros(n, dtype=np.int8) for n in (3, 30, 1, 1, 1, 1)]
+    assert lexicase_cases(shares, population, 0.0) is shares
+    cases = lexicase_cases(shares, population, 1.0)  # 1 point, 0.01 of a share, a node
+    assert np.allclose(cases[:2], [[0.47, 0.47], [0.2, 0.2]])
+    plain = np.bincount(sel_lexicase(np.random.default_rng(4), shares, 200), minlength=6)
+    lean = np.bincount(sel_lexicase(np.random.default_rng(4), cases, 200), minlength=6)
+    assert plain[0] > 50 and plain[1] > 50  # a tie, drawn at random
+    assert lean[0] == 200  # the smaller program wins every selection
+
+
+def test_parsimony_keeps_a_lexicase_population_smaller():
+    def mean_size(parsimony: float) -> float:
+        s = small(gp={"selection": "lexicase", "parsimony": parsimony}, generations=8)
+        engine = Evolution(s, learning=LearningRooms(s))
+        state, _ = engine.init()
+        for _ in range(s.generations):
+            state, _ = engine.step(state)
+        return float(np.mean([p.shape[0] for p in state.population]))
+
+    assert mean_size(2.0) < 0.7 * mean_size(0.0)
 
 
 def test_islands_can_learn_on_other_room_families(tmp_path):
