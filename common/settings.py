@@ -160,7 +160,12 @@ class GPSettings(FrozenModel):
 class LearningSettings(FrozenModel):
     """How the rooms a population learns on are chosen (`islandgp.rooms.learning`)."""
 
-    HASHED_WHEN_SET = {"pick_with": None, "validation_starts": None}
+    HASHED_WHEN_SET = {
+        "pick_with": None,
+        "validation_starts": None,
+        "draw_stream": "resample",  # changes nothing while the rooms are not drawn
+        "island_draws": "resample",
+    }
 
     resample: int = Field(
         0,
@@ -172,6 +177,18 @@ class LearningSettings(FrozenModel):
     draw: int = Field(8, ge=1, le=200, description="rooms per draw (with resample)")
     starts: int = Field(
         1, ge=1, le=16, description="start poses per learning room: its own and starts - 1 more"
+    )
+    draw_stream: int = Field(
+        0,
+        ge=0,
+        le=65_535,
+        description="the stream the learning draws come from: 0 is the job's; another "
+        "draws other rooms from the same pool (with resample)",
+    )
+    island_draws: bool = Field(
+        False,
+        description="each island of a job learns on draws of its own: island k's come "
+        "from stream draw_stream + k (off: every island meets the same rooms)",
     )
     validation: str | list[Annotated[str, Field(max_length=1000)]] | None = Field(
         None,
@@ -545,7 +562,14 @@ class JobSpec(RunSettings):
                         if getattr(o, k) is not None
                     }
                 )
-        return RunSettings(**data)
+        settings = RunSettings(**data)
+        learning = settings.learning
+        if learning.island_draws and island:
+            stream = learning.draw_stream + island
+            settings = settings.model_copy(
+                update={"learning": learning.model_copy(update={"draw_stream": stream})}
+            )
+        return settings
 
     def job_id(self) -> str:
         """A stable id derived from the spec: islands started from one file agree on it."""

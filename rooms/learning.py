@@ -16,8 +16,10 @@
   rooms scored only at the end, never used to choose anything. Rooms of either are never
   drawn for learning.
 
-Everything is seeded from (job seed, draw index), not from the island: every island,
-resume and rerun of a job draws the same rooms.
+Everything is seeded from (job seed, draw index) and, where `draw_stream` is not 0,
+that stream, never from the island itself: every island, resume and rerun of a job
+draws the same rooms. `island_draws` gives island k the stream `draw_stream + k`
+(`JobSpec.run_settings`), so the islands of a job learn on different rooms.
 """
 
 from __future__ import annotations
@@ -201,10 +203,15 @@ class LearningRooms:
         grids = self._grids(rooms)
         return [pose for q, g in enumerate(grids) for pose in self._poses(g, k, q)]
 
+    def _draw_rng(self, k: int) -> np.random.Generator:
+        """Draw k's stream: (seed, draw purpose, k), and the draw stream if not 0."""
+        stream = self.learning.draw_stream
+        return _stream(self.settings, _DRAW, k, *((stream,) if stream else ()))
+
     def _generate(self, k: int) -> list[Room]:
         """Draw k from generators: `draw` rooms shared among them in turn (a mixture)."""
         gens = generators(self.settings.rooms)
-        rng = _stream(self.settings, _DRAW, k)
+        rng = self._draw_rng(k)
         rooms: list[Room] = []
         for j, gen in enumerate(gens):
             count = len(range(j, self.learning.draw, len(gens)))
@@ -231,7 +238,7 @@ class LearningRooms:
         return [pool[int(i)] for i in sorted(pick)]
 
     def _sample(self, k: int) -> list[Room]:
-        return self._pick(_stream(self.settings, _DRAW, k), self.learning.draw)
+        return self._pick(self._draw_rng(k), self.learning.draw)
 
     def _mix(self, k: int) -> list[Room]:
         """Draw k from a pool of named rooms and generators: the named rooms are one
@@ -239,7 +246,7 @@ class LearningRooms:
         in turn, the named rooms first (`real:learning,gen:indoor?size=6-16`: 4 + 4)."""
         gens = generators(self.settings.rooms)
         sources = 1 + len(gens)
-        rng = _stream(self.settings, _DRAW, k)
+        rng = self._draw_rng(k)
         seeds = [int(rng.integers(0, 2**63 - 1)) for _ in gens]
         rooms = self._pick(rng, len(range(0, self.learning.draw, sources)))
         for j, (gen, seed) in enumerate(zip(gens, seeds, strict=True), start=1):

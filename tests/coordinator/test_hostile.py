@@ -235,6 +235,17 @@ PROTOCOLS = {
         },
         "world": {"budget": 150},
     },
+    "islands drawing rooms of their own": {
+        "rooms": "gen:indoor?size=5-8",
+        "learning": {
+            "resample": 1,
+            "draw": 2,
+            "island_draws": True,
+            "validation": "gen:indoor?count=2&seed=5&size=5-7",
+            "hall_of_fame": 4,
+        },
+        "world": {"budget": 150},
+    },
 }
 
 

@@ -284,6 +284,49 @@ def test_islands_can_learn_on_other_room_families(tmp_path):
     assert best["generation"] == found["champion_generation"]
 
 
+def test_island_draws_give_each_island_rooms_of_its_own(tmp_path):
+    """`learning.island_draws`: island k learns on draws of stream k, island 0 on the
+    job's; the same island draws the same rooms again; off, nothing changes, job ids
+    included; and a job of islands drawing their own rooms runs, migrants and all."""
+    from islandgp.island.archipelago import run_local
+
+    base = {
+        "rooms": "gen:indoor?size=5-8",
+        "learning": SMALL,
+        "islands": 3,
+        "population": 20,
+        "generations": 4,
+        "seed": 2,
+        "world": {"budget": 150},
+        "migration": {"interval": 2, "mode": "sync", "sync_timeout": 60},
+    }
+    shared = JobSpec.model_validate(base)
+    own = JobSpec.model_validate({**base, "learning": {**SMALL, "island_draws": True}})
+
+    def drawn(spec: JobSpec, island: int, generation: int = 0) -> list[str]:
+        return digests(LearningRooms(spec.run_settings(island)).at(generation))
+
+    assert drawn(shared, 0) == drawn(shared, 1) == drawn(shared, 2)
+    assert drawn(own, 0) == drawn(shared, 0)  # island 0 keeps the job's stream
+    assert len({tuple(drawn(own, i)) for i in range(3)}) == 3
+    assert len({tuple(drawn(own, i, 2)) for i in range(3)}) == 3  # every draw, not the first
+    assert drawn(own, 2) == drawn(own, 2) and own.run_settings(2).learning.draw_stream == 2
+    named = {**base, "rooms": ["rect-01", "doors-04", "rect-02", "doors-05", "rect-03"]}
+    named_own = JobSpec.model_validate({**named, "learning": {**SMALL, "island_draws": True}})
+    assert drawn(named_own, 1) != drawn(named_own, 0) == drawn(JobSpec.model_validate(named), 0)
+    off = {**SMALL, "island_draws": False, "draw_stream": 0}
+    assert JobSpec.model_validate({**base, "learning": off}).job_id() == shared.job_id()
+    assert own.job_id() != shared.job_id()
+
+    result = run_local(own.model_copy(update={"islands": 2}), tmp_path / "run", quiet=True)
+    assert result.finished
+    islands = [
+        json.loads((tmp_path / "run" / "islands" / f"island-{i}.json").read_text()) for i in (0, 1)
+    ]
+    assert sum(h["migrants_in"] for h in islands[0]) > 0
+    assert all(not h["rejected"] for h in islands[0] + islands[1])
+
+
 def test_overrides_name_islands_of_the_job():
     with pytest.raises(ValueError, match="outside"):
         JobSpec(islands=2, overrides=[{"islands": [3], "gp": {"functions": "MEM2"}}])
