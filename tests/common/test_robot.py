@@ -296,7 +296,7 @@ def test_the_default_world_is_the_spec_and_hashes_as_before():
     # added since; while off (empty), not hashed
     for later in ("point_mutation_rate", "point_node_rate", "initial"):
         doc["gp"].pop(later)
-    for later in ("pick_with", "validation_starts"):
+    for later in ("pick_with", "validation_starts", "draw_stream", "island_draws"):
         doc["learning"].pop(later)
     want = "j" + hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:12]
     assert spec.job_id() == want
