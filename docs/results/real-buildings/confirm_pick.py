@@ -19,12 +19,11 @@ Never reads the test split.
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
-from pick_rules import candidates
+from pick_rules import candidates, run_and_write
 from pose_judge import JUDGE_POSES, judge_rooms
 
 from islandgp.common.evaluate.evaluator import Evaluator
@@ -84,12 +83,7 @@ def main(runs: list[str]) -> dict:
 
 
 if __name__ == "__main__":
-    args = sys.argv[1:]
-    name = "confirm_pick.json"
-    if args[:1] == ["--out"]:
-        name, args = args[1], args[2:]
-    result = main(args)
-    (Path(__file__).parent / name).write_text(json.dumps(result, indent=1) + "\n")
+    result = run_and_write(main, "confirm_pick.json")
     for pick in ["own", "confirm", *(f"top {k}" for k in SHORTLISTS)]:
         gains = [r[pick] for r in result.values()]
         sys.stdout.write(f"{pick}: mean {np.mean(gains):+.2f}, worst {min(gains):+.2f}\n")

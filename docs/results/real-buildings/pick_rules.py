@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -61,6 +62,18 @@ def candidates(run: Path, initial: list) -> tuple[list, np.ndarray, int]:
                 elif field == "best_program":
                     gens[index[k]] = max(gens[index[k]], m["generation"])
     return progs, np.array(gens), last
+
+
+def run_and_write(main: Callable[[list[str]], dict], default_name: str) -> dict:
+    """`main` on the command line's run folders (`[--out NAME] RUN1 RUN2 ...`), its
+    result written as NAME (`default_name` unless given) beside these scripts."""
+    args = sys.argv[1:]
+    name = default_name
+    if args[:1] == ["--out"]:
+        name, args = args[1], args[2:]
+    result = main(args)
+    (Path(__file__).parent / name).write_text(json.dumps(result, indent=1) + "\n")
+    return result
 
 
 def main(runs: list[str]) -> dict:
@@ -113,12 +126,7 @@ def main(runs: list[str]) -> dict:
 
 
 if __name__ == "__main__":
-    args = sys.argv[1:]
-    name = "pick_rules.json"
-    if args[:1] == ["--out"]:
-        name, args = args[1], args[2:]
-    result = main(args)
-    (Path(__file__).parent / name).write_text(json.dumps(result, indent=1) + "\n")
+    result = run_and_write(main, "pick_rules.json")
     for rule in RULES:
         gains = [h[rule] for run in result.values() for h in run.values()]
         sys.stdout.write(

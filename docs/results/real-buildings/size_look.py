@@ -14,12 +14,11 @@ this file. Never reads the test split.
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
-from pick_rules import candidates
+from pick_rules import candidates, run_and_write
 from pose_judge import judge_rooms
 from scipy.stats import spearmanr
 
@@ -76,12 +75,7 @@ def main(runs: list[str]) -> dict:
 
 
 if __name__ == "__main__":
-    args = sys.argv[1:]
-    name = "size_look.json"
-    if args[:1] == ["--out"]:
-        name, args = args[1], args[2:]
-    result = main(args)
-    (Path(__file__).parent / name).write_text(json.dumps(result, indent=1) + "\n")
+    result = run_and_write(main, "size_look.json")
     for pick in (f"lambda {lam}" for lam in LAMBDAS):
         gains = [r[pick]["judge_gain"] for r in result.values()]
         sys.stdout.write(f"{pick}: mean {np.mean(gains):+.2f}, worst {min(gains):+.2f}\n")
