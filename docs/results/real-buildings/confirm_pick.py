@@ -23,10 +23,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from pick_rules import candidates, run_and_write
+from pick_rules import candidates, run_and_write, scores_on
 from pose_judge import JUDGE_POSES, judge_rooms
 
-from islandgp.common.evaluate.evaluator import Evaluator
 from islandgp.common.program import parse
 from islandgp.common.settings import RunSettings
 from islandgp.rooms.learning import LearningRooms
@@ -64,10 +63,7 @@ def main(runs: list[str]) -> dict:
     for run in map(Path, runs):
         progs, _, _ = candidates(run, initial)
         n = len(initial)
-        s = {
-            name: Evaluator(grids, settings.behaviour, settings.world, seed=0).fitness(progs)[0]
-            for name, grids in sets.items()
-        }
+        s = scores_on(sets, settings, progs)
         base = float(s["judge"][:n].max())
         order = np.argsort(-s["own"], kind="stable")
         picks = {"own": int(order[0]), "confirm": int(np.argmax(s["confirm"]))}

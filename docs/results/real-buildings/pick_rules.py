@@ -36,6 +36,14 @@ def visited(settings: RunSettings, split: str, programs: list) -> tuple[np.ndarr
     return res.visited.astype(float), res.targets.astype(float)
 
 
+def scores_on(sets: dict[str, list], settings: RunSettings, programs: list) -> dict:
+    """Each program's score on each named set of episodes (name -> array)."""
+    return {
+        name: Evaluator(grids, settings.behaviour, settings.world, seed=0).fitness(programs)[0]
+        for name, grids in sets.items()
+    }
+
+
 def candidates(run: Path, initial: list) -> tuple[list, np.ndarray, int]:
     """The initial programs and every generation's best and champion of each island
     (distinct), each with the generation it was first reported in, or the latest in

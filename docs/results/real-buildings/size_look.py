@@ -18,11 +18,10 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from pick_rules import candidates, run_and_write
+from pick_rules import candidates, run_and_write, scores_on
 from pose_judge import judge_rooms
 from scipy.stats import spearmanr
 
-from islandgp.common.evaluate.evaluator import Evaluator
 from islandgp.common.program import parse
 from islandgp.common.settings import RunSettings
 from islandgp.rooms.learning import LearningRooms
@@ -39,10 +38,7 @@ def main(runs: list[str]) -> dict:
     for run in map(Path, runs):
         progs, _, _ = candidates(run, initial)
         n = len(initial)
-        s = {
-            name: Evaluator(grids, settings.behaviour, settings.world, seed=0).fitness(progs)[0]
-            for name, grids in sets.items()
-        }
+        s = scores_on(sets, settings, progs)
         size = np.array([len(p) for p in progs], dtype=float)
         loss = s["own"] - s["judge"]
         top = np.argsort(-s["own"], kind="stable")[:TOP]
